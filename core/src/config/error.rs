@@ -1,0 +1,52 @@
+/// A scenario (or other TOML) file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read {file}: {source}")]
+    Read {
+        /// The file.
+        file: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Not valid TOML.
+    #[error("{file}: invalid TOML: {message}")]
+    Syntax {
+        /// The file.
+        file: String,
+        /// The parser's message, with line and column.
+        message: String,
+    },
+    /// A key is unknown, missing or of the wrong type.
+    #[error("{file}: key `{key}`: {message}")]
+    Key {
+        /// The file.
+        file: String,
+        /// Dotted path of the key (`.` for the top level).
+        key: String,
+        /// What is wrong and, for unknown keys, which are allowed.
+        message: String,
+    },
+    /// A value is of the right type but outside what is allowed.
+    #[error("{file}: key `{key}` = {value} is not allowed; allowed: {allowed}")]
+    Invalid {
+        /// The file.
+        file: String,
+        /// Dotted path of the key.
+        key: String,
+        /// The rejected value.
+        value: String,
+        /// What is allowed.
+        allowed: String,
+    },
+}
+
+impl ConfigError {
+    /// The dotted key the error is about, if it is about one.
+    pub fn key(&self) -> Option<&str> {
+        match self {
+            Self::Key { key, .. } | Self::Invalid { key, .. } => Some(key),
+            _ => None,
+        }
+    }
+}

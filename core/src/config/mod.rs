@@ -1,0 +1,76 @@
+//! Typed scenario configuration (TOML), with the paper's and the authors' settings as
+//! defaults. Every struct denies unknown keys; [`load_scenario`] names the file, the key
+//! and what is allowed when a file is wrong. `scenarios/README.md` documents every key.
+
+mod error;
+mod gains;
+mod patient;
+mod scan;
+mod validate;
+
+pub use error::ConfigError;
+pub use gains::{
+    ForceGains, Gains, KalmanGains, LateralGains, MomentGains, RegionGains, RegionSetting, YawGains,
+};
+pub use patient::{Breathing, Curve, Patient, RegionPair, Side};
+pub use scan::{Expect, ProbeConfig, ScanConfig, Workspace};
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// One scenario file: a patient, scan settings, gains and pass criteria.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, used in reports.
+    pub name: String,
+    /// Every random draw of a run derives from it.
+    #[serde(default)]
+    pub seed: u64,
+    /// Free text.
+    #[serde(default)]
+    pub description: Option<String>,
+    /// The patient's anatomy and tissue.
+    pub patient: Patient,
+    /// Scan procedure settings.
+    #[serde(default)]
+    pub scan: ScanConfig,
+    /// Probe and image geometry.
+    #[serde(default)]
+    pub probe: ProbeConfig,
+    /// Controller gains.
+    #[serde(default)]
+    pub gains: Gains,
+    /// Pass criteria for tests and tuning.
+    #[serde(default)]
+    pub expect: Expect,
+}
+
+impl Scenario {
+    /// Parse and validate scenario text; `origin` names it in errors (a path or
+    /// `<embedded default>`).
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let scenario: Scenario = parse_toml(text, origin)?;
+        scenario.validate().map_err(|v| v.into_error(origin))?;
+        Ok(scenario)
+    }
+}
+
+/// Read, parse and validate a scenario file.
+pub fn load_scenario(path: &Path) -> Result<Scenario, ConfigError> {
+    let origin = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|source| ConfigError::Read { file: origin.clone(), source })?;
+    Scenario::from_toml_str(&text, &origin)
+}
+
+/// Deserialize any typed TOML document, reporting the failing key path.
+pub fn parse_toml<T: for<'de> Deserialize<'de>>(text: &str, origin: &str) -> Result<T, ConfigError> {
+    let de = toml::Deserializer::parse(text)
+        .map_err(|e| ConfigError::Syntax { file: origin.to_owned(), message: e.to_string() })?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        let message = e.into_inner().to_string().trim().to_owned();
+        ConfigError::Key { file: origin.to_owned(), key, message }
+    })
+}

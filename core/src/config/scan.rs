@@ -1,0 +1,163 @@
+use crate::anatomy::VertebraLevel;
+use serde::{Deserialize, Serialize};
+
+/// A box in the init frame (the TCP pose at scan start), in mm: leaving it aborts.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Workspace {
+    /// Lateral range [min, max] (mm).
+    pub x_mm: [f64; 2],
+    /// Along-spine range [min, max] (mm), +y toward the head.
+    pub y_mm: [f64; 2],
+    /// Probe-axis range [min, max] (mm), +z into the patient.
+    pub z_mm: [f64; 2],
+}
+
+impl Default for Workspace {
+    fn default() -> Self {
+        Self { x_mm: [-150.0, 150.0], y_mm: [-60.0, 700.0], z_mm: [-150.0, 150.0] }
+    }
+}
+
+/// The scan procedure: approach, climb, finish, retract, and the abort limits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScanConfig {
+    /// Level at which the scan finishes.
+    pub top: VertebraLevel,
+    /// Optional cap on the scanned length (mm); the scan finishes at whichever comes first.
+    pub length_mm: Option<f64>,
+    /// Climb speed v_y (mm/s).
+    pub speed_mm_s: f64,
+    /// Contact force that ends the approach (N).
+    pub first_contact_n: f64,
+    /// Force above which the probe counts as touching (N).
+    pub touch_n: f64,
+    /// Approach speed before touching (mm/s).
+    pub approach_speed_mm_s: f64,
+    /// Approach travel without reaching first contact that aborts (mm).
+    pub approach_max_mm: f64,
+    /// Below this force during the scan, contact counts as lost (N).
+    pub contact_threshold_n: f64,
+    /// Contact lost for longer than this aborts (s).
+    pub contact_grace_s: f64,
+    /// A force sample older than this aborts (s).
+    pub sensor_timeout_s: f64,
+    /// No frame for this long pauses the climb (s).
+    pub frame_hold_s: f64,
+    /// No frame for this long aborts (s).
+    pub frame_timeout_s: f64,
+    /// Retract speed (mm/s).
+    pub retract_speed_mm_s: f64,
+    /// Retract distance (mm).
+    pub retract_mm: f64,
+    /// Control rate (Hz).
+    pub control_hz: f64,
+    /// Linear acceleration of the speed commands (mm/s^2).
+    pub linear_accel_mm_s2: f64,
+    /// Angular acceleration of the speed commands (deg/s^2).
+    pub angular_accel_deg_s2: f64,
+    /// Deceleration of a stop (mm/s^2).
+    pub stop_decel_mm_s2: f64,
+    /// Upper bound on the scan's duration (s); defaults from the length and speed.
+    pub max_duration_s: Option<f64>,
+    /// Least travel between two counted vertebrae (mm): shorter passages are flicker.
+    pub min_level_spacing_mm: f64,
+    /// Abort box around the start pose.
+    pub workspace: Workspace,
+}
+
+impl Default for ScanConfig {
+    fn default() -> Self {
+        Self {
+            top: VertebraLevel::T1,
+            length_mm: None,
+            speed_mm_s: 4.0,
+            first_contact_n: 15.0,
+            touch_n: 1.0,
+            approach_speed_mm_s: 5.0,
+            approach_max_mm: 100.0,
+            contact_threshold_n: 2.0,
+            contact_grace_s: 0.5,
+            sensor_timeout_s: 0.1,
+            frame_hold_s: 0.5,
+            frame_timeout_s: 2.0,
+            retract_speed_mm_s: 10.0,
+            retract_mm: 30.0,
+            control_hz: 30.0,
+            linear_accel_mm_s2: 50.0,
+            angular_accel_deg_s2: 30.0,
+            stop_decel_mm_s2: 200.0,
+            max_duration_s: None,
+            min_level_spacing_mm: 10.0,
+            workspace: Workspace::default(),
+        }
+    }
+}
+
+impl ScanConfig {
+    /// The duration bound in force: `max_duration_s`, else the climb at `speed_mm_s`
+    /// over the workspace length, doubled, plus a minute for approach and retract.
+    pub fn duration_limit_s(&self) -> f64 {
+        self.max_duration_s.unwrap_or_else(|| {
+            let climb_mm = self.length_mm.unwrap_or(self.workspace.y_mm[1]);
+            2.0 * climb_mm / self.speed_mm_s + 60.0
+        })
+    }
+}
+
+/// Probe and image geometry (defaults: the paper's Sonoptek linear probe).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ProbeConfig {
+    /// Aperture width (mm).
+    pub width_mm: f64,
+    /// Imaging depth (mm).
+    pub depth_mm: f64,
+    /// Image width (px).
+    pub width_px: u32,
+    /// Image height (px).
+    pub height_px: u32,
+    /// Centre frequency (MHz).
+    pub frequency_mhz: f64,
+    /// Frame rate (Hz).
+    pub fps: f64,
+}
+
+impl Default for ProbeConfig {
+    fn default() -> Self {
+        Self { width_mm: 80.0, depth_mm: 60.0, width_px: 640, height_px: 480, frequency_mhz: 7.5, fps: 10.0 }
+    }
+}
+
+/// Pass criteria a scan of this scenario must meet (used by tests and tuning).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Expect {
+    /// The scan must complete (reach its top and retract) rather than abort.
+    pub completed: bool,
+    /// Upper bound on the mean absolute deviation of the spinous process from the image
+    /// centre (mm), from ground truth.
+    pub deviation_mean_abs_mm: Option<f64>,
+    /// Upper bound on the force RMS error during the climb (N).
+    pub force_rms_error_n: Option<f64>,
+    /// Upper bound on the largest contact force (N).
+    pub force_max_n: Option<f64>,
+    /// Upper bound on the longest contact loss during the climb (s).
+    pub contact_lost_max_s: Option<f64>,
+    /// The level the scan must reach.
+    pub top_level: Option<VertebraLevel>,
+}
+
+impl Default for Expect {
+    fn default() -> Self {
+        Self {
+            completed: true,
+            deviation_mean_abs_mm: None,
+            force_rms_error_n: None,
+            force_max_n: None,
+            contact_lost_max_s: None,
+            top_level: None,
+        }
+    }
+}

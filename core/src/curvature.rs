@@ -1,0 +1,1 @@
+//! Curvature angles of a coronal path (the spinous-process angle method).

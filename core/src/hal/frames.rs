@@ -1,0 +1,141 @@
+use super::DeviceError;
+use crate::anatomy::{RegionClass, VertebraLevel};
+
+/// Imaging settings that came with a frame.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct ImagingSettings {
+    /// Imaging depth (mm) spanned by the image rows.
+    pub depth_mm: f64,
+    /// Overall gain (dB).
+    pub gain_db: f64,
+    /// Centre frequency (MHz).
+    pub frequency_mhz: f64,
+}
+
+impl Default for ImagingSettings {
+    fn default() -> Self {
+        Self { depth_mm: 60.0, gain_db: 0.0, frequency_mhz: 7.5 }
+    }
+}
+
+/// Ground truth a simulated (or labelled) frame carries; `None` on live hardware.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct FrameTruth {
+    /// The spinous-process tip in image pixels (u, v), when one lies in the image slab.
+    pub sp_px: Option<(f64, f64)>,
+    /// What the frame shows.
+    pub region: Option<RegionClass>,
+    /// The nearest vertebral level.
+    pub level: Option<VertebraLevel>,
+}
+
+/// A B-mode frame: 8-bit grey, row-major, `width` x `height`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct UltrasoundFrame {
+    /// Arrival time on the injected clock (s).
+    pub t: f64,
+    width: u32,
+    height: u32,
+    pixels: Vec<u8>,
+    /// Settings the frame was acquired with.
+    pub settings: ImagingSettings,
+    /// Ground truth, where known.
+    pub truth: Option<FrameTruth>,
+}
+
+/// A frame whose buffer does not match its size.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameError {
+    /// The pixel buffer length is not width x height.
+    #[error("frame buffer has {len} bytes, expected {width} x {height} = {expected}")]
+    SizeMismatch {
+        /// Declared width.
+        width: u32,
+        /// Declared height.
+        height: u32,
+        /// Bytes expected.
+        expected: usize,
+        /// Bytes given.
+        len: usize,
+    },
+    /// A zero dimension.
+    #[error("frame has an empty dimension ({width} x {height})")]
+    Empty {
+        /// Declared width.
+        width: u32,
+        /// Declared height.
+        height: u32,
+    },
+}
+
+impl UltrasoundFrame {
+    /// A frame, checked: the buffer must hold exactly `width * height` bytes.
+    pub fn new(
+        t: f64,
+        width: u32,
+        height: u32,
+        pixels: Vec<u8>,
+        settings: ImagingSettings,
+    ) -> Result<Self, FrameError> {
+        if width == 0 || height == 0 {
+            return Err(FrameError::Empty { width, height });
+        }
+        let expected = width as usize * height as usize;
+        if pixels.len() != expected {
+            return Err(FrameError::SizeMismatch { width, height, expected, len: pixels.len() });
+        }
+        Ok(Self { t, width, height, pixels, settings, truth: None })
+    }
+
+    /// Attach ground truth.
+    pub fn with_truth(mut self, truth: FrameTruth) -> Self {
+        self.truth = Some(truth);
+        self
+    }
+
+    /// Width in pixels.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    /// Height in pixels.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    /// Row-major 8-bit pixels.
+    pub fn pixels(&self) -> &[u8] {
+        &self.pixels
+    }
+
+    /// Pixel at column `u`, row `v`, if inside.
+    pub fn get(&self, u: u32, v: u32) -> Option<u8> {
+        (u < self.width && v < self.height)
+            .then(|| self.pixels[v as usize * self.width as usize + u as usize])
+    }
+}
+
+/// A source of B-mode frames.
+pub trait FrameSource {
+    /// Append every frame that arrived since the last call, oldest first.
+    fn poll(&mut self, out: &mut Vec<UltrasoundFrame>) -> Result<(), DeviceError>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rejects_wrong_sizes() {
+        let s = ImagingSettings::default();
+        assert!(UltrasoundFrame::new(0.0, 640, 480, vec![0; 640 * 480], s).is_ok());
+        assert_eq!(
+            UltrasoundFrame::new(0.0, 640, 480, vec![0; 640 * 479], s),
+            Err(FrameError::SizeMismatch { width: 640, height: 480, expected: 307_200, len: 306_560 })
+        );
+        assert!(matches!(UltrasoundFrame::new(0.0, 0, 480, vec![], s), Err(FrameError::Empty { .. })));
+        let f = UltrasoundFrame::new(0.0, 2, 2, vec![1, 2, 3, 4], s).unwrap();
+        assert_eq!(f.get(1, 1), Some(4));
+        assert_eq!(f.get(2, 0), None);
+    }
+}
