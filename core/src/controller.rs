@@ -1,1 +1,345 @@
-//! todo
+//! The per-cycle controller: the procedure, the tracking and the control laws composed
+//! into one TCP twist. It has no devices and no clock: the loop in
+//! [`crate::scan_loop`] (or a test) feeds it time, arm state, wrenches and detections.
+
+use crate::anatomy::{SpineRegion, VertebraLevel};
+use crate::config::Scenario;
+use crate::control::{Climb, ForceLimit, ForcePid, LateralServo, MomentRotation, MovingAverage, RegionSchedule, YawAlign};
+use crate::hal::{ArmState, DeviceKind, SpeedCommand, Twist, Wrench, WrenchSample};
+use crate::localizer::Detection;
+use crate::probe::ProbeGeometry;
+use crate::procedure::{AbortReason, Procedure, ProcedureInput, ProcedureLimits, ScanState, Transition};
+use crate::tracking::{Kalman1d, KalmanStep, LevelCounter, PathHeading};
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde::Serialize;
+
+/// First contact counts as reached within this much of the first-contact force (N),
+/// since the force loop approaches its setpoint asymptotically.
+pub const FIRST_CONTACT_TOLERANCE_N: f64 = 0.5;
+
+/// What the controller asks of the arm this cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Command {
+    /// A TCP-frame speed command.
+    Speed(SpeedCommand),
+    /// Come to rest with this deceleration (m/s^2).
+    Stop {
+        /// Deceleration (m/s^2).
+        decel: f64,
+    },
+}
+
+/// Everything the controller decided in one cycle, for logging and metrics.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CycleRecord {
+    /// Time (s).
+    pub t: f64,
+    /// State after this cycle's transition.
+    pub state: ScanState,
+    /// Filtered contact force (N).
+    pub force_n: Option<f64>,
+    /// Largest raw contact force among this cycle's samples (N).
+    pub force_peak_n: Option<f64>,
+    /// Filtered wrench in the TCP frame.
+    pub wrench_tcp: Option<Wrench>,
+    /// Force setpoint in force (N).
+    pub setpoint_n: f64,
+    /// Pitch gain in force.
+    pub pitch_gain: f64,
+    /// Region the schedule targets.
+    pub region: SpineRegion,
+    /// Counted level.
+    pub level: VertebraLevel,
+    /// Commanded TCP twist (zero when stopping).
+    pub command_tcp: Twist,
+    /// Which force limit applied.
+    pub force_limit: Option<ForceLimit>,
+    /// Kalman estimate of the spinous-process column (px).
+    pub estimate_px: f64,
+    /// Its variance (px^2).
+    pub variance_px2: f64,
+    /// TCP position in the init frame (m).
+    pub position_init: Vector3<f64>,
+    /// Climbed length in the scan phase (m).
+    pub scanned_length: f64,
+    /// Time since the last frame (s).
+    pub frame_age_s: f64,
+}
+
+/// The controller's output for one cycle.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CycleOutput {
+    /// The arm command.
+    pub command: Command,
+    /// The record of the cycle.
+    pub record: CycleRecord,
+    /// The transition this cycle took, if any.
+    pub transition: Option<Transition>,
+}
+
+/// The composed scan controller.
+#[derive(Clone, Debug)]
+pub struct ScanController {
+    geometry: ProbeGeometry,
+    control_dt: f64,
+    first_contact_n: f64,
+    touch_n: f64,
+    approach_speed: f64,
+    retract_speed: f64,
+    linear_accel: f64,
+    angular_accel: f64,
+    stop_decel: f64,
+    frame_hold_s: f64,
+    force_avg: MovingAverage<6>,
+    pid: ForcePid,
+    lateral: LateralServo,
+    pitch: MomentRotation,
+    roll: MomentRotation,
+    yaw: YawAlign,
+    climb: Climb,
+    schedule: RegionSchedule,
+    kalman: Kalman1d,
+    levels: LevelCounter,
+    heading: PathHeading,
+    procedure: Procedure,
+    init_from_base: Option<Isometry3<f64>>,
+    last_force_t: Option<f64>,
+    last_frame_t: Option<f64>,
+    last_frame_base_from_tcp: Option<Isometry3<f64>>,
+    last_t: Option<f64>,
+    last_position_init: Vector3<f64>,
+}
+
+fn pose_is_finite(p: &Isometry3<f64>) -> bool {
+    p.translation.vector.iter().all(|v| v.is_finite()) && p.rotation.coords.iter().all(|v| v.is_finite())
+}
+
+impl ScanController {
+    /// A controller for `scenario`, idle until [`Self::start`].
+    pub fn new(scenario: &Scenario) -> Self {
+        let s = &scenario.scan;
+        let g = &scenario.gains;
+        let geometry = ProbeGeometry::from(&scenario.probe);
+        Self {
+            geometry,
+            control_dt: 1.0 / s.control_hz,
+            first_contact_n: s.first_contact_n,
+            touch_n: s.touch_n,
+            approach_speed: s.approach_speed_mm_s * 1e-3,
+            retract_speed: s.retract_speed_mm_s * 1e-3,
+            linear_accel: s.linear_accel_mm_s2 * 1e-3,
+            angular_accel: s.angular_accel_deg_s2.to_radians(),
+            stop_decel: s.stop_decel_mm_s2 * 1e-3,
+            frame_hold_s: s.frame_hold_s,
+            force_avg: MovingAverage::new(g.force.moving_average),
+            pid: ForcePid::new(g.force),
+            lateral: LateralServo::new(g.lateral, geometry),
+            pitch: MomentRotation::new(g.pitch),
+            roll: MomentRotation::new(g.roll),
+            yaw: YawAlign::new(g.yaw),
+            climb: Climb::new(s.speed_mm_s * 1e-3, s.linear_accel_mm_s2 * 1e-3),
+            schedule: RegionSchedule::new(g.region, SpineRegion::Sacrum),
+            kalman: Kalman1d::new(g.kalman, geometry.centre_u_px()),
+            levels: LevelCounter::new(VertebraLevel::S1, g.kalman.threshold, s.min_level_spacing_mm * 1e-3),
+            heading: PathHeading::new(g.yaw.window_mm * 1e-3),
+            procedure: Procedure::new(ProcedureLimits::from_scenario(scenario)),
+            init_from_base: None,
+            last_force_t: None,
+            last_frame_t: None,
+            last_frame_base_from_tcp: None,
+            last_t: None,
+            last_position_init: Vector3::zeros(),
+        }
+    }
+
+    /// The probe geometry in use.
+    pub fn geometry(&self) -> &ProbeGeometry {
+        &self.geometry
+    }
+
+    /// The control period (s).
+    pub fn control_dt(&self) -> f64 {
+        self.control_dt
+    }
+
+    /// The stop deceleration (m/s^2).
+    pub fn stop_decel(&self) -> f64 {
+        self.stop_decel
+    }
+
+    /// The procedure (state and transition log).
+    pub fn procedure(&self) -> &Procedure {
+        &self.procedure
+    }
+
+    /// Start the scan from the arm's current pose, which becomes the init frame.
+    pub fn start(&mut self, t: f64, arm: &ArmState) -> Option<Transition> {
+        self.init_from_base = Some(arm.base_from_tcp.inverse());
+        self.last_t = Some(t);
+        self.procedure.start(t, Vector3::zeros()).cloned()
+    }
+
+    /// Abort for a reason found outside the controller (device error, operator).
+    pub fn abort(&mut self, t: f64, reason: AbortReason) -> Option<Transition> {
+        let p = self.last_position_init;
+        self.procedure.abort(t, reason, p).cloned()
+    }
+
+    fn init_from_tcp(&self, arm: &ArmState) -> Isometry3<f64> {
+        self.init_from_base.unwrap_or_else(Isometry3::identity) * arm.base_from_tcp
+    }
+
+    /// One frame's detection (or `None` when the frame gave none): updates the Kalman
+    /// filter, the level counter, the region schedule and the path heading.
+    pub fn observe_frame(&mut self, t: f64, detection: Option<&Detection>, arm: &ArmState) -> KalmanStep {
+        let m_per_px = self.geometry.lateral_m_per_px();
+        // A fixed target moves by +dx/px in the image when the probe moves by dx along TCP x.
+        let shift_px = self.last_frame_base_from_tcp.map_or(0.0, |prev| {
+            let moved_base = arm.base_from_tcp.translation.vector - prev.translation.vector;
+            let x_axis = arm.base_from_tcp.rotation * Vector3::x();
+            moved_base.dot(&x_axis) / m_per_px
+        });
+        self.last_frame_base_from_tcp = Some(arm.base_from_tcp);
+        self.last_frame_t = Some(t);
+        let step = self.kalman.step(shift_px, detection.map(|d| (d.u_px, d.confidence)));
+        let init_from_tcp = self.init_from_tcp(arm);
+        let climbed = init_from_tcp.translation.vector.y;
+        let confidence = detection.map_or(0.0, |d| d.confidence);
+        self.levels.observe(confidence, climbed);
+        match detection.and_then(|d| d.region) {
+            Some(p) => {
+                let (class, prob) = p.argmax();
+                self.schedule.observe(class.region(), prob);
+            }
+            None => {
+                self.schedule.observe(Some(self.levels.level().region()), 1.0);
+            }
+        }
+        if step.accepted && self.procedure.state() == ScanState::Scan {
+            let sp_init = init_from_tcp * self.geometry.tcp_from_image(step.estimate_px, 0.0);
+            self.heading.push(sp_init.x, sp_init.y);
+        }
+        step
+    }
+
+    /// One control cycle at time `t` with the arm state and the force samples that
+    /// arrived since the previous cycle.
+    pub fn cycle(&mut self, t: f64, arm: &ArmState, wrenches: &[WrenchSample]) -> CycleOutput {
+        let mut non_finite = None;
+        let mut peak: Option<f64> = None;
+        for w in wrenches {
+            if !(w.wrench_tcp.is_finite() && w.t.is_finite()) {
+                non_finite = Some(DeviceKind::ForceSensor);
+                continue;
+            }
+            let (f, m) = (w.wrench_tcp.force, w.wrench_tcp.torque);
+            self.force_avg.push([f.x, f.y, f.z, m.x, m.y, m.z]);
+            peak = Some(peak.map_or(f.z, |p: f64| p.max(f.z)));
+            self.last_force_t = Some(self.last_force_t.map_or(w.t, |l: f64| l.max(w.t)));
+        }
+        if !pose_is_finite(&arm.base_from_tcp) || !arm.tcp_twist_base.is_finite() {
+            non_finite = Some(DeviceKind::Arm);
+        }
+        let wrench = self.force_avg.mean().map(|a| Wrench {
+            force: Vector3::new(a[0], a[1], a[2]),
+            torque: Vector3::new(a[3], a[4], a[5]),
+        });
+        let force_n = wrench.map(|w| w.force.z);
+        let init_from_tcp = self.init_from_tcp(arm);
+        let position_init = if non_finite == Some(DeviceKind::Arm) {
+            self.last_position_init
+        } else {
+            init_from_tcp.translation.vector
+        };
+        self.last_position_init = position_init;
+        let dt = self.last_t.map_or(self.control_dt, |l| t - l).clamp(1e-6, 1.0);
+        self.last_t = Some(t);
+        let frame_age_s = self.last_frame_t.map_or(f64::INFINITY, |f| t - f);
+        let input = ProcedureInput {
+            t,
+            force_n,
+            force_peak_n: peak,
+            sensor_age_s: self.last_force_t.map_or(f64::INFINITY, |f| t - f),
+            frame_age_s,
+            non_finite,
+            position_init,
+            level: self.levels.level(),
+        };
+        let mut transition = self.procedure.step(&input).cloned();
+        let setting = self.schedule.step(dt);
+        let force = force_n.unwrap_or(0.0);
+        let moments = wrench.map_or(Vector3::zeros(), |w| w.torque);
+        let mut twist = Twist::zero();
+        let mut force_limit = None;
+        match self.procedure.state() {
+            ScanState::Approach => {
+                twist.linear.z = if force < self.touch_n {
+                    self.approach_speed
+                } else {
+                    let out = self.pid.step(self.first_contact_n, force, dt);
+                    force_limit = Some(out.limit);
+                    out.v_z
+                };
+            }
+            ScanState::Scan => {
+                let frames_late = frame_age_s > self.frame_hold_s;
+                twist.linear.x = if frames_late { 0.0 } else { self.lateral.step(self.kalman.estimate()) };
+                twist.linear.y = self.climb.step(dt, frames_late);
+                let out = self.pid.step(setting.force_n, force, dt);
+                force_limit = Some(out.limit);
+                twist.linear.z = out.v_z;
+                twist.angular.x = self.pitch.step_with_gain(moments.x, setting.pitch_gain);
+                twist.angular.y = self.roll.step(moments.y);
+                let y_axis = init_from_tcp.rotation * Vector3::y();
+                let probe_heading = y_axis.x.atan2(y_axis.y);
+                twist.angular.z = self.yaw.step(self.heading.heading().map(|h| h - probe_heading));
+            }
+            ScanState::Retract => twist.linear.z = -self.retract_speed,
+            ScanState::Idle | ScanState::Done | ScanState::Aborted => {}
+        }
+        if !twist.is_finite() {
+            twist = Twist::zero();
+            let p = position_init;
+            transition = self.procedure.abort(t, AbortReason::NonFinite { device: DeviceKind::Arm }, p).cloned();
+        }
+        let state = self.procedure.state();
+        let command = match state {
+            ScanState::Approach | ScanState::Scan | ScanState::Retract => Command::Speed(SpeedCommand {
+                twist_tcp: twist,
+                linear_accel: self.linear_accel,
+                angular_accel: self.angular_accel,
+                hold: 3.0 * self.control_dt,
+            }),
+            _ => {
+                self.lateral.reset();
+                self.climb.reset();
+                twist = Twist::zero();
+                Command::Stop { decel: self.stop_decel }
+            }
+        };
+        let record = CycleRecord {
+            t,
+            state,
+            force_n,
+            force_peak_n: peak,
+            wrench_tcp: wrench,
+            setpoint_n: setting.force_n,
+            pitch_gain: setting.pitch_gain,
+            region: self.schedule.active(),
+            level: self.levels.level(),
+            command_tcp: twist,
+            force_limit,
+            estimate_px: self.kalman.estimate(),
+            variance_px2: self.kalman.variance(),
+            position_init,
+            scanned_length: self.procedure.scanned_length(&position_init),
+            frame_age_s,
+        };
+        CycleOutput { command, record, transition }
+    }
+
+    /// A spinous-process column in image pixels, placed in the init frame (m).
+    pub fn image_point_in_init(&self, arm: &ArmState, u_px: f64, v_px: f64) -> Point3<f64> {
+        self.init_from_tcp(arm) * self.geometry.tcp_from_image(u_px, v_px)
+    }
+}

@@ -1,1 +1,249 @@
-//! todo
+//! Scan metrics, as the paper reports them and more: deviation of the spinous process
+//! from the image centre, force tracking, contact loss, scanned length, and perception
+//! accuracy against ground truth where the frames carry it.
+
+use crate::config::Expect;
+use crate::controller::CycleRecord;
+use crate::probe::ProbeGeometry;
+use crate::procedure::ScanState;
+use crate::scan_loop::{FrameRecord, ScanObserver, ScanOutcome};
+use serde::Serialize;
+
+/// Mean, mean absolute value and (population) standard deviation of a sample.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SignedStats {
+    /// Signed mean.
+    pub mean: f64,
+    /// Mean of absolute values.
+    pub mean_abs: f64,
+    /// Standard deviation about the mean.
+    pub std: f64,
+    /// Sample size.
+    pub n: usize,
+}
+
+impl SignedStats {
+    /// Statistics of `values`, or `None` for an empty sample.
+    pub fn of(values: &[f64]) -> Option<Self> {
+        let n = values.len();
+        if n == 0 {
+            return None;
+        }
+        let nf = n as f64;
+        let mean = values.iter().sum::<f64>() / nf;
+        let mean_abs = values.iter().map(|v| v.abs()).sum::<f64>() / nf;
+        let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / nf;
+        Some(Self { mean, mean_abs, std: var.sqrt(), n })
+    }
+
+    /// The same statistics scaled by `k` (for px to mm).
+    pub fn scaled(self, k: f64) -> Self {
+        Self { mean: self.mean * k, mean_abs: self.mean_abs * k.abs(), std: self.std * k.abs(), n: self.n }
+    }
+}
+
+/// The metrics of one scan. Missing values (no frame with truth, say) are `None`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ScanMetrics {
+    /// Frames processed during the climb.
+    pub frames: usize,
+    /// Deviation of the true spinous process from the image centre (px), over climb
+    /// frames with one in the image plane.
+    pub deviation_px: Option<SignedStats>,
+    /// The same in mm.
+    pub deviation_mm: Option<SignedStats>,
+    /// Deviation of the Kalman estimate from the image centre (mm): what the paper plots.
+    pub estimate_deviation_mm: Option<SignedStats>,
+    /// RMS of setpoint minus filtered force over the climb (N).
+    pub force_rms_error_n: Option<f64>,
+    /// Largest raw contact force over the whole scan (N).
+    pub force_max_n: Option<f64>,
+    /// Total time in contact loss during the climb (s).
+    pub contact_lost_s: f64,
+    /// Longest single contact loss during the climb (s).
+    pub contact_lost_max_s: f64,
+    /// Climbed length (mm).
+    pub scanned_length_mm: f64,
+    /// Distance from the accepted detection to the true tip (px, in the image).
+    pub localization_error_px: Option<SignedStats>,
+    /// The same in mm.
+    pub localization_error_mm: Option<SignedStats>,
+    /// Fraction of accepted detections within 2 mm of the true tip.
+    pub pck_2mm: Option<f64>,
+    /// Fraction within 5 mm.
+    pub pck_5mm: Option<f64>,
+}
+
+/// Collects [`ScanMetrics`] as a [`ScanObserver`].
+#[derive(Clone, Debug)]
+pub struct MetricsCollector {
+    geometry: ProbeGeometry,
+    contact_threshold_n: f64,
+    frames: usize,
+    deviation_px: Vec<f64>,
+    estimate_px: Vec<f64>,
+    localization_mm: Vec<f64>,
+    localization_px: Vec<f64>,
+    force_sq_err: f64,
+    force_cycles: usize,
+    force_max: Option<f64>,
+    contact_lost_s: f64,
+    contact_run_s: f64,
+    contact_lost_max_s: f64,
+    scanned_length: f64,
+    last_t: Option<f64>,
+}
+
+impl MetricsCollector {
+    /// A collector for a probe and a contact threshold (N).
+    pub fn new(geometry: ProbeGeometry, contact_threshold_n: f64) -> Self {
+        Self {
+            geometry,
+            contact_threshold_n,
+            frames: 0,
+            deviation_px: Vec::new(),
+            estimate_px: Vec::new(),
+            localization_mm: Vec::new(),
+            localization_px: Vec::new(),
+            force_sq_err: 0.0,
+            force_cycles: 0,
+            force_max: None,
+            contact_lost_s: 0.0,
+            contact_run_s: 0.0,
+            contact_lost_max_s: 0.0,
+            scanned_length: 0.0,
+            last_t: None,
+        }
+    }
+
+    /// The metrics so far.
+    pub fn metrics(&self) -> ScanMetrics {
+        let mm = self.geometry.lateral_m_per_px() * 1e3;
+        let deviation_px = SignedStats::of(&self.deviation_px);
+        let n_loc = self.localization_mm.len();
+        let pck = |thr: f64| {
+            (n_loc > 0).then(|| self.localization_mm.iter().filter(|e| **e <= thr).count() as f64 / n_loc as f64)
+        };
+        ScanMetrics {
+            frames: self.frames,
+            deviation_px,
+            deviation_mm: deviation_px.map(|s| s.scaled(mm)),
+            estimate_deviation_mm: SignedStats::of(&self.estimate_px).map(|s| s.scaled(mm)),
+            force_rms_error_n: (self.force_cycles > 0).then(|| (self.force_sq_err / self.force_cycles as f64).sqrt()),
+            force_max_n: self.force_max,
+            contact_lost_s: self.contact_lost_s,
+            contact_lost_max_s: self.contact_lost_max_s,
+            scanned_length_mm: self.scanned_length * 1e3,
+            localization_error_px: SignedStats::of(&self.localization_px),
+            localization_error_mm: SignedStats::of(&self.localization_mm),
+            pck_2mm: pck(2.0),
+            pck_5mm: pck(5.0),
+        }
+    }
+}
+
+impl ScanObserver for MetricsCollector {
+    fn on_frame(&mut self, f: &FrameRecord<'_>) {
+        if f.state != ScanState::Scan {
+            return;
+        }
+        self.frames += 1;
+        self.estimate_px.push(self.geometry.offset_px(f.track.estimate_px));
+        let Some((u, v)) = f.frame.truth.and_then(|t| t.sp_px) else { return };
+        self.deviation_px.push(self.geometry.offset_px(u));
+        if let Some(d) = f.detection.filter(|_| f.track.accepted) {
+            let du = d.u_px - u;
+            let dv = d.v_px - v;
+            let (sx, sz) = (self.geometry.lateral_m_per_px() * 1e3, self.geometry.axial_m_per_px() * 1e3);
+            self.localization_px.push((du * du + dv * dv).sqrt());
+            self.localization_mm.push(((du * sx).powi(2) + (dv * sz).powi(2)).sqrt());
+        }
+    }
+
+    fn on_cycle(&mut self, r: &CycleRecord) {
+        let dt = self.last_t.map_or(0.0, |l| r.t - l);
+        self.last_t = Some(r.t);
+        if let Some(p) = r.force_peak_n {
+            self.force_max = Some(self.force_max.map_or(p, |m| m.max(p)));
+        }
+        if r.state != ScanState::Scan {
+            self.contact_run_s = 0.0;
+            return;
+        }
+        self.scanned_length = self.scanned_length.max(r.scanned_length);
+        let force = r.force_n.unwrap_or(0.0);
+        self.force_sq_err += (r.setpoint_n - force).powi(2);
+        self.force_cycles += 1;
+        if force < self.contact_threshold_n {
+            self.contact_lost_s += dt;
+            self.contact_run_s += dt;
+            self.contact_lost_max_s = self.contact_lost_max_s.max(self.contact_run_s);
+        } else {
+            self.contact_run_s = 0.0;
+        }
+    }
+}
+
+/// One unmet pass criterion.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ExpectFailure {
+    /// The `[expect]` key.
+    pub key: &'static str,
+    /// What was measured (text).
+    pub measured: String,
+    /// What was required.
+    pub required: String,
+}
+
+fn at_most(key: &'static str, measured: Option<f64>, bound: Option<f64>, out: &mut Vec<ExpectFailure>) {
+    if let Some(b) = bound {
+        match measured {
+            Some(m) if m <= b => {}
+            m => out.push(ExpectFailure {
+                key,
+                measured: m.map_or("nothing".to_owned(), |m| format!("{m:.3}")),
+                required: format!("at most {b}"),
+            }),
+        }
+    }
+}
+
+/// Check a scan against its scenario's `[expect]` criteria; empty means it passed.
+pub fn check_expect(expect: &Expect, outcome: &ScanOutcome, metrics: &ScanMetrics, top: Option<crate::anatomy::VertebraLevel>) -> Vec<ExpectFailure> {
+    let mut out = Vec::new();
+    if expect.completed && !outcome.completed() {
+        let why = outcome.abort_reason.as_ref().map_or("not finished".to_owned(), |r| r.to_string());
+        out.push(ExpectFailure { key: "completed", measured: why, required: "a completed scan".into() });
+    }
+    at_most("deviation_mean_abs_mm", metrics.deviation_mm.map(|s| s.mean_abs), expect.deviation_mean_abs_mm, &mut out);
+    at_most("force_rms_error_n", metrics.force_rms_error_n, expect.force_rms_error_n, &mut out);
+    at_most("force_max_n", metrics.force_max_n, expect.force_max_n, &mut out);
+    at_most("contact_lost_max_s", Some(metrics.contact_lost_max_s), expect.contact_lost_max_s, &mut out);
+    if let Some(required) = expect.top_level
+        && top.is_none_or(|t| t < required)
+    {
+        out.push(ExpectFailure {
+            key: "top_level",
+            measured: top.map_or("none".to_owned(), |t| t.to_string()),
+            required: format!("{required} or above"),
+        });
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn signed_stats() {
+        let s = SignedStats::of(&[-2.0, 2.0, 4.0]).unwrap();
+        assert!((s.mean - 4.0 / 3.0).abs() < 1e-12);
+        assert!((s.mean_abs - 8.0 / 3.0).abs() < 1e-12);
+        let var = ((-2.0f64 - 4.0 / 3.0).powi(2) + (2.0f64 - 4.0 / 3.0).powi(2) + (4.0f64 - 4.0 / 3.0).powi(2)) / 3.0;
+        assert!((s.std - var.sqrt()).abs() < 1e-12);
+        assert_eq!(SignedStats::of(&[]), None);
+        let mm = SignedStats::of(&[-8.0, 8.0]).unwrap().scaled(0.125);
+        assert_eq!((mm.mean, mm.mean_abs, mm.std), (0.0, 1.0, 1.0));
+    }
+}

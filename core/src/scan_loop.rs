@@ -1,1 +1,305 @@
-//! todo
+//! The one control loop. Written once against the HAL traits, it drives the simulation,
+//! the hardware and any other backend alike.
+
+use crate::config::Scenario;
+use crate::controller::{Command, CycleRecord, ScanController};
+use crate::hal::{
+    Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, UltrasoundFrame, WrenchSample,
+};
+use crate::localizer::{Detection, Localizer};
+use crate::procedure::{AbortReason, ScanState, Transition};
+use crate::tracking::KalmanStep;
+use serde::Serialize;
+
+/// The devices a scan runs on.
+pub struct Devices<'a> {
+    /// The arm.
+    pub arm: &'a mut dyn Arm,
+    /// The force/torque sensor.
+    pub force: &'a mut dyn ForceTorqueSensor,
+    /// The ultrasound frames.
+    pub frames: &'a mut dyn FrameSource,
+    /// The clock.
+    pub clock: &'a mut dyn Clock,
+}
+
+/// One processed frame, as the observers see it.
+#[derive(Debug)]
+pub struct FrameRecord<'a> {
+    /// The frame.
+    pub frame: &'a UltrasoundFrame,
+    /// The localizer's detection, if it gave a valid one.
+    pub detection: Option<&'a Detection>,
+    /// The Kalman step this frame caused.
+    pub track: KalmanStep,
+    /// The procedure state when the frame was processed.
+    pub state: ScanState,
+    /// The arm state of the cycle that processed the frame.
+    pub arm: &'a ArmState,
+}
+
+/// Why a frame was not used.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum FrameRejection {
+    /// Its size is not the probe's image size.
+    WrongSize {
+        /// Width (px).
+        width: u32,
+        /// Height (px).
+        height: u32,
+    },
+    /// The localizer failed on it.
+    Localizer {
+        /// The error.
+        detail: String,
+    },
+    /// The localizer returned a non-finite or out-of-range detection.
+    InvalidDetection,
+}
+
+/// Receives everything the loop does: metrics, logging and recording hook in here,
+/// in one place, instead of being sprinkled through the code.
+pub trait ScanObserver {
+    /// A frame was processed.
+    fn on_frame(&mut self, _frame: &FrameRecord<'_>) {}
+    /// A frame was rejected (it still counts as received).
+    fn on_rejected_frame(&mut self, _t: f64, _reason: &FrameRejection) {}
+    /// A control cycle ran.
+    fn on_cycle(&mut self, _record: &CycleRecord) {}
+    /// The procedure changed state.
+    fn on_transition(&mut self, _transition: &Transition) {}
+}
+
+/// An observer that ignores everything.
+impl ScanObserver for () {}
+
+/// Fan out to several observers.
+impl ScanObserver for [&mut dyn ScanObserver] {
+    fn on_frame(&mut self, f: &FrameRecord<'_>) {
+        self.iter_mut().for_each(|o| o.on_frame(f));
+    }
+    fn on_rejected_frame(&mut self, t: f64, r: &FrameRejection) {
+        self.iter_mut().for_each(|o| o.on_rejected_frame(t, r));
+    }
+    fn on_cycle(&mut self, r: &CycleRecord) {
+        self.iter_mut().for_each(|o| o.on_cycle(r));
+    }
+    fn on_transition(&mut self, t: &Transition) {
+        self.iter_mut().for_each(|o| o.on_transition(t));
+    }
+}
+
+/// How a scan ended.
+#[derive(Clone, Debug, Serialize)]
+pub struct ScanOutcome {
+    /// Final state: `done` or `aborted`.
+    pub final_state: ScanState,
+    /// Why it aborted, if it did.
+    pub abort_reason: Option<AbortReason>,
+    /// Every transition.
+    pub transitions: Vec<Transition>,
+    /// Control cycles run.
+    pub cycles: u64,
+    /// Frames received.
+    pub frames: u64,
+    /// Frames rejected.
+    pub rejected_frames: u64,
+    /// Start time on the injected clock (s).
+    pub started_at: f64,
+    /// End time on the injected clock (s), after the arm came to rest.
+    pub ended_at: f64,
+    /// Whether the arm reported rest (below 1 mm/s) after the end.
+    pub came_to_rest: bool,
+    /// Errors while stopping the arm, if any (the arm may still be moving!).
+    pub stop_errors: Vec<String>,
+}
+
+impl ScanOutcome {
+    /// Whether the scan finished normally.
+    pub fn completed(&self) -> bool {
+        self.final_state == ScanState::Done
+    }
+}
+
+/// Seconds the loop keeps cycling after the end, waiting for the arm to come to rest.
+const SETTLE_S: f64 = 3.0;
+/// Speed below which the arm counts as at rest (m/s).
+const REST_SPEED: f64 = 1e-3;
+
+struct Loop<'a, 'd> {
+    devices: Devices<'d>,
+    localizer: &'a mut dyn Localizer,
+    observer: &'a mut dyn ScanObserver,
+    controller: ScanController,
+    outcome: ScanOutcome,
+    wrenches: Vec<WrenchSample>,
+    frames: Vec<UltrasoundFrame>,
+}
+
+impl Loop<'_, '_> {
+    fn note(&mut self, transition: Option<Transition>) {
+        if let Some(t) = transition {
+            self.observer.on_transition(&t);
+        }
+    }
+
+    fn device_abort(&mut self, t: f64, e: &DeviceError) {
+        let reason = AbortReason::Device { device: e.device(), detail: e.to_string() };
+        let tr = self.controller.abort(t, reason);
+        self.note(tr);
+    }
+
+    fn process_frames(&mut self, arm: &ArmState) {
+        let g = *self.controller.geometry();
+        let frames = std::mem::take(&mut self.frames);
+        for frame in &frames {
+            self.outcome.frames += 1;
+            if frame.width() != g.width_px || frame.height() != g.height_px {
+                let r = FrameRejection::WrongSize { width: frame.width(), height: frame.height() };
+                self.outcome.rejected_frames += 1;
+                self.observer.on_rejected_frame(frame.t, &r);
+                continue;
+            }
+            let detection = match self.localizer.localize(frame) {
+                Ok(d) if d.is_valid() => Some(d),
+                Ok(_) => {
+                    self.observer.on_rejected_frame(frame.t, &FrameRejection::InvalidDetection);
+                    None
+                }
+                Err(e) => {
+                    let r = FrameRejection::Localizer { detail: e.to_string() };
+                    self.observer.on_rejected_frame(frame.t, &r);
+                    None
+                }
+            };
+            let track = self.controller.observe_frame(frame.t, detection.as_ref(), arm);
+            let state = self.controller.procedure().state();
+            self.observer.on_frame(&FrameRecord { frame, detection: detection.as_ref(), track, state, arm });
+        }
+        self.frames = frames;
+        self.frames.clear();
+    }
+
+    /// One cycle; returns the arm state when it could be read.
+    fn cycle(&mut self, t: f64) -> Option<ArmState> {
+        let arm = match self.devices.arm.state() {
+            Ok(a) => a,
+            Err(e) => {
+                self.device_abort(t, &e);
+                return None;
+            }
+        };
+        self.wrenches.clear();
+        if let Err(e) = self.devices.force.poll(&mut self.wrenches) {
+            self.device_abort(t, &e);
+        }
+        if let Err(e) = self.devices.frames.poll(&mut self.frames) {
+            self.device_abort(t, &e);
+        }
+        self.process_frames(&arm);
+        let out = self.controller.cycle(t, &arm, &self.wrenches);
+        self.outcome.cycles += 1;
+        self.note(out.transition);
+        self.observer.on_cycle(&out.record);
+        let sent = match out.command {
+            Command::Speed(cmd) => self.devices.arm.speed_tcp(&cmd),
+            Command::Stop { decel } => self.devices.arm.stop(decel),
+        };
+        if let Err(e) = sent {
+            if matches!(out.command, Command::Stop { .. }) {
+                self.outcome.stop_errors.push(e.to_string());
+            }
+            self.device_abort(t, &e);
+        }
+        Some(arm)
+    }
+}
+
+fn speed(arm: &ArmState) -> f64 {
+    arm.tcp_twist_base.linear.norm()
+}
+
+/// Run one scan: bias the sensor, approach, climb, retract, and stop the arm, with every
+/// event going to `observer`. Device errors abort the scan (the arm is told to stop) and
+/// are reported in the outcome; the loop is bounded by the scenario's duration limit.
+pub fn run_scan(
+    devices: Devices<'_>,
+    localizer: &mut dyn Localizer,
+    scenario: &Scenario,
+    observer: &mut dyn ScanObserver,
+) -> ScanOutcome {
+    let controller = ScanController::new(scenario);
+    let dt = controller.control_dt();
+    let t0 = devices.clock.now();
+    let mut lp = Loop {
+        devices,
+        localizer,
+        observer,
+        controller,
+        outcome: ScanOutcome {
+            final_state: ScanState::Idle,
+            abort_reason: None,
+            transitions: Vec::new(),
+            cycles: 0,
+            frames: 0,
+            rejected_frames: 0,
+            started_at: t0,
+            ended_at: t0,
+            came_to_rest: false,
+            stop_errors: Vec::new(),
+        },
+        wrenches: Vec::new(),
+        frames: Vec::new(),
+    };
+    match lp.devices.arm.state() {
+        Ok(arm) => {
+            let tr = lp.controller.start(t0, &arm);
+            lp.note(tr);
+        }
+        Err(e) => {
+            // Abort before starting: mark started so the abort is logged.
+            let tr = lp.controller.abort(t0, AbortReason::Device { device: e.device(), detail: e.to_string() });
+            lp.note(tr);
+        }
+    }
+    if let Err(e) = lp.devices.force.zero_bias() {
+        lp.device_abort(t0, &e);
+    }
+    let max_cycles = ((scenario.scan.duration_limit_s() + SETTLE_S + 10.0) / dt).ceil() as u64;
+    let mut ended_at_cycle: Option<u64> = None;
+    for k in 1..=max_cycles {
+        let t = t0 + k as f64 * dt;
+        if let Err(e) = lp.devices.clock.sleep_until(t) {
+            lp.device_abort(t, &e);
+            if let Err(e) = lp.devices.arm.stop(lp.controller.stop_decel()) {
+                lp.outcome.stop_errors.push(e.to_string());
+            }
+            lp.outcome.ended_at = lp.devices.clock.now();
+            break;
+        }
+        let arm = lp.cycle(t);
+        lp.outcome.ended_at = t;
+        if lp.controller.procedure().state().is_terminal() {
+            let end = *ended_at_cycle.get_or_insert(k);
+            let at_rest = arm.as_ref().is_some_and(|a| speed(a) < REST_SPEED);
+            if at_rest || (k - end) as f64 * dt > SETTLE_S || arm.is_none() {
+                lp.outcome.came_to_rest = at_rest;
+                break;
+            }
+        }
+    }
+    if !lp.controller.procedure().state().is_terminal() {
+        let t = lp.outcome.ended_at;
+        let tr = lp.controller.abort(t, AbortReason::Timeout { limit_s: scenario.scan.duration_limit_s() });
+        lp.note(tr);
+        if let Err(e) = lp.devices.arm.stop(lp.controller.stop_decel()) {
+            lp.outcome.stop_errors.push(e.to_string());
+        }
+    }
+    let p = lp.controller.procedure();
+    lp.outcome.final_state = p.state();
+    lp.outcome.abort_reason = p.abort_reason().cloned();
+    lp.outcome.transitions = p.transitions().to_vec();
+    lp.outcome
+}

@@ -1,0 +1,256 @@
+//! The one control loop driving a minimal kinematic test rig through the HAL traits:
+//! a point probe on a linear-spring skin, an image oracle, a stepped clock. This checks
+//! the loop and the procedure end to end; the physical twin is `spinetwin-sim`.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use spinetwin_core::config::{Patient, Scenario};
+use spinetwin_core::hal::*;
+use spinetwin_core::localizer::{Detection, LocalizeError, Localizer};
+use spinetwin_core::metrics::MetricsCollector;
+use spinetwin_core::probe::ProbeGeometry;
+use spinetwin_core::procedure::{AbortReason, ScanState};
+use spinetwin_core::scan_loop::{Devices, ScanObserver, run_scan};
+use std::cell::RefCell;
+use std::rc::Rc;
+
+#[derive(Default)]
+struct Faults {
+    spike_at: Option<f64>,
+    silent_after: Option<f64>,
+    nan_at: Option<f64>,
+}
+
+struct World {
+    t: f64,
+    pos: Vector3<f64>,
+    rot: UnitQuaternion<f64>,
+    vel: Twist,
+    target: Twist,
+    accel: f64,
+    hold_until: f64,
+    stiffness: f64,
+    samples: Vec<WrenchSample>,
+    frames: Vec<UltrasoundFrame>,
+    next_sample: f64,
+    next_frame: f64,
+    faults: Faults,
+    max_commanded_vz: f64,
+}
+
+impl World {
+    fn new(faults: Faults) -> Self {
+        Self {
+            t: 0.0,
+            pos: Vector3::new(0.0, 0.0, -0.01),
+            rot: UnitQuaternion::identity(),
+            vel: Twist::zero(),
+            target: Twist::zero(),
+            accel: 0.05,
+            hold_until: 0.0,
+            stiffness: 1000.0,
+            samples: Vec::new(),
+            frames: Vec::new(),
+            next_sample: 0.0,
+            next_frame: 0.0,
+            faults,
+            max_commanded_vz: 0.0,
+        }
+    }
+
+    /// The spinous process's lateral position along the climb (m).
+    fn sp_x(y: f64) -> f64 {
+        0.012 * (y / 0.08).sin()
+    }
+
+    fn force(&self) -> f64 {
+        self.stiffness * self.pos.z.max(0.0)
+    }
+
+    fn step(&mut self, dt: f64) {
+        let target = if self.t <= self.hold_until { self.target } else { Twist::zero() };
+        let ramp = |v: f64, tgt: f64| v + (tgt - v).clamp(-self.accel * dt, self.accel * dt);
+        for i in 0..3 {
+            self.vel.linear[i] = ramp(self.vel.linear[i], target.linear[i]);
+            self.vel.angular[i] = ramp(self.vel.angular[i], target.angular[i]);
+        }
+        self.pos += self.rot * self.vel.linear * dt;
+        self.rot = UnitQuaternion::from_scaled_axis(self.rot * self.vel.angular * dt) * self.rot;
+        self.t += dt;
+        if self.t >= self.next_sample {
+            self.next_sample += 0.01;
+            let silent = self.faults.silent_after.is_some_and(|s| self.t > s);
+            if !silent {
+                let mut fz = self.force();
+                if self.faults.spike_at.is_some_and(|s| (self.t - s).abs() < 0.005) {
+                    fz = 40.0;
+                }
+                if self.faults.nan_at.is_some_and(|s| (self.t - s).abs() < 0.005) {
+                    fz = f64::NAN;
+                }
+                let wrench_tcp = Wrench { force: Vector3::new(0.0, 0.0, fz), torque: Vector3::zeros() };
+                self.samples.push(WrenchSample { t: self.t, wrench_tcp });
+            }
+        }
+        if self.t >= self.next_frame {
+            self.next_frame += 0.1;
+            let g = ProbeGeometry::default();
+            let dx = World::sp_x(self.pos.y) - self.pos.x;
+            // Image +u is TCP -x.
+            let u = g.centre_u_px() - dx / g.lateral_m_per_px();
+            let visible = (self.pos.y.rem_euclid(0.025)) < 0.015 && self.force() > 1.0;
+            let truth = FrameTruth { sp_px: visible.then_some((u, 120.0)), region: None, level: None };
+            let frame = UltrasoundFrame::new(self.t, 640, 480, vec![0; 640 * 480], ImagingSettings::default())
+                .unwrap()
+                .with_truth(truth);
+            self.frames.push(frame);
+        }
+    }
+}
+
+#[derive(Clone)]
+struct Rig(Rc<RefCell<World>>);
+
+impl Arm for Rig {
+    fn state(&mut self) -> Result<ArmState, DeviceError> {
+        let w = self.0.borrow();
+        let base_from_tcp = Isometry3::from_parts(Translation3::from(w.pos), w.rot);
+        let tcp_twist_base = Twist { linear: w.rot * w.vel.linear, angular: w.rot * w.vel.angular };
+        Ok(ArmState { t: w.t, base_from_tcp, tcp_twist_base, joints: JointState::default() })
+    }
+    fn speed_tcp(&mut self, c: &SpeedCommand) -> Result<(), DeviceError> {
+        let mut w = self.0.borrow_mut();
+        assert!(c.twist_tcp.is_finite(), "non-finite command reached the arm");
+        w.max_commanded_vz = w.max_commanded_vz.max(c.twist_tcp.linear.z.abs());
+        w.target = c.twist_tcp;
+        w.accel = c.linear_accel;
+        w.hold_until = w.t + c.hold;
+        Ok(())
+    }
+    fn stop(&mut self, decel: f64) -> Result<(), DeviceError> {
+        let mut w = self.0.borrow_mut();
+        w.target = Twist::zero();
+        w.accel = decel;
+        Ok(())
+    }
+}
+
+impl ForceTorqueSensor for Rig {
+    fn poll(&mut self, out: &mut Vec<WrenchSample>) -> Result<(), DeviceError> {
+        out.append(&mut self.0.borrow_mut().samples);
+        Ok(())
+    }
+    fn zero_bias(&mut self) -> Result<(), DeviceError> {
+        Ok(())
+    }
+}
+
+impl FrameSource for Rig {
+    fn poll(&mut self, out: &mut Vec<UltrasoundFrame>) -> Result<(), DeviceError> {
+        out.append(&mut self.0.borrow_mut().frames);
+        Ok(())
+    }
+}
+
+struct StepClock(Rig);
+
+impl Clock for StepClock {
+    fn now(&self) -> f64 {
+        self.0.0.borrow().t
+    }
+    fn sleep_until(&mut self, t: f64) -> Result<(), DeviceError> {
+        let mut w = self.0.0.borrow_mut();
+        while w.t < t - 1e-9 {
+            w.step(0.001);
+        }
+        Ok(())
+    }
+}
+
+/// Reads the truth the frame carries: the location when visible, low confidence otherwise.
+struct Oracle;
+
+impl Localizer for Oracle {
+    fn name(&self) -> &str {
+        "truth"
+    }
+    fn localize(&mut self, frame: &UltrasoundFrame) -> Result<Detection, LocalizeError> {
+        let sp = frame.truth.and_then(|t| t.sp_px);
+        Ok(match sp {
+            Some((u, v)) => Detection { u_px: u, v_px: v, confidence: 0.9, region: None, latency_s: None },
+            None => Detection { u_px: 320.0, v_px: 240.0, confidence: 0.1, region: None, latency_s: None },
+        })
+    }
+}
+
+fn scenario() -> Scenario {
+    let mut s: Scenario = Scenario {
+        name: "rig".into(),
+        seed: 1,
+        description: None,
+        patient: Patient::default(),
+        scan: Default::default(),
+        probe: Default::default(),
+        gains: Default::default(),
+        expect: Default::default(),
+    };
+    s.scan.length_mm = Some(120.0);
+    s.scan.top = "T12".parse().unwrap();
+    s
+}
+
+fn scan(faults: Faults, s: &Scenario) -> (spinetwin_core::scan_loop::ScanOutcome, MetricsCollector, Rc<RefCell<World>>) {
+    let world = Rc::new(RefCell::new(World::new(faults)));
+    let (mut arm, mut ft, mut us) = (Rig(world.clone()), Rig(world.clone()), Rig(world.clone()));
+    let mut clock = StepClock(Rig(world.clone()));
+    let mut metrics = MetricsCollector::new(ProbeGeometry::default(), s.scan.contact_threshold_n);
+    let devices = Devices { arm: &mut arm, force: &mut ft, frames: &mut us, clock: &mut clock };
+    let outcome = run_scan(devices, &mut Oracle, s, &mut metrics as &mut dyn ScanObserver);
+    (outcome, metrics, world)
+}
+
+#[test]
+fn a_full_scan_approaches_climbs_retracts_and_rests() {
+    let (outcome, metrics, world) = scan(Faults::default(), &scenario());
+    assert!(outcome.completed(), "{:?}", outcome.abort_reason);
+    let states: Vec<_> = outcome.transitions.iter().map(|t| t.to).collect();
+    assert_eq!(states, [ScanState::Approach, ScanState::Scan, ScanState::Retract, ScanState::Done]);
+    assert!(outcome.came_to_rest);
+    let m = metrics.metrics();
+    assert!((m.scanned_length_mm - 120.0).abs() < 2.0, "length {}", m.scanned_length_mm);
+    let f = m.force_rms_error_n.unwrap();
+    assert!(f < 1.0, "force rms {f}");
+    assert!(m.force_max_n.unwrap() < 20.0);
+    assert_eq!(m.contact_lost_s, 0.0);
+    let dev = m.deviation_mm.unwrap();
+    assert!(dev.n > 100, "{} frames with truth", dev.n);
+    // The spine swings 12 mm either side; the servo keeps it much closer than that.
+    assert!(dev.mean_abs < 4.0, "deviation {dev:?}");
+    assert!(world.borrow().max_commanded_vz <= 0.010 + 1e-12, "approach/retract speeds bound v_z");
+    let l = m.localization_error_px.unwrap();
+    assert!(l.mean_abs < 1e-9, "oracle localizes exactly");
+}
+
+#[test]
+fn a_force_spike_aborts_within_one_cycle_and_the_arm_rests() {
+    let (outcome, _, world) = scan(Faults { spike_at: Some(20.0), ..Faults::default() }, &scenario());
+    let abort = outcome.transitions.last().unwrap();
+    assert!(matches!(outcome.abort_reason, Some(AbortReason::ForceCritical { .. })), "{:?}", outcome.abort_reason);
+    assert!(abort.t - 20.0 <= 1.0 / 30.0 + 0.01, "aborted at {}", abort.t);
+    assert!(outcome.came_to_rest);
+    assert!(world.borrow().vel.linear.norm() < 1e-3);
+}
+
+#[test]
+fn a_silent_sensor_aborts_within_its_timeout() {
+    let (outcome, _, _) = scan(Faults { silent_after: Some(15.0), ..Faults::default() }, &scenario());
+    let abort = outcome.transitions.last().unwrap();
+    assert!(matches!(outcome.abort_reason, Some(AbortReason::StaleSensor { .. })), "{:?}", outcome.abort_reason);
+    assert!(abort.t - 15.0 <= 0.1 + 2.0 / 30.0, "aborted at {}", abort.t);
+}
+
+#[test]
+fn a_non_finite_sample_never_reaches_a_command() {
+    // The rig asserts every command is finite; the NaN sample aborts the scan.
+    let (outcome, _, _) = scan(Faults { nan_at: Some(12.0), ..Faults::default() }, &scenario());
+    assert!(matches!(outcome.abort_reason, Some(AbortReason::NonFinite { device: DeviceKind::ForceSensor })));
+}
