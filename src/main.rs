@@ -1,1 +1,41 @@
-fn main() {}
+//! `spinetwin`: the command-line interface of the spinetwin digital twin.
+
+mod commands;
+mod scenario_arg;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Simulation-first digital twin and control stack for robotic-ultrasound scoliosis scanning.
+#[derive(Parser, Debug)]
+#[command(name = "spinetwin", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run a scan (for now: generate and export the patient's anatomy; see README).
+    Scan(commands::scan::ScanArgs),
+    /// Generate a scenario's anatomy and write its meshes and ground truth.
+    Anatomy(commands::anatomy::AnatomyArgs),
+    /// Parse and validate scenario files and print what they resolve to.
+    Check(commands::check::CheckArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Scan(a) => commands::scan::run(a),
+        Command::Anatomy(a) => commands::anatomy::run(a),
+        Command::Check(a) => commands::check::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

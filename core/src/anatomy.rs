@@ -110,7 +110,7 @@ impl From<VertebraLevel> for String {
 }
 
 /// Anatomical region of the spine, for region-specific scan settings.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SpineRegion {
     /// The sacrum (S1), where the scan starts.

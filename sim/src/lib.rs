@@ -1,1 +1,8 @@
-//! spinetwin-sim
+//! # spinetwin-sim
+//!
+//! The simulation backend of spinetwin. This crate holds the scoliotic anatomy
+//! ([`anatomy`]) and the mesh tools ([`mesh`]); the Rapier physics of the UR5, the FT300
+//! model and the B-mode renderer build on them.
+
+pub mod anatomy;
+pub mod mesh;

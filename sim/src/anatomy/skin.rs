@@ -1,0 +1,134 @@
+//! The back's skin surface over the spine, as a height field `z = skin_z(x, y)` in the
+//! patient frame (+z posterior, out of the back).
+//!
+//! Along the midline (through the spinous-process tips) the skin lies `skin + fat` above
+//! each tip. To each side the paraspinal muscles over the laminae raise it (the midline
+//! furrow), the torso curves away beyond the muscles, and on a curve's convex side the
+//! rotated ribs (or the lumbar transverse processes) raise a hump.
+
+use crate::mesh::TriMesh;
+
+/// Half-width of the midline furrow (m).
+const FURROW_WIDTH: f64 = 0.015;
+/// Lateral offset where the torso starts to curve away (m).
+const FLANK_START: f64 = 0.045;
+/// Radius of the torso's lateral curvature (m).
+const FLANK_RADIUS: f64 = 0.18;
+/// Least depth of the furrow (m).
+const FURROW_MIN: f64 = 0.003;
+
+/// The tissue above one spinous-process tip.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MidlineSample {
+    /// Height (patient y, m).
+    pub y: f64,
+    /// Lateral position of the midline (m).
+    pub x: f64,
+    /// Posterior position of the tip (m).
+    pub z_tip: f64,
+    /// Fat thickness over the tip (m).
+    pub fat: f64,
+    /// Muscle thickness over the laminae (m).
+    pub muscle: f64,
+    /// How far the paraspinal muscles rise above the midline (m).
+    pub furrow: f64,
+    /// Hump height (m): positive on the patient's right, negative on the left.
+    pub hump: f64,
+    /// Tissue stiffness (N/m) under a probe here.
+    pub stiffness: f64,
+}
+
+/// The back surface.
+#[derive(Clone, Debug)]
+pub struct BackSurface {
+    samples: Vec<MidlineSample>,
+    skin: f64,
+}
+
+fn smoothstep(t: f64) -> f64 {
+    let t = t.clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+impl BackSurface {
+    /// A surface through midline samples (any order) with a skin thickness (m).
+    pub fn new(mut samples: Vec<MidlineSample>, skin: f64, lamina_z: &[f64]) -> Self {
+        for (s, lz) in samples.iter_mut().zip(lamina_z) {
+            s.furrow = ((lz + s.muscle) - s.z_tip).max(0.0) + FURROW_MIN;
+        }
+        samples.sort_by(|a, b| a.y.total_cmp(&b.y));
+        Self { samples, skin }
+    }
+
+    /// Skin thickness (m).
+    pub fn skin_thickness(&self) -> f64 {
+        self.skin
+    }
+
+    /// The midline sample interpolated at height `y` (clamped at the ends).
+    pub fn midline(&self, y: f64) -> MidlineSample {
+        let s = &self.samples;
+        let (Some(first), Some(last)) = (s.first(), s.last()) else {
+            return MidlineSample { y, x: 0.0, z_tip: 0.0, fat: 0.0, muscle: 0.0, furrow: 0.0, hump: 0.0, stiffness: 1.0 };
+        };
+        if y <= first.y {
+            return MidlineSample { y, ..*first };
+        }
+        if y >= last.y {
+            return MidlineSample { y, ..*last };
+        }
+        let i = s.partition_point(|m| m.y <= y).clamp(1, s.len() - 1);
+        let (a, b) = (&s[i - 1], &s[i]);
+        let w = if b.y > a.y { (y - a.y) / (b.y - a.y) } else { 0.0 };
+        let lerp = |p: f64, q: f64| p + w * (q - p);
+        MidlineSample {
+            y,
+            x: lerp(a.x, b.x),
+            z_tip: lerp(a.z_tip, b.z_tip),
+            fat: lerp(a.fat, b.fat),
+            muscle: lerp(a.muscle, b.muscle),
+            furrow: lerp(a.furrow, b.furrow),
+            hump: lerp(a.hump, b.hump),
+            stiffness: lerp(a.stiffness, b.stiffness),
+        }
+    }
+
+    /// Posterior position of the skin at (x, y).
+    pub fn skin_z(&self, x: f64, y: f64) -> f64 {
+        let m = self.midline(y);
+        let d = x - m.x;
+        let rise = m.furrow * (1.0 - (-(d / FURROW_WIDTH).powi(2)).exp());
+        let flank = (d.abs() - FLANK_START).max(0.0).powi(2) / (2.0 * FLANK_RADIUS);
+        let side = m.hump.signum();
+        let hump = m.hump.abs() * smoothstep((side * d - 0.01) / 0.04);
+        m.z_tip + self.skin + m.fat + rise - flank + hump
+    }
+
+    /// Posterior position of the fat/muscle boundary at (x, y): skin minus skin and fat.
+    pub fn fat_muscle_z(&self, x: f64, y: f64) -> f64 {
+        self.skin_z(x, y) - self.skin - self.midline(y).fat
+    }
+
+    /// Extent of the samples in y.
+    pub fn y_range(&self) -> (f64, f64) {
+        match (self.samples.first(), self.samples.last()) {
+            (Some(a), Some(b)) => (a.y, b.y),
+            _ => (0.0, 0.0),
+        }
+    }
+
+    /// The skin surface as a mesh over `x` in `[-half_width, half_width]` and the spine's
+    /// height plus margins (m), with grid `step`.
+    pub fn skin_mesh(&self, half_width: f64, margin: (f64, f64), step: f64) -> TriMesh {
+        let (y0, y1) = self.y_range();
+        TriMesh::height_field((-half_width, half_width), (y0 - margin.0, y1 + margin.1), step, |x, y| self.skin_z(x, y))
+    }
+
+    /// The fat/muscle boundary as a mesh over the same grid.
+    pub fn fat_muscle_mesh(&self, half_width: f64, margin: (f64, f64), step: f64) -> TriMesh {
+        let (y0, y1) = self.y_range();
+        TriMesh::height_field((-half_width, half_width), (y0 - margin.0, y1 + margin.1), step, |x, y| {
+            self.fat_muscle_z(x, y)
+        })
+    }
+}

@@ -1,0 +1,159 @@
+//! A small triangle-mesh type: primitives for the anatomy, and OBJ export.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use std::io::{self, Write};
+
+/// An indexed triangle mesh (metres), counter-clockwise faces seen from outside.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TriMesh {
+    /// Vertex positions.
+    pub vertices: Vec<Point3<f64>>,
+    /// Triangles as vertex indices.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl TriMesh {
+    /// Append another mesh.
+    pub fn append(&mut self, other: &TriMesh) {
+        let base = self.vertices.len() as u32;
+        self.vertices.extend_from_slice(&other.vertices);
+        self.triangles.extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
+    }
+
+    /// The mesh moved by `target_from_mesh`.
+    pub fn transformed(&self, target_from_mesh: &Isometry3<f64>) -> TriMesh {
+        TriMesh { vertices: self.vertices.iter().map(|v| target_from_mesh * v).collect(), triangles: self.triangles.clone() }
+    }
+
+    /// A closed frustum between two rectangles: centres `a` and `b`, half extents
+    /// `(half_u, half_v)` along the unit axes `u` and `v` at each end.
+    pub fn frustum(a: Point3<f64>, a_half: (f64, f64), b: Point3<f64>, b_half: (f64, f64), u: Vector3<f64>, v: Vector3<f64>) -> TriMesh {
+        let corners = |c: Point3<f64>, (hu, hv): (f64, f64)| {
+            [c - u * hu - v * hv, c + u * hu - v * hv, c + u * hu + v * hv, c - u * hu + v * hv]
+        };
+        let mut vertices = corners(a, a_half).to_vec();
+        vertices.extend(corners(b, b_half));
+        // Orient faces outward: check the winding against the axis a -> b.
+        let axis = b - a;
+        let flip = u.cross(&v).dot(&axis) > 0.0;
+        let mut triangles = vec![[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7]];
+        for i in 0..4u32 {
+            let j = (i + 1) % 4;
+            triangles.push([i, j, j + 4]);
+            triangles.push([i, j + 4, i + 4]);
+        }
+        if !flip {
+            triangles.iter_mut().for_each(|t| t.swap(1, 2));
+        }
+        TriMesh { vertices, triangles }
+    }
+
+    /// A box centred at `c` with half extents along the unit axes `u`, `v`, `w`.
+    pub fn cuboid(c: Point3<f64>, half: Vector3<f64>, u: Vector3<f64>, v: Vector3<f64>, w: Vector3<f64>) -> TriMesh {
+        Self::frustum(c - w * half.z, (half.x, half.y), c + w * half.z, (half.x, half.y), u, v)
+    }
+
+    /// A closed elliptic cylinder along +y centred at the origin: semi-axes `rx`, `rz`,
+    /// height `h`, `segments` around.
+    pub fn elliptic_cylinder(rx: f64, rz: f64, h: f64, segments: u32) -> TriMesh {
+        let n = segments.max(3);
+        let mut vertices = Vec::with_capacity(2 * n as usize + 2);
+        for y in [-h / 2.0, h / 2.0] {
+            for i in 0..n {
+                let a = std::f64::consts::TAU * f64::from(i) / f64::from(n);
+                vertices.push(Point3::new(rx * a.cos(), y, rz * a.sin()));
+            }
+        }
+        vertices.push(Point3::new(0.0, -h / 2.0, 0.0));
+        vertices.push(Point3::new(0.0, h / 2.0, 0.0));
+        let (bottom, top) = (2 * n, 2 * n + 1);
+        let mut triangles = Vec::with_capacity(4 * n as usize);
+        for i in 0..n {
+            let j = (i + 1) % n;
+            triangles.push([i, j + n, j]);
+            triangles.push([i, i + n, j + n]);
+            triangles.push([bottom, i, j]);
+            triangles.push([top, j + n, i + n]);
+        }
+        TriMesh { vertices, triangles }
+    }
+
+    /// A height-field surface `z = f(x, y)` over a regular grid (both ranges inclusive).
+    pub fn height_field(x: (f64, f64), y: (f64, f64), step: f64, f: impl Fn(f64, f64) -> f64) -> TriMesh {
+        let nx = (((x.1 - x.0) / step).ceil() as u32).max(1);
+        let ny = (((y.1 - y.0) / step).ceil() as u32).max(1);
+        let mut vertices = Vec::with_capacity(((nx + 1) * (ny + 1)) as usize);
+        for j in 0..=ny {
+            let yy = y.0 + (y.1 - y.0) * f64::from(j) / f64::from(ny);
+            for i in 0..=nx {
+                let xx = x.0 + (x.1 - x.0) * f64::from(i) / f64::from(nx);
+                vertices.push(Point3::new(xx, yy, f(xx, yy)));
+            }
+        }
+        let idx = |i: u32, j: u32| j * (nx + 1) + i;
+        let mut triangles = Vec::with_capacity((2 * nx * ny) as usize);
+        for j in 0..ny {
+            for i in 0..nx {
+                // Normals toward +z (posterior, out of the back).
+                triangles.push([idx(i, j), idx(i + 1, j), idx(i + 1, j + 1)]);
+                triangles.push([idx(i, j), idx(i + 1, j + 1), idx(i, j + 1)]);
+            }
+        }
+        TriMesh { vertices, triangles }
+    }
+
+    /// Signed volume (m^3); positive for a closed, outward-oriented mesh.
+    pub fn signed_volume(&self) -> f64 {
+        self.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| self.vertices[i as usize].coords);
+                a.dot(&b.cross(&c)) / 6.0
+            })
+            .sum()
+    }
+
+    /// Write as Wavefront OBJ (one object named `name`); indices are offset by
+    /// `index_base` so several objects can share one file.
+    pub fn write_obj(&self, out: &mut impl Write, name: &str, index_base: usize) -> io::Result<()> {
+        writeln!(out, "o {name}")?;
+        for v in &self.vertices {
+            writeln!(out, "v {:.6} {:.6} {:.6}", v.x, v.y, v.z)?;
+        }
+        for t in &self.triangles {
+            let [a, b, c] = t.map(|i| i as usize + 1 + index_base);
+            writeln!(out, "f {a} {b} {c}")?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn primitives_are_closed_and_outward() {
+        let b = TriMesh::cuboid(Point3::origin(), Vector3::new(1.0, 2.0, 3.0), Vector3::x(), Vector3::y(), Vector3::z());
+        assert!((b.signed_volume() - 48.0).abs() < 1e-9, "{}", b.signed_volume());
+        let b = TriMesh::cuboid(Point3::origin(), Vector3::new(1.0, 2.0, 3.0), Vector3::y(), Vector3::x(), Vector3::z());
+        assert!((b.signed_volume() - 48.0).abs() < 1e-9, "left-handed axes still outward");
+        let c = TriMesh::elliptic_cylinder(1.0, 1.0, 2.0, 64);
+        let v = c.signed_volume();
+        assert!((v - 2.0 * std::f64::consts::PI).abs() < 0.02, "{v}");
+        let h = TriMesh::height_field((0.0, 1.0), (0.0, 2.0), 0.5, |_, _| 0.0);
+        assert_eq!(h.vertices.len(), 3 * 5);
+        assert_eq!(h.triangles.len(), 2 * 2 * 4);
+    }
+
+    #[test]
+    fn obj_output() {
+        let mut m = TriMesh::elliptic_cylinder(1.0, 1.0, 1.0, 3);
+        m.append(&m.clone());
+        let mut buf = Vec::new();
+        m.write_obj(&mut buf, "x", 0).unwrap();
+        let text = String::from_utf8(buf).unwrap();
+        assert_eq!(text.lines().filter(|l| l.starts_with("v ")).count(), 16);
+        assert!(text.lines().filter(|l| l.starts_with("f ")).all(|l| l.split(' ').skip(1).all(|i| i.parse::<usize>().unwrap() <= 16)));
+    }
+}

@@ -1,0 +1,41 @@
+//! `spinetwin check`: validate scenario files.
+
+use anyhow::Result;
+use clap::Args;
+use spinetwin_core::config::load_scenario;
+use std::path::PathBuf;
+
+/// Arguments of `spinetwin check`.
+#[derive(Args, Debug)]
+pub struct CheckArgs {
+    /// Scenario files to check.
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// Print each scenario with every default filled in, as TOML.
+    #[arg(long)]
+    pub resolved: bool,
+}
+
+/// Run the subcommand: every file is checked; the first error is returned after all
+/// files have been reported.
+pub fn run(args: CheckArgs) -> Result<()> {
+    let mut failed = 0usize;
+    for f in &args.files {
+        match load_scenario(f) {
+            Ok(s) => {
+                println!("ok   {} ({})", f.display(), s.name);
+                if args.resolved {
+                    println!("{}", toml::to_string_pretty(&s)?);
+                }
+            }
+            Err(e) => {
+                failed += 1;
+                println!("FAIL {e}");
+            }
+        }
+    }
+    if failed > 0 {
+        anyhow::bail!("{failed} of {} scenario files are invalid", args.files.len());
+    }
+    Ok(())
+}

@@ -1,0 +1,5 @@
+//! The subcommands.
+
+pub mod anatomy;
+pub mod check;
+pub mod scan;
