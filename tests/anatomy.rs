@@ -2,6 +2,8 @@
 //! the skin at plausible depths, bone inside the back, balanced spine; and the
 //! `spinetwin anatomy` export.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use spinetwin_core::anatomy::SpineRegion;
 use spinetwin_core::config::{Scenario, load_scenario};
 use spinetwin_sim::anatomy::Anatomy;
@@ -19,7 +21,10 @@ fn scenarios() -> Vec<(PathBuf, Scenario)> {
         })
         .collect();
     out.sort_by(|a, b| a.0.cmp(&b.0));
-    assert!(out.len() >= 5, "phantom, mild, moderate, severe, lordotic at least");
+    assert!(
+        out.len() >= 5,
+        "phantom, mild, moderate, severe, lordotic at least"
+    );
     out
 }
 
@@ -30,10 +35,29 @@ fn cobb_angle_measured_on_the_geometry_is_within_one_degree() {
         assert_eq!(a.truth.curves.len(), s.patient.curve.len());
         for c in &a.truth.curves {
             let err = (c.cobb_deg - c.cobb_requested_deg).abs();
-            println!("{}: {}-{}: Cobb {:.2} (asked {}), SPA {:.2}", path.display(), c.lower, c.upper, c.cobb_deg, c.cobb_requested_deg, c.spa_deg);
-            assert!(err <= 1.0, "{}: Cobb {} vs {}", path.display(), c.cobb_deg, c.cobb_requested_deg);
+            println!(
+                "{}: {}-{}: Cobb {:.2} (asked {}), SPA {:.2}",
+                path.display(),
+                c.lower,
+                c.upper,
+                c.cobb_deg,
+                c.cobb_requested_deg,
+                c.spa_deg
+            );
+            assert!(
+                err <= 1.0,
+                "{}: Cobb {} vs {}",
+                path.display(),
+                c.cobb_deg,
+                c.cobb_requested_deg
+            );
             // The spinous-process angle reads smaller than Cobb, but is not zero.
-            assert!(c.spa_deg > 0.2 * c.cobb_deg && c.spa_deg < c.cobb_deg, "{}: SPA {}", path.display(), c.spa_deg);
+            assert!(
+                c.spa_deg > 0.2 * c.cobb_deg && c.spa_deg < c.cobb_deg,
+                "{}: SPA {}",
+                path.display(),
+                c.spa_deg
+            );
         }
     }
 }
@@ -57,7 +81,12 @@ fn spinous_process_tips_lie_under_the_skin_at_plausible_depths() {
             );
             // At least skin plus fat over the tip.
             let fat = spinetwin_sim::anatomy::at_level(&s.patient.fat_mm, l.level);
-            assert!(l.sp_depth_mm >= s.patient.skin_mm + fat - 0.5, "{}: {}", path.display(), l.level);
+            assert!(
+                l.sp_depth_mm >= s.patient.skin_mm + fat - 0.5,
+                "{}: {}",
+                path.display(),
+                l.level
+            );
         }
     }
 }
@@ -70,7 +99,14 @@ fn all_bone_lies_inside_the_back() {
         for v in &a.vertebrae {
             for p in &v.mesh.vertices {
                 let margin = a.back.skin_z(p.x, p.y) - p.z;
-                assert!(margin > skin, "{}: {} vertex {:?} only {:.1} mm under the skin", path.display(), v.level, p, margin * 1e3);
+                assert!(
+                    margin > skin,
+                    "{}: {} vertex {:?} only {:.1} mm under the skin",
+                    path.display(),
+                    v.level,
+                    p,
+                    margin * 1e3
+                );
             }
         }
     }
@@ -81,10 +117,24 @@ fn spine_is_balanced_and_sagittal_profile_follows_the_scenario() {
     for (path, s) in scenarios() {
         let a = Anatomy::generate(&s.patient);
         let (s1, t1) = (a.vertebrae[0].centre(), a.vertebrae[17].centre());
-        assert!((t1.x - s1.x).abs() < 1e-3 && (t1.z - s1.z).abs() < 1e-3, "{}: T1 above S1", path.display());
+        assert!(
+            (t1.x - s1.x).abs() < 1e-3 && (t1.z - s1.z).abs() < 1e-3,
+            "{}: T1 above S1",
+            path.display()
+        );
         let t = &a.truth;
-        assert!((t.kyphosis_deg - s.patient.kyphosis_deg).abs() <= 1.0, "{}: kyphosis {}", path.display(), t.kyphosis_deg);
-        assert!((t.lordosis_deg - s.patient.lordosis_deg).abs() <= 1.0, "{}: lordosis {}", path.display(), t.lordosis_deg);
+        assert!(
+            (t.kyphosis_deg - s.patient.kyphosis_deg).abs() <= 1.0,
+            "{}: kyphosis {}",
+            path.display(),
+            t.kyphosis_deg
+        );
+        assert!(
+            (t.lordosis_deg - s.patient.lordosis_deg).abs() <= 1.0,
+            "{}: lordosis {}",
+            path.display(),
+            t.lordosis_deg
+        );
     }
 }
 
@@ -99,8 +149,13 @@ fn the_anatomy_command_writes_meshes_and_truth() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
-    let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("truth.json")).unwrap()).unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("truth.json")).unwrap()).unwrap();
     assert_eq!(truth["scenario"], "severe-right-thoracic");
     assert_eq!(truth["truth"]["levels"].as_array().unwrap().len(), 18);
     let cobb = truth["truth"]["cobb_deg"].as_array().unwrap();
@@ -112,7 +167,11 @@ fn the_anatomy_command_writes_meshes_and_truth() {
     assert!(faces > 18 * 50);
     // Every face index refers to a vertex in the file.
     for l in spine.lines().filter(|l| l.starts_with("f ")) {
-        assert!(l.split_whitespace().skip(1).all(|i| (1..=verts).contains(&i.parse::<usize>().unwrap())));
+        assert!(
+            l.split_whitespace()
+                .skip(1)
+                .all(|i| (1..=verts).contains(&i.parse::<usize>().unwrap()))
+        );
     }
     let skin = std::fs::read_to_string(out.join("skin.obj")).unwrap();
     assert!(skin.lines().filter(|l| l.starts_with("v ")).count() > 10_000);

@@ -4,11 +4,16 @@
 
 use crate::anatomy::{SpineRegion, VertebraLevel};
 use crate::config::Scenario;
-use crate::control::{Climb, ForceLimit, ForcePid, LateralServo, MomentRotation, MovingAverage, RegionSchedule, YawAlign};
+use crate::control::{
+    Climb, ForceLimit, ForcePid, LateralServo, MomentRotation, MovingAverage, RegionSchedule,
+    YawAlign,
+};
 use crate::hal::{ArmState, DeviceKind, SpeedCommand, Twist, Wrench, WrenchSample};
 use crate::localizer::Detection;
 use crate::probe::ProbeGeometry;
-use crate::procedure::{AbortReason, Procedure, ProcedureInput, ProcedureLimits, ScanState, Transition};
+use crate::procedure::{
+    AbortReason, Procedure, ProcedureInput, ProcedureLimits, ScanState, Transition,
+};
 use crate::tracking::{Kalman1d, KalmanStep, LevelCounter, PathHeading};
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::Serialize;
@@ -111,7 +116,8 @@ pub struct ScanController {
 }
 
 fn pose_is_finite(p: &Isometry3<f64>) -> bool {
-    p.translation.vector.iter().all(|v| v.is_finite()) && p.rotation.coords.iter().all(|v| v.is_finite())
+    p.translation.vector.iter().all(|v| v.is_finite())
+        && p.rotation.coords.iter().all(|v| v.is_finite())
 }
 
 impl ScanController {
@@ -140,7 +146,11 @@ impl ScanController {
             climb: Climb::new(s.speed_mm_s * 1e-3, s.linear_accel_mm_s2 * 1e-3),
             schedule: RegionSchedule::new(g.region, SpineRegion::Sacrum),
             kalman: Kalman1d::new(g.kalman, geometry.centre_u_px()),
-            levels: LevelCounter::new(VertebraLevel::S1, g.kalman.threshold, s.min_level_spacing_mm * 1e-3),
+            levels: LevelCounter::new(
+                VertebraLevel::S1,
+                g.kalman.threshold,
+                s.min_level_spacing_mm * 1e-3,
+            ),
             heading: PathHeading::new(g.yaw.window_mm * 1e-3),
             procedure: Procedure::new(ProcedureLimits::from_scenario(scenario)),
             init_from_base: None,
@@ -191,7 +201,12 @@ impl ScanController {
 
     /// One frame's detection (or `None` when the frame gave none): updates the Kalman
     /// filter, the level counter, the region schedule and the path heading.
-    pub fn observe_frame(&mut self, t: f64, detection: Option<&Detection>, arm: &ArmState) -> KalmanStep {
+    pub fn observe_frame(
+        &mut self,
+        t: f64,
+        detection: Option<&Detection>,
+        arm: &ArmState,
+    ) -> KalmanStep {
         let m_per_px = self.geometry.lateral_m_per_px();
         // A fixed target moves by +dx/px in the image when the probe moves by dx along TCP x.
         let shift_px = self.last_frame_base_from_tcp.map_or(0.0, |prev| {
@@ -201,7 +216,9 @@ impl ScanController {
         });
         self.last_frame_base_from_tcp = Some(arm.base_from_tcp);
         self.last_frame_t = Some(t);
-        let step = self.kalman.step(shift_px, detection.map(|d| (d.u_px, d.confidence)));
+        let step = self
+            .kalman
+            .step(shift_px, detection.map(|d| (d.u_px, d.confidence)));
         let init_from_tcp = self.init_from_tcp(arm);
         let climbed = init_from_tcp.translation.vector.y;
         let confidence = detection.map_or(0.0, |d| d.confidence);
@@ -212,7 +229,8 @@ impl ScanController {
                 self.schedule.observe(class.region(), prob);
             }
             None => {
-                self.schedule.observe(Some(self.levels.level().region()), 1.0);
+                self.schedule
+                    .observe(Some(self.levels.level().region()), 1.0);
             }
         }
         if step.accepted && self.procedure.state() == ScanState::Scan {
@@ -252,7 +270,10 @@ impl ScanController {
             init_from_tcp.translation.vector
         };
         self.last_position_init = position_init;
-        let dt = self.last_t.map_or(self.control_dt, |l| t - l).clamp(1e-6, 1.0);
+        let dt = self
+            .last_t
+            .map_or(self.control_dt, |l| t - l)
+            .clamp(1e-6, 1.0);
         self.last_t = Some(t);
         let frame_age_s = self.last_frame_t.map_or(f64::INFINITY, |f| t - f);
         let input = ProcedureInput {
@@ -283,7 +304,11 @@ impl ScanController {
             }
             ScanState::Scan => {
                 let frames_late = frame_age_s > self.frame_hold_s;
-                twist.linear.x = if frames_late { 0.0 } else { self.lateral.step(self.kalman.estimate()) };
+                twist.linear.x = if frames_late {
+                    0.0
+                } else {
+                    self.lateral.step(self.kalman.estimate())
+                };
                 twist.linear.y = self.climb.step(dt, frames_late);
                 let out = self.pid.step(setting.force_n, force, dt);
                 force_limit = Some(out.limit);
@@ -292,7 +317,9 @@ impl ScanController {
                 twist.angular.y = self.roll.step(moments.y);
                 let y_axis = init_from_tcp.rotation * Vector3::y();
                 let probe_heading = y_axis.x.atan2(y_axis.y);
-                twist.angular.z = self.yaw.step(self.heading.heading().map(|h| h - probe_heading));
+                twist.angular.z = self
+                    .yaw
+                    .step(self.heading.heading().map(|h| h - probe_heading));
             }
             ScanState::Retract => twist.linear.z = -self.retract_speed,
             ScanState::Idle | ScanState::Done | ScanState::Aborted => {}
@@ -300,21 +327,34 @@ impl ScanController {
         if !twist.is_finite() {
             twist = Twist::zero();
             let p = position_init;
-            transition = self.procedure.abort(t, AbortReason::NonFinite { device: DeviceKind::Arm }, p).cloned();
+            transition = self
+                .procedure
+                .abort(
+                    t,
+                    AbortReason::NonFinite {
+                        device: DeviceKind::Arm,
+                    },
+                    p,
+                )
+                .cloned();
         }
         let state = self.procedure.state();
         let command = match state {
-            ScanState::Approach | ScanState::Scan | ScanState::Retract => Command::Speed(SpeedCommand {
-                twist_tcp: twist,
-                linear_accel: self.linear_accel,
-                angular_accel: self.angular_accel,
-                hold: 3.0 * self.control_dt,
-            }),
+            ScanState::Approach | ScanState::Scan | ScanState::Retract => {
+                Command::Speed(SpeedCommand {
+                    twist_tcp: twist,
+                    linear_accel: self.linear_accel,
+                    angular_accel: self.angular_accel,
+                    hold: 3.0 * self.control_dt,
+                })
+            }
             _ => {
                 self.lateral.reset();
                 self.climb.reset();
                 twist = Twist::zero();
-                Command::Stop { decel: self.stop_decel }
+                Command::Stop {
+                    decel: self.stop_decel,
+                }
             }
         };
         let record = CycleRecord {
@@ -335,7 +375,11 @@ impl ScanController {
             scanned_length: self.procedure.scanned_length(&position_init),
             frame_age_s,
         };
-        CycleOutput { command, record, transition }
+        CycleOutput {
+            command,
+            record,
+            transition,
+        }
     }
 
     /// A spinous-process column in image pixels, placed in the init frame (m).

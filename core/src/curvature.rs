@@ -37,7 +37,11 @@ mod tests {
     #[test]
     fn straight_and_bent_paths() {
         let straight: Vec<(f64, f64)> = (0..10).map(|i| (0.0, i as f64)).collect();
-        assert!(tangent_angles_deg(&straight).iter().all(|a| a.abs() < 1e-12));
+        assert!(
+            tangent_angles_deg(&straight)
+                .iter()
+                .all(|a| a.abs() < 1e-12)
+        );
         // A circular arc turning through 40 degrees.
         let arc: Vec<(f64, f64)> = (0..=40)
             .map(|i| {

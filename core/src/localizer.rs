@@ -13,7 +13,10 @@ pub struct RegionProbabilities(pub [f64; 4]);
 impl RegionProbabilities {
     /// Probability of one class.
     pub fn get(&self, class: RegionClass) -> f64 {
-        let i = RegionClass::ALL.iter().position(|c| *c == class).unwrap_or(0);
+        let i = RegionClass::ALL
+            .iter()
+            .position(|c| *c == class)
+            .unwrap_or(0);
         self.0[i]
     }
 
@@ -22,7 +25,9 @@ impl RegionProbabilities {
         RegionClass::ALL
             .iter()
             .zip(self.0)
-            .fold((RegionClass::Gap, f64::NEG_INFINITY), |best, (c, p)| if p > best.1 { (*c, p) } else { best })
+            .fold((RegionClass::Gap, f64::NEG_INFINITY), |best, (c, p)| {
+                if p > best.1 { (*c, p) } else { best }
+            })
     }
 
     /// All probabilities finite, non-negative, and summing to about one.

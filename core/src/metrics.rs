@@ -33,12 +33,22 @@ impl SignedStats {
         let mean = values.iter().sum::<f64>() / nf;
         let mean_abs = values.iter().map(|v| v.abs()).sum::<f64>() / nf;
         let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / nf;
-        Some(Self { mean, mean_abs, std: var.sqrt(), n })
+        Some(Self {
+            mean,
+            mean_abs,
+            std: var.sqrt(),
+            n,
+        })
     }
 
     /// The same statistics scaled by `k` (for px to mm).
     pub fn scaled(self, k: f64) -> Self {
-        Self { mean: self.mean * k, mean_abs: self.mean_abs * k.abs(), std: self.std * k.abs(), n: self.n }
+        Self {
+            mean: self.mean * k,
+            mean_abs: self.mean_abs * k.abs(),
+            std: self.std * k.abs(),
+            n: self.n,
+        }
     }
 }
 
@@ -122,14 +132,17 @@ impl MetricsCollector {
         let deviation_px = SignedStats::of(&self.deviation_px);
         let n_loc = self.localization_mm.len();
         let pck = |thr: f64| {
-            (n_loc > 0).then(|| self.localization_mm.iter().filter(|e| **e <= thr).count() as f64 / n_loc as f64)
+            (n_loc > 0).then(|| {
+                self.localization_mm.iter().filter(|e| **e <= thr).count() as f64 / n_loc as f64
+            })
         };
         ScanMetrics {
             frames: self.frames,
             deviation_px,
             deviation_mm: deviation_px.map(|s| s.scaled(mm)),
             estimate_deviation_mm: SignedStats::of(&self.estimate_px).map(|s| s.scaled(mm)),
-            force_rms_error_n: (self.force_cycles > 0).then(|| (self.force_sq_err / self.force_cycles as f64).sqrt()),
+            force_rms_error_n: (self.force_cycles > 0)
+                .then(|| (self.force_sq_err / self.force_cycles as f64).sqrt()),
             force_max_n: self.force_max,
             contact_lost_s: self.contact_lost_s,
             contact_lost_max_s: self.contact_lost_max_s,
@@ -148,15 +161,22 @@ impl ScanObserver for MetricsCollector {
             return;
         }
         self.frames += 1;
-        self.estimate_px.push(self.geometry.offset_px(f.track.estimate_px));
-        let Some((u, v)) = f.frame.truth.and_then(|t| t.sp_px) else { return };
+        self.estimate_px
+            .push(self.geometry.offset_px(f.track.estimate_px));
+        let Some((u, v)) = f.frame.truth.and_then(|t| t.sp_px) else {
+            return;
+        };
         self.deviation_px.push(self.geometry.offset_px(u));
         if let Some(d) = f.detection.filter(|_| f.track.accepted) {
             let du = d.u_px - u;
             let dv = d.v_px - v;
-            let (sx, sz) = (self.geometry.lateral_m_per_px() * 1e3, self.geometry.axial_m_per_px() * 1e3);
+            let (sx, sz) = (
+                self.geometry.lateral_m_per_px() * 1e3,
+                self.geometry.axial_m_per_px() * 1e3,
+            );
             self.localization_px.push((du * du + dv * dv).sqrt());
-            self.localization_mm.push(((du * sx).powi(2) + (dv * sz).powi(2)).sqrt());
+            self.localization_mm
+                .push(((du * sx).powi(2) + (dv * sz).powi(2)).sqrt());
         }
     }
 
@@ -195,7 +215,12 @@ pub struct ExpectFailure {
     pub required: String,
 }
 
-fn at_most(key: &'static str, measured: Option<f64>, bound: Option<f64>, out: &mut Vec<ExpectFailure>) {
+fn at_most(
+    key: &'static str,
+    measured: Option<f64>,
+    bound: Option<f64>,
+    out: &mut Vec<ExpectFailure>,
+) {
     if let Some(b) = bound {
         match measured {
             Some(m) if m <= b => {}
@@ -209,16 +234,48 @@ fn at_most(key: &'static str, measured: Option<f64>, bound: Option<f64>, out: &m
 }
 
 /// Check a scan against its scenario's `[expect]` criteria; empty means it passed.
-pub fn check_expect(expect: &Expect, outcome: &ScanOutcome, metrics: &ScanMetrics, top: Option<crate::anatomy::VertebraLevel>) -> Vec<ExpectFailure> {
+pub fn check_expect(
+    expect: &Expect,
+    outcome: &ScanOutcome,
+    metrics: &ScanMetrics,
+    top: Option<crate::anatomy::VertebraLevel>,
+) -> Vec<ExpectFailure> {
     let mut out = Vec::new();
     if expect.completed && !outcome.completed() {
-        let why = outcome.abort_reason.as_ref().map_or("not finished".to_owned(), |r| r.to_string());
-        out.push(ExpectFailure { key: "completed", measured: why, required: "a completed scan".into() });
+        let why = outcome
+            .abort_reason
+            .as_ref()
+            .map_or("not finished".to_owned(), |r| r.to_string());
+        out.push(ExpectFailure {
+            key: "completed",
+            measured: why,
+            required: "a completed scan".into(),
+        });
     }
-    at_most("deviation_mean_abs_mm", metrics.deviation_mm.map(|s| s.mean_abs), expect.deviation_mean_abs_mm, &mut out);
-    at_most("force_rms_error_n", metrics.force_rms_error_n, expect.force_rms_error_n, &mut out);
-    at_most("force_max_n", metrics.force_max_n, expect.force_max_n, &mut out);
-    at_most("contact_lost_max_s", Some(metrics.contact_lost_max_s), expect.contact_lost_max_s, &mut out);
+    at_most(
+        "deviation_mean_abs_mm",
+        metrics.deviation_mm.map(|s| s.mean_abs),
+        expect.deviation_mean_abs_mm,
+        &mut out,
+    );
+    at_most(
+        "force_rms_error_n",
+        metrics.force_rms_error_n,
+        expect.force_rms_error_n,
+        &mut out,
+    );
+    at_most(
+        "force_max_n",
+        metrics.force_max_n,
+        expect.force_max_n,
+        &mut out,
+    );
+    at_most(
+        "contact_lost_max_s",
+        Some(metrics.contact_lost_max_s),
+        expect.contact_lost_max_s,
+        &mut out,
+    );
     if let Some(required) = expect.top_level
         && top.is_none_or(|t| t < required)
     {
@@ -240,7 +297,10 @@ mod tests {
         let s = SignedStats::of(&[-2.0, 2.0, 4.0]).unwrap();
         assert!((s.mean - 4.0 / 3.0).abs() < 1e-12);
         assert!((s.mean_abs - 8.0 / 3.0).abs() < 1e-12);
-        let var = ((-2.0f64 - 4.0 / 3.0).powi(2) + (2.0f64 - 4.0 / 3.0).powi(2) + (4.0f64 - 4.0 / 3.0).powi(2)) / 3.0;
+        let var = ((-2.0f64 - 4.0 / 3.0).powi(2)
+            + (2.0f64 - 4.0 / 3.0).powi(2)
+            + (4.0f64 - 4.0 / 3.0).powi(2))
+            / 3.0;
         assert!((s.std - var.sqrt()).abs() < 1e-12);
         assert_eq!(SignedStats::of(&[]), None);
         let mm = SignedStats::of(&[-8.0, 8.0]).unwrap().scaled(0.125);

@@ -19,7 +19,12 @@ pub struct ProbeGeometry {
 
 impl Default for ProbeGeometry {
     fn default() -> Self {
-        Self { width: 0.080, depth: 0.060, width_px: 640, height_px: 480 }
+        Self {
+            width: 0.080,
+            depth: 0.060,
+            width_px: 640,
+            height_px: 480,
+        }
     }
 }
 
@@ -69,7 +74,10 @@ impl ProbeGeometry {
 
     /// Inverse of [`Self::tcp_from_image`] for points in the image plane: (u, v) in px.
     pub fn image_from_tcp(&self, p_tcp: &Point3<f64>) -> (f64, f64) {
-        (self.centre_u_px() - p_tcp.x / self.lateral_m_per_px(), p_tcp.z / self.axial_m_per_px())
+        (
+            self.centre_u_px() - p_tcp.x / self.lateral_m_per_px(),
+            p_tcp.z / self.axial_m_per_px(),
+        )
     }
 }
 

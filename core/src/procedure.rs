@@ -119,19 +119,39 @@ impl fmt::Display for AbortReason {
             }
             Self::NonFinite { device } => write!(f, "non-finite value from the {device}"),
             Self::StaleSensor { age_s, limit_s } => {
-                write!(f, "force sensor silent for {age_s:.3} s (limit {limit_s:.3} s)")
+                write!(
+                    f,
+                    "force sensor silent for {age_s:.3} s (limit {limit_s:.3} s)"
+                )
             }
             Self::StaleFrames { age_s, limit_s } => {
-                write!(f, "no ultrasound frame for {age_s:.2} s (limit {limit_s:.2} s)")
+                write!(
+                    f,
+                    "no ultrasound frame for {age_s:.2} s (limit {limit_s:.2} s)"
+                )
             }
-            Self::ContactLost { duration_s, grace_s } => {
-                write!(f, "contact lost for {duration_s:.2} s (grace {grace_s:.2} s)")
+            Self::ContactLost {
+                duration_s,
+                grace_s,
+            } => {
+                write!(
+                    f,
+                    "contact lost for {duration_s:.2} s (grace {grace_s:.2} s)"
+                )
             }
             Self::OutsideWorkspace { position_mm: p } => {
-                write!(f, "TCP left the workspace at ({:.0}, {:.0}, {:.0}) mm in the init frame", p[0], p[1], p[2])
+                write!(
+                    f,
+                    "TCP left the workspace at ({:.0}, {:.0}, {:.0}) mm in the init frame",
+                    p[0], p[1], p[2]
+                )
             }
-            Self::NoContact { travel_mm } => write!(f, "no contact after {travel_mm:.0} mm of approach"),
-            Self::Timeout { limit_s } => write!(f, "scan exceeded its {limit_s:.0} s duration bound"),
+            Self::NoContact { travel_mm } => {
+                write!(f, "no contact after {travel_mm:.0} mm of approach")
+            }
+            Self::Timeout { limit_s } => {
+                write!(f, "scan exceeded its {limit_s:.0} s duration bound")
+            }
             Self::Device { device, detail } => write!(f, "{device} error: {detail}"),
             Self::Operator => write!(f, "stopped by the operator"),
         }
@@ -302,22 +322,41 @@ impl Procedure {
     /// The abort reason, if aborted.
     pub fn abort_reason(&self) -> Option<&AbortReason> {
         match self.transitions.last() {
-            Some(Transition { to: ScanState::Aborted, reason: TransitionReason::Abort(r), .. }) => Some(r),
+            Some(Transition {
+                to: ScanState::Aborted,
+                reason: TransitionReason::Abort(r),
+                ..
+            }) => Some(r),
             _ => None,
         }
     }
 
     /// Climbed distance since the scan phase began (m).
     pub fn scanned_length(&self, position_init: &Vector3<f64>) -> f64 {
-        if self.state == ScanState::Scan { position_init.y - self.entered_at.y } else { 0.0 }
+        if self.state == ScanState::Scan {
+            position_init.y - self.entered_at.y
+        } else {
+            0.0
+        }
     }
 
-    fn go(&mut self, t: f64, to: ScanState, reason: TransitionReason, position: Vector3<f64>) -> Option<&Transition> {
+    fn go(
+        &mut self,
+        t: f64,
+        to: ScanState,
+        reason: TransitionReason,
+        position: Vector3<f64>,
+    ) -> Option<&Transition> {
         let from = self.state;
         self.state = to;
         self.entered_at = position;
         self.contact_lost_since = None;
-        self.transitions.push(Transition { t, from, to, reason });
+        self.transitions.push(Transition {
+            t,
+            from,
+            to,
+            reason,
+        });
         self.transitions.last()
     }
 
@@ -327,15 +366,30 @@ impl Procedure {
             return None;
         }
         self.started_at = t;
-        self.go(t, ScanState::Approach, TransitionReason::Started, position_init)
+        self.go(
+            t,
+            ScanState::Approach,
+            TransitionReason::Started,
+            position_init,
+        )
     }
 
     /// Abort from any non-terminal state (device errors, operator stop).
-    pub fn abort(&mut self, t: f64, reason: AbortReason, position_init: Vector3<f64>) -> Option<&Transition> {
+    pub fn abort(
+        &mut self,
+        t: f64,
+        reason: AbortReason,
+        position_init: Vector3<f64>,
+    ) -> Option<&Transition> {
         if self.state.is_terminal() {
             return None;
         }
-        self.go(t, ScanState::Aborted, TransitionReason::Abort(reason), position_init)
+        self.go(
+            t,
+            ScanState::Aborted,
+            TransitionReason::Abort(reason),
+            position_init,
+        )
     }
 
     fn safety(&mut self, i: &ProcedureInput) -> Option<AbortReason> {
@@ -344,28 +398,45 @@ impl Procedure {
             return Some(AbortReason::NonFinite { device });
         }
         if let Some(f) = i.force_peak_n.filter(|f| *f >= l.f_crit_n) {
-            return Some(AbortReason::ForceCritical { force_n: f, limit_n: l.f_crit_n });
+            return Some(AbortReason::ForceCritical {
+                force_n: f,
+                limit_n: l.f_crit_n,
+            });
         }
-        if !(i.sensor_age_s <= l.sensor_timeout_s) {
-            return Some(AbortReason::StaleSensor { age_s: i.sensor_age_s, limit_s: l.sensor_timeout_s });
+        let sensor_fresh = i.sensor_age_s <= l.sensor_timeout_s;
+        if !sensor_fresh {
+            return Some(AbortReason::StaleSensor {
+                age_s: i.sensor_age_s,
+                limit_s: l.sensor_timeout_s,
+            });
         }
         let p = i.position_init * 1e3;
         let w = &l.workspace;
         let inside = |v: f64, r: [f64; 2]| v >= r[0] && v <= r[1];
         if !(inside(p.x, w.x_mm) && inside(p.y, w.y_mm) && inside(p.z, w.z_mm)) {
-            return Some(AbortReason::OutsideWorkspace { position_mm: [p.x, p.y, p.z] });
+            return Some(AbortReason::OutsideWorkspace {
+                position_mm: [p.x, p.y, p.z],
+            });
         }
         if i.t - self.started_at > l.duration_s {
-            return Some(AbortReason::Timeout { limit_s: l.duration_s });
+            return Some(AbortReason::Timeout {
+                limit_s: l.duration_s,
+            });
         }
         match self.state {
             ScanState::Approach => {
                 let travel = i.position_init.z - self.entered_at.z;
-                (travel > l.approach_max).then_some(AbortReason::NoContact { travel_mm: travel * 1e3 })
+                (travel > l.approach_max).then_some(AbortReason::NoContact {
+                    travel_mm: travel * 1e3,
+                })
             }
             ScanState::Scan => {
-                if !(i.frame_age_s <= l.frame_timeout_s) {
-                    return Some(AbortReason::StaleFrames { age_s: i.frame_age_s, limit_s: l.frame_timeout_s });
+                let frames_fresh = i.frame_age_s <= l.frame_timeout_s;
+                if !frames_fresh {
+                    return Some(AbortReason::StaleFrames {
+                        age_s: i.frame_age_s,
+                        limit_s: l.frame_timeout_s,
+                    });
                 }
                 let in_contact = i.force_n.is_some_and(|f| f >= l.contact_threshold_n);
                 if in_contact {
@@ -374,8 +445,10 @@ impl Procedure {
                 }
                 let since = *self.contact_lost_since.get_or_insert(i.t);
                 let duration_s = i.t - since;
-                (duration_s > l.contact_grace_s)
-                    .then_some(AbortReason::ContactLost { duration_s, grace_s: l.contact_grace_s })
+                (duration_s > l.contact_grace_s).then_some(AbortReason::ContactLost {
+                    duration_s,
+                    grace_s: l.contact_grace_s,
+                })
             }
             _ => None,
         }
@@ -388,20 +461,39 @@ impl Procedure {
             return None;
         }
         if let Some(reason) = self.safety(i) {
-            return self.go(i.t, ScanState::Aborted, TransitionReason::Abort(reason), i.position_init);
+            return self.go(
+                i.t,
+                ScanState::Aborted,
+                TransitionReason::Abort(reason),
+                i.position_init,
+            );
         }
         let l = &self.limits;
         let force = i.force_n.unwrap_or(0.0);
         match self.state {
-            ScanState::Approach if force >= l.first_contact_n - crate::controller::FIRST_CONTACT_TOLERANCE_N => {
-                self.go(i.t, ScanState::Scan, TransitionReason::FirstContact { force_n: force }, i.position_init)
+            ScanState::Approach
+                if force >= l.first_contact_n - crate::controller::FIRST_CONTACT_TOLERANCE_N =>
+            {
+                self.go(
+                    i.t,
+                    ScanState::Scan,
+                    TransitionReason::FirstContact { force_n: force },
+                    i.position_init,
+                )
             }
             ScanState::Scan => {
                 let length = self.scanned_length(&i.position_init);
                 if i.level >= l.top {
-                    self.go(i.t, ScanState::Retract, TransitionReason::TopReached { level: i.level }, i.position_init)
+                    self.go(
+                        i.t,
+                        ScanState::Retract,
+                        TransitionReason::TopReached { level: i.level },
+                        i.position_init,
+                    )
                 } else if l.length.is_some_and(|cap| length >= cap) {
-                    let reason = TransitionReason::LengthReached { length_mm: length * 1e3 };
+                    let reason = TransitionReason::LengthReached {
+                        length_mm: length * 1e3,
+                    };
                     self.go(i.t, ScanState::Retract, reason, i.position_init)
                 } else {
                     None
@@ -410,7 +502,14 @@ impl Procedure {
             ScanState::Retract => {
                 let lifted = self.entered_at.z - i.position_init.z;
                 (lifted >= l.retract && force < l.touch_n)
-                    .then(|| self.go(i.t, ScanState::Done, TransitionReason::Retracted, i.position_init))
+                    .then(|| {
+                        self.go(
+                            i.t,
+                            ScanState::Done,
+                            TransitionReason::Retracted,
+                            i.position_init,
+                        )
+                    })
                     .flatten()
             }
             _ => None,
@@ -473,20 +572,36 @@ mod tests {
         assert_eq!(p.step(&i), None, "still approaching");
         i.force_n = Some(15.2);
         i.position_init.z = 0.02;
-        assert_eq!(p.step(&i).unwrap().reason, TransitionReason::FirstContact { force_n: 15.2 });
+        assert_eq!(
+            p.step(&i).unwrap().reason,
+            TransitionReason::FirstContact { force_n: 15.2 }
+        );
         i.t = 50.0;
         i.position_init.y = 0.3;
         i.level = "T2".parse().unwrap();
         assert_eq!(p.step(&i), None);
         i.level = VertebraLevel::T1;
-        assert_eq!(p.step(&i).unwrap().reason, TransitionReason::TopReached { level: VertebraLevel::T1 });
+        assert_eq!(
+            p.step(&i).unwrap().reason,
+            TransitionReason::TopReached {
+                level: VertebraLevel::T1
+            }
+        );
         i.position_init.z = 0.0;
         i.force_n = Some(0.0);
         assert_eq!(p.step(&i), None, "10 mm lifted is short of 30 mm");
         i.position_init.z = -0.011;
         assert_eq!(p.step(&i).unwrap().to, ScanState::Done);
         let states: Vec<_> = p.transitions().iter().map(|t| t.to).collect();
-        assert_eq!(states, [ScanState::Approach, ScanState::Scan, ScanState::Retract, ScanState::Done]);
+        assert_eq!(
+            states,
+            [
+                ScanState::Approach,
+                ScanState::Scan,
+                ScanState::Retract,
+                ScanState::Done
+            ]
+        );
         assert_eq!(p.step(&i), None, "done is final");
     }
 
@@ -499,7 +614,10 @@ mod tests {
         p.step(&input(0.1));
         let mut i = input(1.0);
         i.position_init.y = 0.1001;
-        assert!(matches!(p.step(&i).unwrap().reason, TransitionReason::LengthReached { .. }));
+        assert!(matches!(
+            p.step(&i).unwrap().reason,
+            TransitionReason::LengthReached { .. }
+        ));
     }
 
     #[test]
@@ -517,7 +635,13 @@ mod tests {
             assert_eq!(p.state(), state);
             let mut i = input(2.0);
             i.force_peak_n = Some(35.0);
-            assert_eq!(aborts(&mut p, i), AbortReason::ForceCritical { force_n: 35.0, limit_n: 35.0 });
+            assert_eq!(
+                aborts(&mut p, i),
+                AbortReason::ForceCritical {
+                    force_n: 35.0,
+                    limit_n: 35.0
+                }
+            );
         }
     }
 
@@ -526,7 +650,12 @@ mod tests {
         let mut p = scanning();
         let mut i = input(1.0);
         i.non_finite = Some(DeviceKind::ForceSensor);
-        assert_eq!(aborts(&mut p, i), AbortReason::NonFinite { device: DeviceKind::ForceSensor });
+        assert_eq!(
+            aborts(&mut p, i),
+            AbortReason::NonFinite {
+                device: DeviceKind::ForceSensor
+            }
+        );
 
         let mut p = scanning();
         let mut i = input(1.0);
@@ -536,7 +665,10 @@ mod tests {
         let mut p = scanning();
         let mut i = input(1.0);
         i.sensor_age_s = f64::INFINITY;
-        assert!(matches!(aborts(&mut p, i), AbortReason::StaleSensor { .. }), "no sample ever");
+        assert!(
+            matches!(aborts(&mut p, i), AbortReason::StaleSensor { .. }),
+            "no sample ever"
+        );
     }
 
     #[test]
@@ -564,7 +696,9 @@ mod tests {
         i.t = 1.5;
         assert_eq!(p.step(&i), None);
         i.t = 2.05;
-        assert!(matches!(aborts(&mut p, i), AbortReason::ContactLost { duration_s, .. } if (duration_s - 0.55).abs() < 1e-9));
+        assert!(
+            matches!(aborts(&mut p, i), AbortReason::ContactLost { duration_s, .. } if (duration_s - 0.55).abs() < 1e-9)
+        );
     }
 
     #[test]
@@ -572,11 +706,17 @@ mod tests {
         let mut p = scanning();
         let mut i = input(1.0);
         i.position_init.x = 0.151;
-        assert!(matches!(aborts(&mut p, i), AbortReason::OutsideWorkspace { .. }));
+        assert!(matches!(
+            aborts(&mut p, i),
+            AbortReason::OutsideWorkspace { .. }
+        ));
         let mut p = scanning();
         let mut i = input(1.0);
         i.position_init.y = f64::NAN;
-        assert!(matches!(aborts(&mut p, i), AbortReason::OutsideWorkspace { .. }), "NaN is outside");
+        assert!(
+            matches!(aborts(&mut p, i), AbortReason::OutsideWorkspace { .. }),
+            "NaN is outside"
+        );
     }
 
     #[test]
@@ -590,15 +730,25 @@ mod tests {
 
         let mut p = scanning();
         let limit = ProcedureLimits::from_scenario(&scenario()).duration_s;
-        assert!(matches!(aborts(&mut p, input(limit + 1.0)), AbortReason::Timeout { .. }));
+        assert!(matches!(
+            aborts(&mut p, input(limit + 1.0)),
+            AbortReason::Timeout { .. }
+        ));
     }
 
     #[test]
     fn external_abort_and_terminal_states() {
         let mut p = scanning();
-        let tr = p.abort(1.0, AbortReason::Operator, Vector3::zeros()).cloned().unwrap();
+        let tr = p
+            .abort(1.0, AbortReason::Operator, Vector3::zeros())
+            .cloned()
+            .unwrap();
         assert_eq!((tr.from, tr.to), (ScanState::Scan, ScanState::Aborted));
-        assert_eq!(p.abort(2.0, AbortReason::Operator, Vector3::zeros()), None, "only once");
+        assert_eq!(
+            p.abort(2.0, AbortReason::Operator, Vector3::zeros()),
+            None,
+            "only once"
+        );
         assert_eq!(p.step(&input(3.0)), None);
         assert_eq!(p.transitions().len(), 3);
         assert!(tr.reason.to_string().contains("operator"));

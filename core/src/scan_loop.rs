@@ -4,7 +4,8 @@
 use crate::config::Scenario;
 use crate::controller::{Command, CycleRecord, ScanController};
 use crate::hal::{
-    Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, UltrasoundFrame, WrenchSample,
+    Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, UltrasoundFrame,
+    WrenchSample,
 };
 use crate::localizer::{Detection, Localizer};
 use crate::procedure::{AbortReason, ScanState, Transition};
@@ -145,7 +146,10 @@ impl Loop<'_, '_> {
     }
 
     fn device_abort(&mut self, t: f64, e: &DeviceError) {
-        let reason = AbortReason::Device { device: e.device(), detail: e.to_string() };
+        let reason = AbortReason::Device {
+            device: e.device(),
+            detail: e.to_string(),
+        };
         let tr = self.controller.abort(t, reason);
         self.note(tr);
     }
@@ -156,7 +160,10 @@ impl Loop<'_, '_> {
         for frame in &frames {
             self.outcome.frames += 1;
             if frame.width() != g.width_px || frame.height() != g.height_px {
-                let r = FrameRejection::WrongSize { width: frame.width(), height: frame.height() };
+                let r = FrameRejection::WrongSize {
+                    width: frame.width(),
+                    height: frame.height(),
+                };
                 self.outcome.rejected_frames += 1;
                 self.observer.on_rejected_frame(frame.t, &r);
                 continue;
@@ -164,18 +171,29 @@ impl Loop<'_, '_> {
             let detection = match self.localizer.localize(frame) {
                 Ok(d) if d.is_valid() => Some(d),
                 Ok(_) => {
-                    self.observer.on_rejected_frame(frame.t, &FrameRejection::InvalidDetection);
+                    self.observer
+                        .on_rejected_frame(frame.t, &FrameRejection::InvalidDetection);
                     None
                 }
                 Err(e) => {
-                    let r = FrameRejection::Localizer { detail: e.to_string() };
+                    let r = FrameRejection::Localizer {
+                        detail: e.to_string(),
+                    };
                     self.observer.on_rejected_frame(frame.t, &r);
                     None
                 }
             };
-            let track = self.controller.observe_frame(frame.t, detection.as_ref(), arm);
+            let track = self
+                .controller
+                .observe_frame(frame.t, detection.as_ref(), arm);
             let state = self.controller.procedure().state();
-            self.observer.on_frame(&FrameRecord { frame, detection: detection.as_ref(), track, state, arm });
+            self.observer.on_frame(&FrameRecord {
+                frame,
+                detection: detection.as_ref(),
+                track,
+                state,
+                arm,
+            });
         }
         self.frames = frames;
         self.frames.clear();
@@ -259,7 +277,13 @@ pub fn run_scan(
         }
         Err(e) => {
             // Abort before starting: mark started so the abort is logged.
-            let tr = lp.controller.abort(t0, AbortReason::Device { device: e.device(), detail: e.to_string() });
+            let tr = lp.controller.abort(
+                t0,
+                AbortReason::Device {
+                    device: e.device(),
+                    detail: e.to_string(),
+                },
+            );
             lp.note(tr);
         }
     }
@@ -291,7 +315,12 @@ pub fn run_scan(
     }
     if !lp.controller.procedure().state().is_terminal() {
         let t = lp.outcome.ended_at;
-        let tr = lp.controller.abort(t, AbortReason::Timeout { limit_s: scenario.scan.duration_limit_s() });
+        let tr = lp.controller.abort(
+            t,
+            AbortReason::Timeout {
+                limit_s: scenario.scan.duration_limit_s(),
+            },
+        );
         lp.note(tr);
         if let Err(e) = lp.devices.arm.stop(lp.controller.stop_decel()) {
             lp.outcome.stop_errors.push(e.to_string());

@@ -2,6 +2,8 @@
 //! a point probe on a linear-spring skin, an image oracle, a stepped clock. This checks
 //! the loop and the procedure end to end; the physical twin is `spinetwin-sim`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use spinetwin_core::config::{Patient, Scenario};
 use spinetwin_core::hal::*;
@@ -67,7 +69,11 @@ impl World {
     }
 
     fn step(&mut self, dt: f64) {
-        let target = if self.t <= self.hold_until { self.target } else { Twist::zero() };
+        let target = if self.t <= self.hold_until {
+            self.target
+        } else {
+            Twist::zero()
+        };
         let ramp = |v: f64, tgt: f64| v + (tgt - v).clamp(-self.accel * dt, self.accel * dt);
         for i in 0..3 {
             self.vel.linear[i] = ramp(self.vel.linear[i], target.linear[i]);
@@ -81,14 +87,28 @@ impl World {
             let silent = self.faults.silent_after.is_some_and(|s| self.t > s);
             if !silent {
                 let mut fz = self.force();
-                if self.faults.spike_at.is_some_and(|s| (self.t - s).abs() < 0.005) {
+                if self
+                    .faults
+                    .spike_at
+                    .is_some_and(|s| (self.t - s).abs() < 0.005)
+                {
                     fz = 40.0;
                 }
-                if self.faults.nan_at.is_some_and(|s| (self.t - s).abs() < 0.005) {
+                if self
+                    .faults
+                    .nan_at
+                    .is_some_and(|s| (self.t - s).abs() < 0.005)
+                {
                     fz = f64::NAN;
                 }
-                let wrench_tcp = Wrench { force: Vector3::new(0.0, 0.0, fz), torque: Vector3::zeros() };
-                self.samples.push(WrenchSample { t: self.t, wrench_tcp });
+                let wrench_tcp = Wrench {
+                    force: Vector3::new(0.0, 0.0, fz),
+                    torque: Vector3::zeros(),
+                };
+                self.samples.push(WrenchSample {
+                    t: self.t,
+                    wrench_tcp,
+                });
             }
         }
         if self.t >= self.next_frame {
@@ -98,10 +118,20 @@ impl World {
             // Image +u is TCP -x.
             let u = g.centre_u_px() - dx / g.lateral_m_per_px();
             let visible = (self.pos.y.rem_euclid(0.025)) < 0.015 && self.force() > 1.0;
-            let truth = FrameTruth { sp_px: visible.then_some((u, 120.0)), region: None, level: None };
-            let frame = UltrasoundFrame::new(self.t, 640, 480, vec![0; 640 * 480], ImagingSettings::default())
-                .unwrap()
-                .with_truth(truth);
+            let truth = FrameTruth {
+                sp_px: visible.then_some((u, 120.0)),
+                region: None,
+                level: None,
+            };
+            let frame = UltrasoundFrame::new(
+                self.t,
+                640,
+                480,
+                vec![0; 640 * 480],
+                ImagingSettings::default(),
+            )
+            .unwrap()
+            .with_truth(truth);
             self.frames.push(frame);
         }
     }
@@ -114,12 +144,23 @@ impl Arm for Rig {
     fn state(&mut self) -> Result<ArmState, DeviceError> {
         let w = self.0.borrow();
         let base_from_tcp = Isometry3::from_parts(Translation3::from(w.pos), w.rot);
-        let tcp_twist_base = Twist { linear: w.rot * w.vel.linear, angular: w.rot * w.vel.angular };
-        Ok(ArmState { t: w.t, base_from_tcp, tcp_twist_base, joints: JointState::default() })
+        let tcp_twist_base = Twist {
+            linear: w.rot * w.vel.linear,
+            angular: w.rot * w.vel.angular,
+        };
+        Ok(ArmState {
+            t: w.t,
+            base_from_tcp,
+            tcp_twist_base,
+            joints: JointState::default(),
+        })
     }
     fn speed_tcp(&mut self, c: &SpeedCommand) -> Result<(), DeviceError> {
         let mut w = self.0.borrow_mut();
-        assert!(c.twist_tcp.is_finite(), "non-finite command reached the arm");
+        assert!(
+            c.twist_tcp.is_finite(),
+            "non-finite command reached the arm"
+        );
         w.max_commanded_vz = w.max_commanded_vz.max(c.twist_tcp.linear.z.abs());
         w.target = c.twist_tcp;
         w.accel = c.linear_accel;
@@ -176,8 +217,20 @@ impl Localizer for Oracle {
     fn localize(&mut self, frame: &UltrasoundFrame) -> Result<Detection, LocalizeError> {
         let sp = frame.truth.and_then(|t| t.sp_px);
         Ok(match sp {
-            Some((u, v)) => Detection { u_px: u, v_px: v, confidence: 0.9, region: None, latency_s: None },
-            None => Detection { u_px: 320.0, v_px: 240.0, confidence: 0.1, region: None, latency_s: None },
+            Some((u, v)) => Detection {
+                u_px: u,
+                v_px: v,
+                confidence: 0.9,
+                region: None,
+                latency_s: None,
+            },
+            None => Detection {
+                u_px: 320.0,
+                v_px: 240.0,
+                confidence: 0.1,
+                region: None,
+                latency_s: None,
+            },
         })
     }
 }
@@ -198,13 +251,30 @@ fn scenario() -> Scenario {
     s
 }
 
-fn scan(faults: Faults, s: &Scenario) -> (spinetwin_core::scan_loop::ScanOutcome, MetricsCollector, Rc<RefCell<World>>) {
+fn scan(
+    faults: Faults,
+    s: &Scenario,
+) -> (
+    spinetwin_core::scan_loop::ScanOutcome,
+    MetricsCollector,
+    Rc<RefCell<World>>,
+) {
     let world = Rc::new(RefCell::new(World::new(faults)));
     let (mut arm, mut ft, mut us) = (Rig(world.clone()), Rig(world.clone()), Rig(world.clone()));
     let mut clock = StepClock(Rig(world.clone()));
     let mut metrics = MetricsCollector::new(ProbeGeometry::default(), s.scan.contact_threshold_n);
-    let devices = Devices { arm: &mut arm, force: &mut ft, frames: &mut us, clock: &mut clock };
-    let outcome = run_scan(devices, &mut Oracle, s, &mut metrics as &mut dyn ScanObserver);
+    let devices = Devices {
+        arm: &mut arm,
+        force: &mut ft,
+        frames: &mut us,
+        clock: &mut clock,
+    };
+    let outcome = run_scan(
+        devices,
+        &mut Oracle,
+        s,
+        &mut metrics as &mut dyn ScanObserver,
+    );
     (outcome, metrics, world)
 }
 
@@ -213,10 +283,22 @@ fn a_full_scan_approaches_climbs_retracts_and_rests() {
     let (outcome, metrics, world) = scan(Faults::default(), &scenario());
     assert!(outcome.completed(), "{:?}", outcome.abort_reason);
     let states: Vec<_> = outcome.transitions.iter().map(|t| t.to).collect();
-    assert_eq!(states, [ScanState::Approach, ScanState::Scan, ScanState::Retract, ScanState::Done]);
+    assert_eq!(
+        states,
+        [
+            ScanState::Approach,
+            ScanState::Scan,
+            ScanState::Retract,
+            ScanState::Done
+        ]
+    );
     assert!(outcome.came_to_rest);
     let m = metrics.metrics();
-    assert!((m.scanned_length_mm - 120.0).abs() < 2.0, "length {}", m.scanned_length_mm);
+    assert!(
+        (m.scanned_length_mm - 120.0).abs() < 2.0,
+        "length {}",
+        m.scanned_length_mm
+    );
     let f = m.force_rms_error_n.unwrap();
     assert!(f < 1.0, "force rms {f}");
     assert!(m.force_max_n.unwrap() < 20.0);
@@ -225,32 +307,73 @@ fn a_full_scan_approaches_climbs_retracts_and_rests() {
     assert!(dev.n > 100, "{} frames with truth", dev.n);
     // The spine swings 12 mm either side; the servo keeps it much closer than that.
     assert!(dev.mean_abs < 4.0, "deviation {dev:?}");
-    assert!(world.borrow().max_commanded_vz <= 0.010 + 1e-12, "approach/retract speeds bound v_z");
+    assert!(
+        world.borrow().max_commanded_vz <= 0.010 + 1e-12,
+        "approach/retract speeds bound v_z"
+    );
     let l = m.localization_error_px.unwrap();
     assert!(l.mean_abs < 1e-9, "oracle localizes exactly");
 }
 
 #[test]
 fn a_force_spike_aborts_within_one_cycle_and_the_arm_rests() {
-    let (outcome, _, world) = scan(Faults { spike_at: Some(20.0), ..Faults::default() }, &scenario());
+    let (outcome, _, world) = scan(
+        Faults {
+            spike_at: Some(20.0),
+            ..Faults::default()
+        },
+        &scenario(),
+    );
     let abort = outcome.transitions.last().unwrap();
-    assert!(matches!(outcome.abort_reason, Some(AbortReason::ForceCritical { .. })), "{:?}", outcome.abort_reason);
-    assert!(abort.t - 20.0 <= 1.0 / 30.0 + 0.01, "aborted at {}", abort.t);
+    assert!(
+        matches!(
+            outcome.abort_reason,
+            Some(AbortReason::ForceCritical { .. })
+        ),
+        "{:?}",
+        outcome.abort_reason
+    );
+    assert!(
+        abort.t - 20.0 <= 1.0 / 30.0 + 0.01,
+        "aborted at {}",
+        abort.t
+    );
     assert!(outcome.came_to_rest);
     assert!(world.borrow().vel.linear.norm() < 1e-3);
 }
 
 #[test]
 fn a_silent_sensor_aborts_within_its_timeout() {
-    let (outcome, _, _) = scan(Faults { silent_after: Some(15.0), ..Faults::default() }, &scenario());
+    let (outcome, _, _) = scan(
+        Faults {
+            silent_after: Some(15.0),
+            ..Faults::default()
+        },
+        &scenario(),
+    );
     let abort = outcome.transitions.last().unwrap();
-    assert!(matches!(outcome.abort_reason, Some(AbortReason::StaleSensor { .. })), "{:?}", outcome.abort_reason);
+    assert!(
+        matches!(outcome.abort_reason, Some(AbortReason::StaleSensor { .. })),
+        "{:?}",
+        outcome.abort_reason
+    );
     assert!(abort.t - 15.0 <= 0.1 + 2.0 / 30.0, "aborted at {}", abort.t);
 }
 
 #[test]
 fn a_non_finite_sample_never_reaches_a_command() {
     // The rig asserts every command is finite; the NaN sample aborts the scan.
-    let (outcome, _, _) = scan(Faults { nan_at: Some(12.0), ..Faults::default() }, &scenario());
-    assert!(matches!(outcome.abort_reason, Some(AbortReason::NonFinite { device: DeviceKind::ForceSensor })));
+    let (outcome, _, _) = scan(
+        Faults {
+            nan_at: Some(12.0),
+            ..Faults::default()
+        },
+        &scenario(),
+    );
+    assert!(matches!(
+        outcome.abort_reason,
+        Some(AbortReason::NonFinite {
+            device: DeviceKind::ForceSensor
+        })
+    ));
 }

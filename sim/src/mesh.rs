@@ -17,19 +17,35 @@ impl TriMesh {
     pub fn append(&mut self, other: &TriMesh) {
         let base = self.vertices.len() as u32;
         self.vertices.extend_from_slice(&other.vertices);
-        self.triangles.extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
+        self.triangles
+            .extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
     }
 
     /// The mesh moved by `target_from_mesh`.
     pub fn transformed(&self, target_from_mesh: &Isometry3<f64>) -> TriMesh {
-        TriMesh { vertices: self.vertices.iter().map(|v| target_from_mesh * v).collect(), triangles: self.triangles.clone() }
+        TriMesh {
+            vertices: self.vertices.iter().map(|v| target_from_mesh * v).collect(),
+            triangles: self.triangles.clone(),
+        }
     }
 
     /// A closed frustum between two rectangles: centres `a` and `b`, half extents
     /// `(half_u, half_v)` along the unit axes `u` and `v` at each end.
-    pub fn frustum(a: Point3<f64>, a_half: (f64, f64), b: Point3<f64>, b_half: (f64, f64), u: Vector3<f64>, v: Vector3<f64>) -> TriMesh {
+    pub fn frustum(
+        a: Point3<f64>,
+        a_half: (f64, f64),
+        b: Point3<f64>,
+        b_half: (f64, f64),
+        u: Vector3<f64>,
+        v: Vector3<f64>,
+    ) -> TriMesh {
         let corners = |c: Point3<f64>, (hu, hv): (f64, f64)| {
-            [c - u * hu - v * hv, c + u * hu - v * hv, c + u * hu + v * hv, c - u * hu + v * hv]
+            [
+                c - u * hu - v * hv,
+                c + u * hu - v * hv,
+                c + u * hu + v * hv,
+                c - u * hu + v * hv,
+            ]
         };
         let mut vertices = corners(a, a_half).to_vec();
         vertices.extend(corners(b, b_half));
@@ -45,12 +61,28 @@ impl TriMesh {
         if !flip {
             triangles.iter_mut().for_each(|t| t.swap(1, 2));
         }
-        TriMesh { vertices, triangles }
+        TriMesh {
+            vertices,
+            triangles,
+        }
     }
 
     /// A box centred at `c` with half extents along the unit axes `u`, `v`, `w`.
-    pub fn cuboid(c: Point3<f64>, half: Vector3<f64>, u: Vector3<f64>, v: Vector3<f64>, w: Vector3<f64>) -> TriMesh {
-        Self::frustum(c - w * half.z, (half.x, half.y), c + w * half.z, (half.x, half.y), u, v)
+    pub fn cuboid(
+        c: Point3<f64>,
+        half: Vector3<f64>,
+        u: Vector3<f64>,
+        v: Vector3<f64>,
+        w: Vector3<f64>,
+    ) -> TriMesh {
+        Self::frustum(
+            c - w * half.z,
+            (half.x, half.y),
+            c + w * half.z,
+            (half.x, half.y),
+            u,
+            v,
+        )
     }
 
     /// A closed elliptic cylinder along +y centred at the origin: semi-axes `rx`, `rz`,
@@ -75,11 +107,19 @@ impl TriMesh {
             triangles.push([bottom, i, j]);
             triangles.push([top, j + n, i + n]);
         }
-        TriMesh { vertices, triangles }
+        TriMesh {
+            vertices,
+            triangles,
+        }
     }
 
     /// A height-field surface `z = f(x, y)` over a regular grid (both ranges inclusive).
-    pub fn height_field(x: (f64, f64), y: (f64, f64), step: f64, f: impl Fn(f64, f64) -> f64) -> TriMesh {
+    pub fn height_field(
+        x: (f64, f64),
+        y: (f64, f64),
+        step: f64,
+        f: impl Fn(f64, f64) -> f64,
+    ) -> TriMesh {
         let nx = (((x.1 - x.0) / step).ceil() as u32).max(1);
         let ny = (((y.1 - y.0) / step).ceil() as u32).max(1);
         let mut vertices = Vec::with_capacity(((nx + 1) * (ny + 1)) as usize);
@@ -99,7 +139,10 @@ impl TriMesh {
                 triangles.push([idx(i, j), idx(i + 1, j + 1), idx(i, j + 1)]);
             }
         }
-        TriMesh { vertices, triangles }
+        TriMesh {
+            vertices,
+            triangles,
+        }
     }
 
     /// Signed volume (m^3); positive for a closed, outward-oriented mesh.
@@ -134,10 +177,29 @@ mod tests {
 
     #[test]
     fn primitives_are_closed_and_outward() {
-        let b = TriMesh::cuboid(Point3::origin(), Vector3::new(1.0, 2.0, 3.0), Vector3::x(), Vector3::y(), Vector3::z());
-        assert!((b.signed_volume() - 48.0).abs() < 1e-9, "{}", b.signed_volume());
-        let b = TriMesh::cuboid(Point3::origin(), Vector3::new(1.0, 2.0, 3.0), Vector3::y(), Vector3::x(), Vector3::z());
-        assert!((b.signed_volume() - 48.0).abs() < 1e-9, "left-handed axes still outward");
+        let b = TriMesh::cuboid(
+            Point3::origin(),
+            Vector3::new(1.0, 2.0, 3.0),
+            Vector3::x(),
+            Vector3::y(),
+            Vector3::z(),
+        );
+        assert!(
+            (b.signed_volume() - 48.0).abs() < 1e-9,
+            "{}",
+            b.signed_volume()
+        );
+        let b = TriMesh::cuboid(
+            Point3::origin(),
+            Vector3::new(1.0, 2.0, 3.0),
+            Vector3::y(),
+            Vector3::x(),
+            Vector3::z(),
+        );
+        assert!(
+            (b.signed_volume() - 48.0).abs() < 1e-9,
+            "left-handed axes still outward"
+        );
         let c = TriMesh::elliptic_cylinder(1.0, 1.0, 2.0, 64);
         let v = c.signed_volume();
         assert!((v - 2.0 * std::f64::consts::PI).abs() < 0.02, "{v}");
@@ -154,6 +216,10 @@ mod tests {
         m.write_obj(&mut buf, "x", 0).unwrap();
         let text = String::from_utf8(buf).unwrap();
         assert_eq!(text.lines().filter(|l| l.starts_with("v ")).count(), 16);
-        assert!(text.lines().filter(|l| l.starts_with("f ")).all(|l| l.split(' ').skip(1).all(|i| i.parse::<usize>().unwrap() <= 16)));
+        assert!(text.lines().filter(|l| l.starts_with("f ")).all(|l| {
+            l.split(' ')
+                .skip(1)
+                .all(|i| i.parse::<usize>().unwrap() <= 16)
+        }));
     }
 }

@@ -24,9 +24,15 @@ pub fn export(scenario: &Scenario, out: &std::path::Path) -> Result<()> {
     let files = write_anatomy(out, &anatomy, &scenario.name)
         .with_context(|| format!("writing the anatomy of `{}`", scenario.name))?;
     let t = &anatomy.truth;
-    println!("anatomy of `{}` (geometry generated from the scenario, not a real patient)", scenario.name);
+    println!(
+        "anatomy of `{}` (geometry generated from the scenario, not a real patient)",
+        scenario.name
+    );
     println!("  levels S1..T1: {}", t.levels.len());
-    println!("  kyphosis T4-T12 {:.1} deg, lordosis L1-S1 {:.1} deg", t.kyphosis_deg, t.lordosis_deg);
+    println!(
+        "  kyphosis T4-T12 {:.1} deg, lordosis L1-S1 {:.1} deg",
+        t.kyphosis_deg, t.lordosis_deg
+    );
     for c in &t.curves {
         println!(
             "  curve {}-{}-{} convex {:?}: Cobb requested {:.1} deg, measured {:.2} deg; spinous-process angle {:.2} deg",
@@ -37,7 +43,10 @@ pub fn export(scenario: &Scenario, out: &std::path::Path) -> Result<()> {
         println!("  no coronal curve");
     }
     for (region, d) in &t.sp_depth_mm {
-        println!("  spinous-process tip depth {region}: {:.1}-{:.1} mm (mean {:.1})", d.min_mm, d.max_mm, d.mean_mm);
+        println!(
+            "  spinous-process tip depth {region}: {:.1}-{:.1} mm (mean {:.1})",
+            d.min_mm, d.max_mm, d.mean_mm
+        );
     }
     for f in files {
         println!("  wrote {}", f.display());

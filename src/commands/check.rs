@@ -35,7 +35,10 @@ pub fn run(args: CheckArgs) -> Result<()> {
         }
     }
     if failed > 0 {
-        anyhow::bail!("{failed} of {} scenario files are invalid", args.files.len());
+        anyhow::bail!(
+            "{failed} of {} scenario files are invalid",
+            args.files.len()
+        );
     }
     Ok(())
 }

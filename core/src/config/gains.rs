@@ -23,7 +23,15 @@ pub struct ForceGains {
 
 impl Default for ForceGains {
     fn default() -> Self {
-        Self { kp: 3e-4, ki: 3e-5, kd: 3e-5, v_lim_mm_s: 2.0, moving_average: 15, f_max_n: 30.0, f_crit_n: 35.0 }
+        Self {
+            kp: 3e-4,
+            ki: 3e-5,
+            kd: 3e-5,
+            v_lim_mm_s: 2.0,
+            moving_average: 15,
+            f_max_n: 30.0,
+            f_crit_n: 35.0,
+        }
     }
 }
 
@@ -45,7 +53,13 @@ pub struct LateralGains {
 
 impl Default for LateralGains {
     fn default() -> Self {
-        Self { gain_near: 0.2, gain_far: 0.5, switch_px: 100.0, alpha: 0.5, v_max_mm_s: 10.0 }
+        Self {
+            gain_near: 0.2,
+            gain_far: 0.5,
+            switch_px: 100.0,
+            alpha: 0.5,
+            v_max_mm_s: 10.0,
+        }
     }
 }
 
@@ -65,7 +79,12 @@ pub struct MomentGains {
 
 impl Default for MomentGains {
     fn default() -> Self {
-        Self { enabled: true, gain: 0.07, moment_clip_nm: 0.8, max_deg_s: 5.0 }
+        Self {
+            enabled: true,
+            gain: 0.07,
+            moment_clip_nm: 0.8,
+            max_deg_s: 5.0,
+        }
     }
 }
 
@@ -86,7 +105,12 @@ pub struct YawGains {
 
 impl Default for YawGains {
     fn default() -> Self {
-        Self { enabled: false, gain: 0.3, max_deg_s: 3.0, window_mm: 30.0 }
+        Self {
+            enabled: false,
+            gain: 0.3,
+            max_deg_s: 3.0,
+            window_mm: 30.0,
+        }
     }
 }
 
@@ -107,7 +131,12 @@ pub struct KalmanGains {
 
 impl Default for KalmanGains {
     fn default() -> Self {
-        Self { q: 0.5, r: 500.0, threshold: 0.5, motion_compensation: false }
+        Self {
+            q: 0.5,
+            r: 500.0,
+            threshold: 0.5,
+            motion_compensation: false,
+        }
     }
 }
 
@@ -123,7 +152,10 @@ pub struct RegionSetting {
 
 impl Default for RegionSetting {
     fn default() -> Self {
-        Self { force_n: 15.0, pitch_gain: 0.07 }
+        Self {
+            force_n: 15.0,
+            pitch_gain: 0.07,
+        }
     }
 }
 

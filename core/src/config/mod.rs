@@ -59,18 +59,29 @@ impl Scenario {
 /// Read, parse and validate a scenario file.
 pub fn load_scenario(path: &Path) -> Result<Scenario, ConfigError> {
     let origin = path.display().to_string();
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| ConfigError::Read { file: origin.clone(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        file: origin.clone(),
+        source,
+    })?;
     Scenario::from_toml_str(&text, &origin)
 }
 
 /// Deserialize any typed TOML document, reporting the failing key path.
-pub fn parse_toml<T: for<'de> Deserialize<'de>>(text: &str, origin: &str) -> Result<T, ConfigError> {
-    let de = toml::Deserializer::parse(text)
-        .map_err(|e| ConfigError::Syntax { file: origin.to_owned(), message: e.to_string() })?;
+pub fn parse_toml<T: for<'de> Deserialize<'de>>(
+    text: &str,
+    origin: &str,
+) -> Result<T, ConfigError> {
+    let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Syntax {
+        file: origin.to_owned(),
+        message: e.to_string(),
+    })?;
     serde_path_to_error::deserialize(de).map_err(|e| {
         let key = e.path().to_string();
         let message = e.into_inner().to_string().trim().to_owned();
-        ConfigError::Key { file: origin.to_owned(), key, message }
+        ConfigError::Key {
+            file: origin.to_owned(),
+            key,
+            message,
+        }
     })
 }

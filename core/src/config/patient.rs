@@ -24,7 +24,10 @@ pub struct Breathing {
 
 impl Default for Breathing {
     fn default() -> Self {
-        Self { amplitude_mm: 3.0, period_s: 4.0 }
+        Self {
+            amplitude_mm: 3.0,
+            period_s: 4.0,
+        }
     }
 }
 
@@ -87,9 +90,18 @@ impl Default for Patient {
             kyphosis_deg: 35.0,
             lordosis_deg: 45.0,
             skin_mm: 2.0,
-            fat_mm: RegionPair { lumbar: 18.0, thoracic: 8.0 },
-            muscle_mm: RegionPair { lumbar: 25.0, thoracic: 15.0 },
-            stiffness_n_per_mm: RegionPair { lumbar: 0.8, thoracic: 1.5 },
+            fat_mm: RegionPair {
+                lumbar: 18.0,
+                thoracic: 8.0,
+            },
+            muscle_mm: RegionPair {
+                lumbar: 25.0,
+                thoracic: 15.0,
+            },
+            stiffness_n_per_mm: RegionPair {
+                lumbar: 0.8,
+                thoracic: 1.5,
+            },
             breathing: Breathing::default(),
             apical_rotation_per_cobb: 0.3,
             curve: Vec::new(),

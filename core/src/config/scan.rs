@@ -15,7 +15,11 @@ pub struct Workspace {
 
 impl Default for Workspace {
     fn default() -> Self {
-        Self { x_mm: [-150.0, 150.0], y_mm: [-60.0, 700.0], z_mm: [-150.0, 150.0] }
+        Self {
+            x_mm: [-150.0, 150.0],
+            y_mm: [-60.0, 700.0],
+            z_mm: [-150.0, 150.0],
+        }
     }
 }
 
@@ -126,7 +130,14 @@ pub struct ProbeConfig {
 
 impl Default for ProbeConfig {
     fn default() -> Self {
-        Self { width_mm: 80.0, depth_mm: 60.0, width_px: 640, height_px: 480, frequency_mhz: 7.5, fps: 10.0 }
+        Self {
+            width_mm: 80.0,
+            depth_mm: 60.0,
+            width_px: 640,
+            height_px: 480,
+            frequency_mhz: 7.5,
+            fps: 10.0,
+        }
     }
 }
 

@@ -13,14 +13,23 @@ pub(crate) struct Violation {
 
 impl Violation {
     pub(crate) fn into_error(self, file: &str) -> ConfigError {
-        ConfigError::Invalid { file: file.to_owned(), key: self.key, value: self.value, allowed: self.allowed }
+        ConfigError::Invalid {
+            file: file.to_owned(),
+            key: self.key,
+            value: self.value,
+            allowed: self.allowed,
+        }
     }
 }
 
 type Check = Result<(), Violation>;
 
 fn violation(key: &str, value: impl ToString, allowed: impl ToString) -> Violation {
-    Violation { key: key.to_owned(), value: value.to_string(), allowed: allowed.to_string() }
+    Violation {
+        key: key.to_owned(),
+        value: value.to_string(),
+        allowed: allowed.to_string(),
+    }
 }
 
 /// `lo <= v <= hi`, finite.
@@ -37,7 +46,11 @@ fn above(key: &str, v: f64, lo: f64, hi: f64) -> Check {
     if v.is_finite() && v > lo && v <= hi {
         Ok(())
     } else {
-        Err(violation(key, v, format!("a number above {lo}, at most {hi}")))
+        Err(violation(
+            key,
+            v,
+            format!("a number above {lo}, at most {hi}"),
+        ))
     }
 }
 
@@ -51,13 +64,22 @@ fn range(key: &str, r: [f64; 2]) -> Check {
     if r.iter().all(|v| v.is_finite()) && r[0] < 0.0 && r[1] > 0.0 {
         Ok(())
     } else {
-        Err(violation(key, format!("[{}, {}]", r[0], r[1]), "[min, max] with min < 0 < max (the start pose is inside)"))
+        Err(violation(
+            key,
+            format!("[{}, {}]", r[0], r[1]),
+            "[min, max] with min < 0 < max (the start pose is inside)",
+        ))
     }
 }
 
 fn moment(key: &str, g: &MomentGains) -> Check {
     within(&format!("{key}.gain"), g.gain, 0.0, 10.0)?;
-    above(&format!("{key}.moment_clip_nm"), g.moment_clip_nm, 0.0, 50.0)?;
+    above(
+        &format!("{key}.moment_clip_nm"),
+        g.moment_clip_nm,
+        0.0,
+        50.0,
+    )?;
     above(&format!("{key}.max_deg_s"), g.max_deg_s, 0.0, 90.0)
 }
 
@@ -68,8 +90,8 @@ impl Scenario {
             return Err(violation("name", "\"\"", "a non-empty name"));
         }
         self.validate_patient()?;
-        self.validate_scan()?;
-        self.validate_gains()
+        self.validate_gains()?;
+        self.validate_scan()
     }
 
     fn validate_patient(&self) -> Check {
@@ -80,10 +102,31 @@ impl Scenario {
         within("patient.skin_mm", p.skin_mm, 0.5, 5.0)?;
         pair("patient.fat_mm", &p.fat_mm, 0.0, 60.0, false)?;
         pair("patient.muscle_mm", &p.muscle_mm, 0.0, 80.0, false)?;
-        pair("patient.stiffness_n_per_mm", &p.stiffness_n_per_mm, 0.0, 20.0, true)?;
-        within("patient.breathing.amplitude_mm", p.breathing.amplitude_mm, 0.0, 20.0)?;
-        within("patient.breathing.period_s", p.breathing.period_s, 1.0, 30.0)?;
-        within("patient.apical_rotation_per_cobb", p.apical_rotation_per_cobb, 0.0, 0.6)?;
+        pair(
+            "patient.stiffness_n_per_mm",
+            &p.stiffness_n_per_mm,
+            0.0,
+            20.0,
+            true,
+        )?;
+        within(
+            "patient.breathing.amplitude_mm",
+            p.breathing.amplitude_mm,
+            0.0,
+            20.0,
+        )?;
+        within(
+            "patient.breathing.period_s",
+            p.breathing.period_s,
+            1.0,
+            30.0,
+        )?;
+        within(
+            "patient.apical_rotation_per_cobb",
+            p.apical_rotation_per_cobb,
+            0.0,
+            0.6,
+        )?;
         let mut previous: Option<(usize, VertebraLevel)> = None;
         let mut curves: Vec<_> = p.curve.iter().enumerate().collect();
         curves.sort_by_key(|(_, c)| c.lower);
@@ -103,7 +146,9 @@ impl Scenario {
                 return Err(violation(
                     &format!("{key}.lower"),
                     c.lower,
-                    format!("a level at or above {prev_upper}, the upper end of patient.curve[{j}]: curves may share an end vertebra but not overlap"),
+                    format!(
+                        "a level at or above {prev_upper}, the upper end of patient.curve[{j}]: curves may share an end vertebra but not overlap"
+                    ),
                 ));
             }
             previous = Some((i, c.upper));
@@ -122,24 +167,49 @@ impl Scenario {
         }
         above("scan.speed_mm_s", s.speed_mm_s, 0.0, 20.0)?;
         above("scan.touch_n", s.touch_n, 0.0, f.f_max_n)?;
-        above("scan.first_contact_n", s.first_contact_n, s.touch_n, f.f_max_n)?;
+        above(
+            "scan.first_contact_n",
+            s.first_contact_n,
+            s.touch_n,
+            f.f_max_n,
+        )?;
         above("scan.approach_speed_mm_s", s.approach_speed_mm_s, 0.0, 50.0)?;
         above("scan.approach_max_mm", s.approach_max_mm, 0.0, 300.0)?;
-        above("scan.contact_threshold_n", s.contact_threshold_n, 0.0, s.first_contact_n)?;
+        above(
+            "scan.contact_threshold_n",
+            s.contact_threshold_n,
+            0.0,
+            s.first_contact_n,
+        )?;
         above("scan.contact_grace_s", s.contact_grace_s, 0.0, 10.0)?;
         above("scan.sensor_timeout_s", s.sensor_timeout_s, 0.0, 5.0)?;
         above("scan.frame_hold_s", s.frame_hold_s, 0.0, 10.0)?;
-        above("scan.frame_timeout_s", s.frame_timeout_s, s.frame_hold_s, 60.0)?;
+        above(
+            "scan.frame_timeout_s",
+            s.frame_timeout_s,
+            s.frame_hold_s,
+            60.0,
+        )?;
         above("scan.retract_speed_mm_s", s.retract_speed_mm_s, 0.0, 100.0)?;
         above("scan.retract_mm", s.retract_mm, 0.0, 300.0)?;
         within("scan.control_hz", s.control_hz, 1.0, 1000.0)?;
         above("scan.linear_accel_mm_s2", s.linear_accel_mm_s2, 0.0, 5000.0)?;
-        above("scan.angular_accel_deg_s2", s.angular_accel_deg_s2, 0.0, 3600.0)?;
+        above(
+            "scan.angular_accel_deg_s2",
+            s.angular_accel_deg_s2,
+            0.0,
+            3600.0,
+        )?;
         above("scan.stop_decel_mm_s2", s.stop_decel_mm_s2, 0.0, 10000.0)?;
         if let Some(d) = s.max_duration_s {
             above("scan.max_duration_s", d, 0.0, 7200.0)?;
         }
-        above("scan.min_level_spacing_mm", s.min_level_spacing_mm, 0.0, 50.0)?;
+        above(
+            "scan.min_level_spacing_mm",
+            s.min_level_spacing_mm,
+            0.0,
+            50.0,
+        )?;
         range("scan.workspace.x_mm", s.workspace.x_mm)?;
         range("scan.workspace.y_mm", s.workspace.y_mm)?;
         range("scan.workspace.z_mm", s.workspace.z_mm)?;
@@ -158,12 +228,21 @@ impl Scenario {
         within("gains.force.ki", g.force.ki, 0.0, 1.0)?;
         within("gains.force.kd", g.force.kd, 0.0, 1.0)?;
         above("gains.force.v_lim_mm_s", g.force.v_lim_mm_s, 0.0, 100.0)?;
-        within("gains.force.moving_average", g.force.moving_average as f64, 1.0, 1000.0)?;
-        above("gains.force.f_max_n", g.force.f_max_n, 0.0, g.force.f_crit_n)?;
-        if g.force.f_max_n >= g.force.f_crit_n {
-            return Err(violation("gains.force.f_max_n", g.force.f_max_n, "below gains.force.f_crit_n"));
-        }
+        within(
+            "gains.force.moving_average",
+            g.force.moving_average as f64,
+            1.0,
+            1000.0,
+        )?;
         above("gains.force.f_crit_n", g.force.f_crit_n, 0.0, 100.0)?;
+        let f_max = g.force.f_max_n;
+        if !(f_max.is_finite() && f_max > 0.0 && f_max < g.force.f_crit_n) {
+            let allowed = format!(
+                "a number above 0 and below gains.force.f_crit_n ({})",
+                g.force.f_crit_n
+            );
+            return Err(violation("gains.force.f_max_n", f_max, allowed));
+        }
         within("gains.lateral.gain_near", g.lateral.gain_near, 0.0, 10.0)?;
         within("gains.lateral.gain_far", g.lateral.gain_far, 0.0, 10.0)?;
         above("gains.lateral.switch_px", g.lateral.switch_px, 0.0, 4096.0)?;
@@ -178,13 +257,42 @@ impl Scenario {
         above("gains.kalman.r", g.kalman.r, 0.0, 1e9)?;
         within("gains.kalman.threshold", g.kalman.threshold, 0.0, 0.999)?;
         let r = &g.region;
-        for (name, s) in [("sacrum", r.sacrum), ("lumbar", r.lumbar), ("thoracic", r.thoracic)] {
-            above(&format!("gains.region.{name}.force_n"), s.force_n, 0.0, g.force.f_max_n)?;
-            within(&format!("gains.region.{name}.pitch_gain"), s.pitch_gain, 0.0, 10.0)?;
+        for (name, s) in [
+            ("sacrum", r.sacrum),
+            ("lumbar", r.lumbar),
+            ("thoracic", r.thoracic),
+        ] {
+            above(
+                &format!("gains.region.{name}.force_n"),
+                s.force_n,
+                0.0,
+                g.force.f_max_n,
+            )?;
+            within(
+                &format!("gains.region.{name}.pitch_gain"),
+                s.pitch_gain,
+                0.0,
+                10.0,
+            )?;
         }
         above("gains.region.min_probability", r.min_probability, 0.0, 1.0)?;
-        within("gains.region.min_frames", f64::from(r.min_frames), 1.0, 1000.0)?;
-        above("gains.region.force_ramp_n_per_s", r.force_ramp_n_per_s, 0.0, 1000.0)?;
-        above("gains.region.pitch_gain_ramp_per_s", r.pitch_gain_ramp_per_s, 0.0, 100.0)
+        within(
+            "gains.region.min_frames",
+            f64::from(r.min_frames),
+            1.0,
+            1000.0,
+        )?;
+        above(
+            "gains.region.force_ramp_n_per_s",
+            r.force_ramp_n_per_s,
+            0.0,
+            1000.0,
+        )?;
+        above(
+            "gains.region.pitch_gain_ramp_per_s",
+            r.pitch_gain_ramp_per_s,
+            0.0,
+            100.0,
+        )
     }
 }

@@ -12,7 +12,11 @@ pub struct Climb {
 impl Climb {
     /// Climb at `speed` (m/s), changing speed by at most `accel` (m/s^2).
     pub fn new(speed: f64, accel: f64) -> Self {
-        Self { speed, accel, v: 0.0 }
+        Self {
+            speed,
+            accel,
+            v: 0.0,
+        }
     }
 
     /// One step of `dt` seconds; `hold` pauses the climb.
@@ -42,6 +46,10 @@ mod tests {
         assert!(v.windows(2).all(|w| w[1] >= w[0]));
         let held: Vec<f64> = (0..30).map(|_| c.step(dt, true)).collect();
         assert_eq!(*held.last().unwrap(), 0.0);
-        assert!(held.windows(2).all(|w| (w[0] - w[1]).abs() <= 0.01 * dt + 1e-15), "never steps");
+        assert!(
+            held.windows(2)
+                .all(|w| (w[0] - w[1]).abs() <= 0.01 * dt + 1e-15),
+            "never steps"
+        );
     }
 }

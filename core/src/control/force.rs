@@ -38,7 +38,11 @@ pub struct ForcePid {
 impl ForcePid {
     /// A controller with an empty integral.
     pub fn new(gains: ForceGains) -> Self {
-        Self { gains, integral: 0.0, previous: None }
+        Self {
+            gains,
+            integral: 0.0,
+            previous: None,
+        }
     }
 
     /// The integral term's contribution (m/s).
@@ -57,23 +61,31 @@ impl ForcePid {
         let g = &self.gains;
         let v_lim = g.v_lim_mm_s * 1e-3;
         if !(measured.is_finite() && setpoint.is_finite() && dt.is_finite() && dt > 0.0) {
-            return ForceOutput { v_z: 0.0, limit: ForceLimit::Critical };
+            return ForceOutput {
+                v_z: 0.0,
+                limit: ForceLimit::Critical,
+            };
         }
         if measured >= g.f_crit_n {
             self.previous = Some(measured);
-            return ForceOutput { v_z: 0.0, limit: ForceLimit::Critical };
+            return ForceOutput {
+                v_z: 0.0,
+                limit: ForceLimit::Critical,
+            };
         }
         let derivative = self.previous.map_or(0.0, |p| (measured - p) / dt);
         self.previous = Some(measured);
         if measured >= g.f_max_n {
-            return ForceOutput { v_z: -v_lim, limit: ForceLimit::OverMax };
+            return ForceOutput {
+                v_z: -v_lim,
+                limit: ForceLimit::OverMax,
+            };
         }
         let e = setpoint - measured;
         let unclipped = g.kp * e + g.ki * (self.integral + e * dt) - g.kd * derivative;
-        let clipped = clip(unclipped, v_lim);
         // Conditional integration: only integrate when the output is not pushing further
         // into the clip, and keep Ki * integral within the clip.
-        let pushing_into_clip = clipped != unclipped && unclipped.signum() == e.signum();
+        let pushing_into_clip = unclipped.abs() > v_lim && unclipped.signum() == e.signum();
         if !pushing_into_clip {
             self.integral += e * dt;
             if g.ki > 0.0 {
@@ -82,7 +94,11 @@ impl ForcePid {
             }
         }
         let v_z = clip(g.kp * e + g.ki * self.integral - g.kd * derivative, v_lim);
-        let limit = if (v_z.abs() - v_lim).abs() < 1e-15 { ForceLimit::Clipped } else { ForceLimit::None };
+        let limit = if (v_z.abs() - v_lim).abs() < 1e-15 {
+            ForceLimit::Clipped
+        } else {
+            ForceLimit::None
+        };
         ForceOutput { v_z, limit }
     }
 }
@@ -94,7 +110,12 @@ mod tests {
     const DT: f64 = 1.0 / 30.0;
 
     /// A probe pressing a linear spring of `k` N/m: returns the force trace.
-    fn simulate(pid: &mut ForcePid, setpoint: impl Fn(usize) -> f64, k: f64, steps: usize) -> Vec<(f64, f64)> {
+    fn simulate(
+        pid: &mut ForcePid,
+        setpoint: impl Fn(usize) -> f64,
+        k: f64,
+        steps: usize,
+    ) -> Vec<(f64, f64)> {
         let mut z: f64 = 0.0; // penetration (m)
         (0..steps)
             .map(|i| {
@@ -114,7 +135,10 @@ mod tests {
         assert!((last - 15.0).abs() < 0.2, "settles: {last}");
         let max = trace.iter().map(|t| t.0).fold(0.0, f64::max);
         assert!(max < 30.0, "peak {max}");
-        assert!(trace.iter().all(|t| t.1.abs() <= 0.002 + 1e-12), "v_lim holds");
+        assert!(
+            trace.iter().all(|t| t.1.abs() <= 0.002 + 1e-12),
+            "v_lim holds"
+        );
     }
 
     #[test]
@@ -131,7 +155,13 @@ mod tests {
     fn no_derivative_kick_on_setpoint_change() {
         // Settled at 15 N, then the setpoint steps to 12 N: the change in output is only
         // the proportional and integral part, never the derivative's 1/dt spike.
-        let gains = ForceGains { kp: 3e-4, ki: 0.0, kd: 3e-3, v_lim_mm_s: 50.0, ..ForceGains::default() };
+        let gains = ForceGains {
+            kp: 3e-4,
+            ki: 0.0,
+            kd: 3e-3,
+            v_lim_mm_s: 50.0,
+            ..ForceGains::default()
+        };
         let mut pid = ForcePid::new(gains);
         for _ in 0..10 {
             pid.step(15.0, 15.0, DT);
@@ -139,17 +169,35 @@ mod tests {
         let before = pid.step(15.0, 15.0, DT).v_z;
         let after = pid.step(12.0, 15.0, DT).v_z;
         let expected_jump = gains.kp * -3.0;
-        assert!((after - before - expected_jump).abs() < 1e-12, "jump {} vs {}", after - before, expected_jump);
+        assert!(
+            (after - before - expected_jump).abs() < 1e-12,
+            "jump {} vs {}",
+            after - before,
+            expected_jump
+        );
         // Derivative on error would have added kd * 3 N / dt = 0.27 m/s.
     }
 
     #[test]
     fn derivative_acts_on_measurement() {
-        let gains = ForceGains { kp: 0.0, ki: 0.0, kd: 1e-3, v_lim_mm_s: 100.0, ..ForceGains::default() };
+        let gains = ForceGains {
+            kp: 0.0,
+            ki: 0.0,
+            kd: 1e-3,
+            v_lim_mm_s: 100.0,
+            ..ForceGains::default()
+        };
         let mut pid = ForcePid::new(gains);
-        assert_eq!(pid.step(10.0, 10.0, DT).v_z, 0.0, "first step has no derivative");
+        assert_eq!(
+            pid.step(10.0, 10.0, DT).v_z,
+            0.0,
+            "first step has no derivative"
+        );
         let v = pid.step(10.0, 11.0, DT).v_z;
-        assert!((v + 1e-3 * 30.0).abs() < 1e-9, "rising force pulls back: {v}");
+        assert!(
+            (v + 1e-3 * 30.0).abs() < 1e-9,
+            "rising force pulls back: {v}"
+        );
     }
 
     #[test]
@@ -159,7 +207,11 @@ mod tests {
         for _ in 0..30 * 60 {
             pid.step(15.0, 0.0, DT);
         }
-        assert!(pid.integral_term() <= 0.002 + 1e-12, "integral term {}", pid.integral_term());
+        assert!(
+            pid.integral_term() <= 0.002 + 1e-12,
+            "integral term {}",
+            pid.integral_term()
+        );
         // On contact at 20 N the output turns negative within a few cycles instead of
         // staying positive while a huge integral unwinds.
         let mut steps = 0;

@@ -15,7 +15,11 @@ pub struct LateralServo {
 impl LateralServo {
     /// A servo at rest.
     pub fn new(gains: LateralGains, geometry: ProbeGeometry) -> Self {
-        Self { gains, geometry, v_prev: 0.0 }
+        Self {
+            gains,
+            geometry,
+            v_prev: 0.0,
+        }
     }
 
     /// One control step from the estimated spinous-process column (px): `v_x` (m/s).
@@ -24,10 +28,17 @@ impl LateralServo {
         if !dx_px.is_finite() {
             return self.v_prev;
         }
-        let k = if dx_px.abs() < self.gains.switch_px { self.gains.gain_near } else { self.gains.gain_far };
+        let k = if dx_px.abs() < self.gains.switch_px {
+            self.gains.gain_near
+        } else {
+            self.gains.gain_far
+        };
         let raw = -k * self.geometry.offset_m(u_px);
         let a = self.gains.alpha;
-        self.v_prev = clip(a * raw + (1.0 - a) * self.v_prev, self.gains.v_max_mm_s * 1e-3);
+        self.v_prev = clip(
+            a * raw + (1.0 - a) * self.v_prev,
+            self.gains.v_max_mm_s * 1e-3,
+        );
         self.v_prev
     }
 
@@ -42,7 +53,13 @@ mod tests {
     use super::*;
 
     fn servo(alpha: f64) -> LateralServo {
-        LateralServo::new(LateralGains { alpha, ..LateralGains::default() }, ProbeGeometry::default())
+        LateralServo::new(
+            LateralGains {
+                alpha,
+                ..LateralGains::default()
+            },
+            ProbeGeometry::default(),
+        )
     }
 
     #[test]
@@ -69,7 +86,10 @@ mod tests {
         let v: Vec<f64> = (0..6).map(|_| s.step(400.0)).collect();
         assert!((v[0] - 0.5 * target).abs() < 1e-12);
         assert!((v[1] - 0.75 * target).abs() < 1e-12);
-        assert!(v.windows(2).all(|w| w[1].abs() > w[0].abs()), "monotone approach: {v:?}");
+        assert!(
+            v.windows(2).all(|w| w[1].abs() > w[0].abs()),
+            "monotone approach: {v:?}"
+        );
         assert!((v[5] - target).abs() < 0.02 * target.abs());
     }
 

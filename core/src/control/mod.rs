@@ -16,7 +16,11 @@ pub use schedule::RegionSchedule;
 
 /// Clamp `v` to `[-limit, limit]`; a non-finite `v` gives 0 so it never reaches a command.
 pub fn clip(v: f64, limit: f64) -> f64 {
-    if v.is_finite() { v.clamp(-limit, limit) } else { 0.0 }
+    if v.is_finite() {
+        v.clamp(-limit, limit)
+    } else {
+        0.0
+    }
 }
 
 /// Move `current` toward `target` by at most `max_step`.

@@ -11,7 +11,10 @@ impl<const N: usize> MovingAverage<N> {
     /// An empty average over `window` samples (at least 1).
     pub fn new(window: usize) -> Self {
         let window = window.max(1);
-        Self { window, samples: VecDeque::with_capacity(window) }
+        Self {
+            window,
+            samples: VecDeque::with_capacity(window),
+        }
     }
 
     /// Add a sample.

@@ -49,7 +49,9 @@ impl YawAlign {
     /// Rotation rate about TCP z (rad/s) from the heading error (rad), if known.
     pub fn step(&self, heading_error: Option<f64>) -> f64 {
         match heading_error {
-            Some(psi) if self.gains.enabled => clip(-self.gains.gain * psi, self.gains.max_deg_s.to_radians()),
+            Some(psi) if self.gains.enabled => {
+                clip(-self.gains.gain * psi, self.gains.max_deg_s.to_radians())
+            }
             _ => 0.0,
         }
     }
@@ -75,7 +77,10 @@ mod tests {
 
     #[test]
     fn disabled_laws_do_nothing() {
-        let off = MomentRotation::new(MomentGains { enabled: false, ..MomentGains::default() });
+        let off = MomentRotation::new(MomentGains {
+            enabled: false,
+            ..MomentGains::default()
+        });
         assert_eq!(off.step(0.5), 0.0);
         let yaw = YawAlign::new(YawGains::default());
         assert_eq!(yaw.step(Some(0.2)), 0.0, "yaw alignment is off by default");
@@ -83,7 +88,10 @@ mod tests {
 
     #[test]
     fn yaw_turns_toward_the_path() {
-        let yaw = YawAlign::new(YawGains { enabled: true, ..YawGains::default() });
+        let yaw = YawAlign::new(YawGains {
+            enabled: true,
+            ..YawGains::default()
+        });
         // Path heading toward +x: rotate negatively about z, which turns +y toward +x.
         assert!(yaw.step(Some(0.1)) < 0.0);
         assert!(yaw.step(Some(-0.1)) > 0.0);

@@ -28,7 +28,12 @@ fn rank(r: SpineRegion) -> u8 {
 impl RegionSchedule {
     /// Start in `start` with its settings.
     pub fn new(gains: RegionGains, start: SpineRegion) -> Self {
-        Self { gains, active: start, candidate: None, current: gains.setting(start) }
+        Self {
+            gains,
+            active: start,
+            candidate: None,
+            current: gains.setting(start),
+        }
     }
 
     /// The region whose settings are the target.
@@ -43,9 +48,14 @@ impl RegionSchedule {
 
     /// One frame's evidence: the most probable region and its probability, or `None` for
     /// an intervertebral gap. Returns the new region when this frame switched it.
-    pub fn observe(&mut self, region: Option<SpineRegion>, probability: f64) -> Option<SpineRegion> {
-        let Some(region) = region else { return None };
-        if region == self.active || rank(region) < rank(self.active) || !(probability >= self.gains.min_probability) {
+    pub fn observe(
+        &mut self,
+        region: Option<SpineRegion>,
+        probability: f64,
+    ) -> Option<SpineRegion> {
+        let region = region?;
+        let confident = probability >= self.gains.min_probability;
+        if region == self.active || rank(region) < rank(self.active) || !confident {
             self.candidate = None;
             return None;
         }
@@ -67,9 +77,16 @@ impl RegionSchedule {
     pub fn step(&mut self, dt: f64) -> RegionSetting {
         let target = self.gains.setting(self.active);
         let dt = dt.max(0.0);
-        self.current.force_n = ramp_toward(self.current.force_n, target.force_n, self.gains.force_ramp_n_per_s * dt);
-        self.current.pitch_gain =
-            ramp_toward(self.current.pitch_gain, target.pitch_gain, self.gains.pitch_gain_ramp_per_s * dt);
+        self.current.force_n = ramp_toward(
+            self.current.force_n,
+            target.force_n,
+            self.gains.force_ramp_n_per_s * dt,
+        );
+        self.current.pitch_gain = ramp_toward(
+            self.current.pitch_gain,
+            target.pitch_gain,
+            self.gains.pitch_gain_ramp_per_s * dt,
+        );
         self.current
     }
 }
@@ -80,9 +97,18 @@ mod tests {
 
     fn gains() -> RegionGains {
         RegionGains {
-            sacrum: RegionSetting { force_n: 15.0, pitch_gain: 0.07 },
-            lumbar: RegionSetting { force_n: 18.0, pitch_gain: 0.05 },
-            thoracic: RegionSetting { force_n: 12.0, pitch_gain: 0.10 },
+            sacrum: RegionSetting {
+                force_n: 15.0,
+                pitch_gain: 0.07,
+            },
+            lumbar: RegionSetting {
+                force_n: 18.0,
+                pitch_gain: 0.05,
+            },
+            thoracic: RegionSetting {
+                force_n: 12.0,
+                pitch_gain: 0.10,
+            },
             min_frames: 3,
             ..RegionGains::default()
         }
@@ -108,7 +134,10 @@ mod tests {
         assert_eq!(s.observe(Some(SpineRegion::Lumbar), 0.8), None);
         assert_eq!(s.observe(None, 0.0), None);
         assert_eq!(s.observe(Some(SpineRegion::Lumbar), 0.8), None);
-        assert_eq!(s.observe(Some(SpineRegion::Lumbar), 0.8), Some(SpineRegion::Lumbar));
+        assert_eq!(
+            s.observe(Some(SpineRegion::Lumbar), 0.8),
+            Some(SpineRegion::Lumbar)
+        );
         // Never back down the spine.
         for _ in 0..10 {
             s.observe(Some(SpineRegion::Sacrum), 1.0);

@@ -14,7 +14,11 @@ pub struct ImagingSettings {
 
 impl Default for ImagingSettings {
     fn default() -> Self {
-        Self { depth_mm: 60.0, gain_db: 0.0, frequency_mhz: 7.5 }
+        Self {
+            depth_mm: 60.0,
+            gain_db: 0.0,
+            frequency_mhz: 7.5,
+        }
     }
 }
 
@@ -82,9 +86,21 @@ impl UltrasoundFrame {
         }
         let expected = width as usize * height as usize;
         if pixels.len() != expected {
-            return Err(FrameError::SizeMismatch { width, height, expected, len: pixels.len() });
+            return Err(FrameError::SizeMismatch {
+                width,
+                height,
+                expected,
+                len: pixels.len(),
+            });
         }
-        Ok(Self { t, width, height, pixels, settings, truth: None })
+        Ok(Self {
+            t,
+            width,
+            height,
+            pixels,
+            settings,
+            truth: None,
+        })
     }
 
     /// Attach ground truth.
@@ -131,9 +147,17 @@ mod tests {
         assert!(UltrasoundFrame::new(0.0, 640, 480, vec![0; 640 * 480], s).is_ok());
         assert_eq!(
             UltrasoundFrame::new(0.0, 640, 480, vec![0; 640 * 479], s),
-            Err(FrameError::SizeMismatch { width: 640, height: 480, expected: 307_200, len: 306_560 })
+            Err(FrameError::SizeMismatch {
+                width: 640,
+                height: 480,
+                expected: 307_200,
+                len: 306_560
+            })
         );
-        assert!(matches!(UltrasoundFrame::new(0.0, 0, 480, vec![], s), Err(FrameError::Empty { .. })));
+        assert!(matches!(
+            UltrasoundFrame::new(0.0, 0, 480, vec![], s),
+            Err(FrameError::Empty { .. })
+        ));
         let f = UltrasoundFrame::new(0.0, 2, 2, vec![1, 2, 3, 4], s).unwrap();
         assert_eq!(f.get(1, 1), Some(4));
         assert_eq!(f.get(2, 0), None);

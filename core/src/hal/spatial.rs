@@ -18,7 +18,10 @@ impl Twist {
 
     /// Whether every component is finite.
     pub fn is_finite(&self) -> bool {
-        self.linear.iter().chain(self.angular.iter()).all(|v| v.is_finite())
+        self.linear
+            .iter()
+            .chain(self.angular.iter())
+            .all(|v| v.is_finite())
     }
 }
 
@@ -34,6 +37,9 @@ pub struct Wrench {
 impl Wrench {
     /// Whether every component is finite.
     pub fn is_finite(&self) -> bool {
-        self.force.iter().chain(self.torque.iter()).all(|v| v.is_finite())
+        self.force
+            .iter()
+            .chain(self.torque.iter())
+            .all(|v| v.is_finite())
     }
 }

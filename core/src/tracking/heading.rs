@@ -12,7 +12,10 @@ pub struct PathHeading {
 impl PathHeading {
     /// An empty estimator over `window` metres.
     pub fn new(window: f64) -> Self {
-        Self { window, points: VecDeque::new() }
+        Self {
+            window,
+            points: VecDeque::new(),
+        }
     }
 
     /// Add a path point (x, y) in metres.
@@ -37,9 +40,13 @@ impl PathHeading {
         if last.1 - first.1 < 0.5 * self.window || n < 3.0 {
             return None;
         }
-        let (mx, my) = self.points.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
-        let (sxy, syy) =
-            self.points.iter().fold((0.0, 0.0), |a, p| (a.0 + (p.0 - mx) * (p.1 - my), a.1 + (p.1 - my).powi(2)));
+        let (mx, my) = self
+            .points
+            .iter()
+            .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+        let (sxy, syy) = self.points.iter().fold((0.0, 0.0), |a, p| {
+            (a.0 + (p.0 - mx) * (p.1 - my), a.1 + (p.1 - my).powi(2))
+        });
         (syy > 0.0).then(|| (sxy / syy).atan())
     }
 }
@@ -55,10 +62,18 @@ mod tests {
         for i in 0..100 {
             let y = i as f64 * 0.001;
             // Straight up for 50 mm, then 10 degrees toward +x.
-            let x = if y < 0.05 { 0.0 } else { (y - 0.05) * 10f64.to_radians().tan() };
+            let x = if y < 0.05 {
+                0.0
+            } else {
+                (y - 0.05) * 10f64.to_radians().tan()
+            };
             h.push(x, y);
         }
         let psi = h.heading().unwrap();
-        assert!((psi - 10f64.to_radians()).abs() < 1e-9, "{}", psi.to_degrees());
+        assert!(
+            (psi - 10f64.to_radians()).abs() < 1e-9,
+            "{}",
+            psi.to_degrees()
+        );
     }
 }

@@ -28,7 +28,11 @@ impl Kalman1d {
     /// Start at `initial_px` (the image centre, where the operator placed the probe)
     /// with variance R.
     pub fn new(gains: KalmanGains, initial_px: f64) -> Self {
-        Self { gains, x: initial_px, p: gains.r }
+        Self {
+            gains,
+            x: initial_px,
+            p: gains.r,
+        }
     }
 
     /// Current estimate (px).
@@ -58,7 +62,11 @@ impl Kalman1d {
             }
             _ => false,
         };
-        KalmanStep { estimate_px: self.x, variance_px2: self.p, accepted }
+        KalmanStep {
+            estimate_px: self.x,
+            variance_px2: self.p,
+            accepted,
+        }
     }
 }
 
@@ -81,7 +89,11 @@ mod tests {
         let q: f64 = 0.5;
         let r = 500.0;
         let p_post = ((q * q + 4.0 * q * r).sqrt() - q) / 2.0;
-        assert!((f.variance() - p_post).abs() < 0.1, "{} vs {p_post}", f.variance());
+        assert!(
+            (f.variance() - p_post).abs() < 0.1,
+            "{} vs {p_post}",
+            f.variance()
+        );
     }
 
     #[test]
@@ -97,7 +109,10 @@ mod tests {
             assert!(!s.accepted);
         }
         assert_eq!(f.estimate(), before, "the estimate holds across the gap");
-        assert!((f.variance() - (var_before + 20.0 * 0.5)).abs() < 1e-9, "variance grows by Q per frame");
+        assert!(
+            (f.variance() - (var_before + 20.0 * 0.5)).abs() < 1e-9,
+            "variance grows by Q per frame"
+        );
         f.step(0.0, None);
         assert_eq!(f.estimate(), before);
     }
@@ -108,12 +123,19 @@ mod tests {
         for _ in 0..100 {
             f.step(0.0, Some((320.0, 0.9)));
         }
-        assert!(!f.step(0.0, Some((600.0, 0.5))).accepted, "at the threshold is rejected");
+        assert!(
+            !f.step(0.0, Some((600.0, 0.5))).accepted,
+            "at the threshold is rejected"
+        );
         assert!(!f.step(0.0, Some((f64::NAN, 0.9))).accepted);
         assert!((f.estimate() - 320.0).abs() < 1e-9);
         // A confident outlier moves the estimate only by K * 280 px, a few px.
         let s = f.step(0.0, Some((600.0, 0.9)));
-        assert!(s.accepted && s.estimate_px - 320.0 < 15.0, "{}", s.estimate_px);
+        assert!(
+            s.accepted && s.estimate_px - 320.0 < 15.0,
+            "{}",
+            s.estimate_px
+        );
     }
 
     #[test]
@@ -121,7 +143,13 @@ mod tests {
         let mut off = filter();
         off.step(5.0, None);
         assert_eq!(off.estimate(), 320.0);
-        let mut on = Kalman1d::new(KalmanGains { motion_compensation: true, ..KalmanGains::default() }, 320.0);
+        let mut on = Kalman1d::new(
+            KalmanGains {
+                motion_compensation: true,
+                ..KalmanGains::default()
+            },
+            320.0,
+        );
         on.step(5.0, None);
         assert_eq!(on.estimate(), 325.0);
     }

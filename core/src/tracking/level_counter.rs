@@ -49,7 +49,11 @@ impl LevelCounter {
             return None;
         }
         self.run += 1;
-        let needed = if self.inside { self.frames_out } else { self.frames_in };
+        let needed = if self.inside {
+            self.frames_out
+        } else {
+            self.frames_in
+        };
         if self.run < needed {
             return None;
         }
@@ -78,7 +82,13 @@ mod tests {
 
     /// Alternating passages: `sp` confident frames, then `gap` unconfident ones, each
     /// frame climbing `step` metres.
-    fn run(counter: &mut LevelCounter, passages: usize, sp: usize, gap: usize, step: f64) -> Vec<VertebraLevel> {
+    fn run(
+        counter: &mut LevelCounter,
+        passages: usize,
+        sp: usize,
+        gap: usize,
+        step: f64,
+    ) -> Vec<VertebraLevel> {
         let mut y = 0.0;
         let mut out = Vec::new();
         for _ in 0..passages {

@@ -81,14 +81,40 @@ impl Centreline {
             })
             .collect();
         let level = |name: &str| name.parse().map(s).unwrap_or(0.0);
-        let (l1, t12, t4, t8, l3) = (level("L1"), level("T12"), level("T4"), level("T8"), level("L3"));
+        let (l1, t12, t4, t8, l3) = (
+            level("L1"),
+            level("T12"),
+            level("T4"),
+            level("T8"),
+            level("L3"),
+        );
         let sagittal = vec![
             // Lordosis L1-S1: the lumbar spine bows anteriorly, phi grows going up.
-            Bend { lower: s_levels[0], apex: l3, upper: l1, delta: patient.lordosis_deg.to_radians(), rotation: 0.0 },
+            Bend {
+                lower: s_levels[0],
+                apex: l3,
+                upper: l1,
+                delta: patient.lordosis_deg.to_radians(),
+                rotation: 0.0,
+            },
             // Kyphosis T12-T4 bows posteriorly, phi falls going up.
-            Bend { lower: t12, apex: t8, upper: t4, delta: -patient.kyphosis_deg.to_radians(), rotation: 0.0 },
+            Bend {
+                lower: t12,
+                apex: t8,
+                upper: t4,
+                delta: -patient.kyphosis_deg.to_radians(),
+                rotation: 0.0,
+            },
         ];
-        let mut c = Self { coronal, sagittal, theta0: 0.0, phi0: 0.0, s_min, ds: DS, points: Vec::new() };
+        let mut c = Self {
+            coronal,
+            sagittal,
+            theta0: 0.0,
+            phi0: 0.0,
+            s_min,
+            ds: DS,
+            points: Vec::new(),
+        };
         let s_top = *s_levels.last().unwrap_or(&0.0);
         let s_bottom = s_levels[0];
         for _ in 0..6 {
@@ -104,17 +130,30 @@ impl Centreline {
 
     /// Coronal tangent angle (rad) at arc length `s`.
     pub fn theta(&self, s: f64) -> f64 {
-        self.theta0 + self.coronal.iter().map(|b| b.delta * bump_step(s, b.lower, b.apex, b.upper).0).sum::<f64>()
+        self.theta0
+            + self
+                .coronal
+                .iter()
+                .map(|b| b.delta * bump_step(s, b.lower, b.apex, b.upper).0)
+                .sum::<f64>()
     }
 
     /// Sagittal tangent angle (rad) at `s`.
     pub fn phi(&self, s: f64) -> f64 {
-        self.phi0 + self.sagittal.iter().map(|b| b.delta * bump_step(s, b.lower, b.apex, b.upper).0).sum::<f64>()
+        self.phi0
+            + self
+                .sagittal
+                .iter()
+                .map(|b| b.delta * bump_step(s, b.lower, b.apex, b.upper).0)
+                .sum::<f64>()
     }
 
     /// Axial rotation (rad, about the tangent, right-handed about +y) at `s`.
     pub fn axial_rotation(&self, s: f64) -> f64 {
-        self.coronal.iter().map(|b| b.rotation * bump_step(s, b.lower, b.apex, b.upper).1).sum()
+        self.coronal
+            .iter()
+            .map(|b| b.rotation * bump_step(s, b.lower, b.apex, b.upper).1)
+            .sum()
     }
 
     /// Unit tangent at `s`.
@@ -152,8 +191,15 @@ impl Centreline {
         let f = ((s - self.s_min) / self.ds).clamp(0.0, (self.points.len() - 1) as f64);
         let i = (f.floor() as usize).min(self.points.len().saturating_sub(2));
         let w = f - i as f64;
-        let (a, b) = (self.points[i], self.points[(i + 1).min(self.points.len() - 1)]);
-        [a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2])]
+        let (a, b) = (
+            self.points[i],
+            self.points[(i + 1).min(self.points.len() - 1)],
+        );
+        [
+            a[0] + w * (b[0] - a[0]),
+            a[1] + w * (b[1] - a[1]),
+            a[2] + w * (b[2] - a[2]),
+        ]
     }
 
     /// Position (m, patient frame) at arc length `s`.
@@ -173,11 +219,17 @@ mod tests {
         assert_eq!(bump_step(2.0, l, a, u), (1.0, 0.0));
         let (mid, peak) = bump_step(a, l, a, u);
         assert!((peak - 1.0).abs() < 1e-12);
-        assert!((mid - 0.3).abs() < 1e-12, "area below the apex is l1/2 of (l1+l2)/2");
+        assert!(
+            (mid - 0.3).abs() < 1e-12,
+            "area below the apex is l1/2 of (l1+l2)/2"
+        );
         let mut prev = 0.0;
         for i in 0..=1000 {
             let (v, _) = bump_step(i as f64 / 1000.0, l, a, u);
-            assert!(v >= prev - 1e-12 && v - prev < 0.01, "monotone and continuous");
+            assert!(
+                v >= prev - 1e-12 && v - prev < 0.01,
+                "monotone and continuous"
+            );
             prev = v;
         }
     }

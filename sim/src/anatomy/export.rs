@@ -21,8 +21,14 @@ pub enum ExportError {
     Json(#[from] serde_json::Error),
 }
 
-fn write_file(path: &Path, f: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>) -> Result<(), ExportError> {
-    let io = |source| ExportError::Io { path: path.to_owned(), source };
+fn write_file(
+    path: &Path,
+    f: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+) -> Result<(), ExportError> {
+    let io = |source| ExportError::Io {
+        path: path.to_owned(),
+        source,
+    };
     let mut w = BufWriter::new(File::create(path).map_err(io)?);
     f(&mut w).and_then(|_| w.flush()).map_err(io)
 }
@@ -34,8 +40,15 @@ const SKIN_STEP: f64 = 0.002;
 
 /// Write `spine.obj` (one object per vertebra), `skin.obj`, `fat_muscle.obj` and
 /// `truth.json` into `dir` (created if missing). Returns the files written.
-pub fn write_anatomy(dir: &Path, anatomy: &Anatomy, scenario: &str) -> Result<Vec<PathBuf>, ExportError> {
-    std::fs::create_dir_all(dir).map_err(|source| ExportError::Io { path: dir.to_owned(), source })?;
+pub fn write_anatomy(
+    dir: &Path,
+    anatomy: &Anatomy,
+    scenario: &str,
+) -> Result<Vec<PathBuf>, ExportError> {
+    std::fs::create_dir_all(dir).map_err(|source| ExportError::Io {
+        path: dir.to_owned(),
+        source,
+    })?;
     let spine = dir.join("spine.obj");
     write_file(&spine, |w| {
         writeln!(w, "# spinetwin vertebrae, {}", super::PATIENT_FRAME)?;
@@ -47,10 +60,14 @@ pub fn write_anatomy(dir: &Path, anatomy: &Anatomy, scenario: &str) -> Result<Ve
         Ok(())
     })?;
     let skin = dir.join("skin.obj");
-    let skin_mesh = anatomy.back.skin_mesh(SKIN_HALF_WIDTH, SKIN_MARGIN, SKIN_STEP);
+    let skin_mesh = anatomy
+        .back
+        .skin_mesh(SKIN_HALF_WIDTH, SKIN_MARGIN, SKIN_STEP);
     write_file(&skin, |w| skin_mesh.write_obj(w, "skin", 0))?;
     let fat = dir.join("fat_muscle.obj");
-    let fat_mesh = anatomy.back.fat_muscle_mesh(SKIN_HALF_WIDTH, SKIN_MARGIN, SKIN_STEP);
+    let fat_mesh = anatomy
+        .back
+        .fat_muscle_mesh(SKIN_HALF_WIDTH, SKIN_MARGIN, SKIN_STEP);
     write_file(&fat, |w| fat_mesh.write_obj(w, "fat_muscle_boundary", 0))?;
     let truth = dir.join("truth.json");
     let doc = serde_json::json!({ "scenario": scenario, "truth": &anatomy.truth });

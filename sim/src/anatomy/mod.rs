@@ -64,17 +64,24 @@ fn frame_rotation(t: Vector3<f64>, axial: f64) -> UnitQuaternion<f64> {
     let z0 = (Vector3::z() - t * Vector3::z().dot(&t)).normalize();
     let x0 = t.cross(&z0);
     let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x0, t, z0]));
-    UnitQuaternion::from_rotation_matrix(&r) * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), axial)
+    UnitQuaternion::from_rotation_matrix(&r)
+        * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), axial)
 }
 
 impl Anatomy {
     /// Generate the anatomy of a (validated) patient.
     pub fn generate(patient: &Patient) -> Self {
         let all: Vec<VertebraLevel> = VertebraLevel::all().collect();
-        let d: Vec<VertebraDims> = all.iter().map(|l| dims(l.index(), patient.height_m)).collect();
+        let d: Vec<VertebraDims> = all
+            .iter()
+            .map(|l| dims(l.index(), patient.height_m))
+            .collect();
         let mut s_levels = vec![0.0; LEVEL_COUNT];
         for i in 1..LEVEL_COUNT {
-            s_levels[i] = s_levels[i - 1] + d[i - 1].body_height / 2.0 + d[i - 1].disc_above + d[i].body_height / 2.0;
+            s_levels[i] = s_levels[i - 1]
+                + d[i - 1].body_height / 2.0
+                + d[i - 1].disc_above
+                + d[i].body_height / 2.0;
         }
         let s_max = s_levels[LEVEL_COUNT - 1] + 0.05;
         let centreline = Centreline::new(patient, &s_levels, -0.15, s_max);
@@ -85,7 +92,10 @@ impl Anatomy {
             .map(|((&level, dims), &s)| {
                 let t = Vector3::from(centreline.tangent(s));
                 let axial = centreline.axial_rotation(s);
-                let pose = Isometry3::from_parts(Translation3::from(Vector3::from(centreline.position(s))), frame_rotation(t, axial));
+                let pose = Isometry3::from_parts(
+                    Translation3::from(Vector3::from(centreline.position(s))),
+                    frame_rotation(t, axial),
+                );
                 let (local, marks) = vertebra::local_geometry(level, dims);
                 Vertebra {
                     level,
@@ -118,10 +128,19 @@ impl Anatomy {
                 }
             })
             .collect();
-        let lamina_z: Vec<f64> = vertebrae.iter().map(|v| (v.lamina_left.z + v.lamina_right.z) / 2.0).collect();
+        let lamina_z: Vec<f64> = vertebrae
+            .iter()
+            .map(|v| (v.lamina_left.z + v.lamina_right.z) / 2.0)
+            .collect();
         let back = BackSurface::new(samples, patient.skin_mm * 1e-3, &lamina_z);
         let truth = AnatomyTruth::measure(&vertebrae, &back, &patient.curve);
-        Self { vertebrae, back, centreline, s_levels, truth }
+        Self {
+            vertebrae,
+            back,
+            centreline,
+            s_levels,
+            truth,
+        }
     }
 
     /// All vertebrae in one mesh (patient frame).
@@ -140,14 +159,26 @@ mod tests {
 
     #[test]
     fn straight_spine_is_straight_and_balanced() {
-        let p = Patient { kyphosis_deg: 0.0, lordosis_deg: 0.0, ..Patient::default() };
+        let p = Patient {
+            kyphosis_deg: 0.0,
+            lordosis_deg: 0.0,
+            ..Patient::default()
+        };
         let a = Anatomy::generate(&p);
         for v in &a.vertebrae {
-            assert!(v.centre().x.abs() < 1e-9 && v.centre().z.abs() < 1e-9, "{} at {:?}", v.level, v.centre());
+            assert!(
+                v.centre().x.abs() < 1e-9 && v.centre().z.abs() < 1e-9,
+                "{} at {:?}",
+                v.level,
+                v.centre()
+            );
             assert!(v.sp_tip.z > 0.05, "tips are posterior");
         }
         let top = a.vertebrae.last().unwrap().centre().y;
-        assert!((0.40..0.55).contains(&top), "S1-T1 length {top} m for 1.60 m");
+        assert!(
+            (0.40..0.55).contains(&top),
+            "S1-T1 length {top} m for 1.60 m"
+        );
     }
 
     #[test]
@@ -165,10 +196,19 @@ mod tests {
         let (apex, t5, t12) = (at("T8"), at("T5"), at("T12"));
         let chord_x = (t5.centre().x + t12.centre().x) / 2.0;
         assert!(apex.centre().x > chord_x + 0.005, "apex bulges right");
-        assert!(apex.axial_rotation < -0.1, "body turns right: {}", apex.axial_rotation);
-        assert!(apex.sp_tip.x < apex.centre().x, "tip turns toward the concavity");
+        assert!(
+            apex.axial_rotation < -0.1,
+            "body turns right: {}",
+            apex.axial_rotation
+        );
+        assert!(
+            apex.sp_tip.x < apex.centre().x,
+            "tip turns toward the concavity"
+        );
         // The hump is on the convex (right) side.
         let y = apex.sp_tip.y;
-        assert!(a.back.skin_z(apex.sp_tip.x + 0.06, y) > a.back.skin_z(apex.sp_tip.x - 0.06, y) + 0.003);
+        assert!(
+            a.back.skin_z(apex.sp_tip.x + 0.06, y) > a.back.skin_z(apex.sp_tip.x - 0.06, y) + 0.003
+        );
     }
 }

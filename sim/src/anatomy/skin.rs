@@ -69,7 +69,16 @@ impl BackSurface {
     pub fn midline(&self, y: f64) -> MidlineSample {
         let s = &self.samples;
         let (Some(first), Some(last)) = (s.first(), s.last()) else {
-            return MidlineSample { y, x: 0.0, z_tip: 0.0, fat: 0.0, muscle: 0.0, furrow: 0.0, hump: 0.0, stiffness: 1.0 };
+            return MidlineSample {
+                y,
+                x: 0.0,
+                z_tip: 0.0,
+                fat: 0.0,
+                muscle: 0.0,
+                furrow: 0.0,
+                hump: 0.0,
+                stiffness: 1.0,
+            };
         };
         if y <= first.y {
             return MidlineSample { y, ..*first };
@@ -79,7 +88,11 @@ impl BackSurface {
         }
         let i = s.partition_point(|m| m.y <= y).clamp(1, s.len() - 1);
         let (a, b) = (&s[i - 1], &s[i]);
-        let w = if b.y > a.y { (y - a.y) / (b.y - a.y) } else { 0.0 };
+        let w = if b.y > a.y {
+            (y - a.y) / (b.y - a.y)
+        } else {
+            0.0
+        };
         let lerp = |p: f64, q: f64| p + w * (q - p);
         MidlineSample {
             y,
@@ -121,14 +134,22 @@ impl BackSurface {
     /// height plus margins (m), with grid `step`.
     pub fn skin_mesh(&self, half_width: f64, margin: (f64, f64), step: f64) -> TriMesh {
         let (y0, y1) = self.y_range();
-        TriMesh::height_field((-half_width, half_width), (y0 - margin.0, y1 + margin.1), step, |x, y| self.skin_z(x, y))
+        TriMesh::height_field(
+            (-half_width, half_width),
+            (y0 - margin.0, y1 + margin.1),
+            step,
+            |x, y| self.skin_z(x, y),
+        )
     }
 
     /// The fat/muscle boundary as a mesh over the same grid.
     pub fn fat_muscle_mesh(&self, half_width: f64, margin: (f64, f64), step: f64) -> TriMesh {
         let (y0, y1) = self.y_range();
-        TriMesh::height_field((-half_width, half_width), (y0 - margin.0, y1 + margin.1), step, |x, y| {
-            self.fat_muscle_z(x, y)
-        })
+        TriMesh::height_field(
+            (-half_width, half_width),
+            (y0 - margin.0, y1 + margin.1),
+            step,
+            |x, y| self.fat_muscle_z(x, y),
+        )
     }
 }

@@ -1,8 +1,8 @@
 //! Ground truth measured on the generated geometry: per-level landmarks, Cobb angles
 //! from end-vertebra tilt, the spinous-process angle, kyphosis, lordosis and depths.
 
-use super::vertebra::Vertebra;
 use super::BackSurface;
+use super::vertebra::Vertebra;
 use serde::Serialize;
 use spinetwin_core::anatomy::{SpineRegion, VertebraLevel};
 use spinetwin_core::config::{Curve, Side};
@@ -86,8 +86,7 @@ pub struct AnatomyTruth {
 }
 
 /// The frame description written into truth files.
-pub const PATIENT_FRAME: &str =
-    "patient frame, metres: origin at the S1 body centre, +x to the patient's right, +y cranial, +z posterior (out of the back)";
+pub const PATIENT_FRAME: &str = "patient frame, metres: origin at the S1 body centre, +x to the patient's right, +y cranial, +z posterior (out of the back)";
 
 fn coronal_tilt_deg(v: &Vertebra, side: f64) -> f64 {
     let (l, r) = v.endplate(side);
@@ -146,15 +145,28 @@ impl AnatomyTruth {
                 }
             })
             .collect();
-        let by = |name: &str| name.parse::<VertebraLevel>().ok().and_then(|l| vertebrae.get(l.index()));
-        let angle_between = |a: Option<f64>, b: Option<f64>| a.zip(b).map_or(0.0, |(a, b)| (a - b).abs());
-        let kyphosis_deg =
-            angle_between(by("T4").map(sagittal_tilt_deg), by("T12").map(sagittal_tilt_deg));
-        let lordosis_deg =
-            angle_between(by("L1").map(sagittal_tilt_deg), by("S1").map(sagittal_tilt_deg));
+        let by = |name: &str| {
+            name.parse::<VertebraLevel>()
+                .ok()
+                .and_then(|l| vertebrae.get(l.index()))
+        };
+        let angle_between =
+            |a: Option<f64>, b: Option<f64>| a.zip(b).map_or(0.0, |(a, b)| (a - b).abs());
+        let kyphosis_deg = angle_between(
+            by("T4").map(sagittal_tilt_deg),
+            by("T12").map(sagittal_tilt_deg),
+        );
+        let lordosis_deg = angle_between(
+            by("L1").map(sagittal_tilt_deg),
+            by("S1").map(sagittal_tilt_deg),
+        );
         let mut sp_depth_mm = BTreeMap::new();
         for region in SpineRegion::ALL {
-            let d: Vec<f64> = levels.iter().filter(|l| l.region == region).map(|l| l.sp_depth_mm).collect();
+            let d: Vec<f64> = levels
+                .iter()
+                .filter(|l| l.region == region)
+                .map(|l| l.sp_depth_mm)
+                .collect();
             if !d.is_empty() {
                 let stats = DepthStats {
                     min_mm: d.iter().copied().fold(f64::INFINITY, f64::min),

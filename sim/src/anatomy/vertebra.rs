@@ -24,7 +24,8 @@ pub struct LocalLandmarks {
 /// Build the local mesh and landmarks of a vertebra with the given dimensions.
 pub fn local_geometry(level: VertebraLevel, d: &VertebraDims) -> (TriMesh, LocalLandmarks) {
     let (x, y, z) = (Vector3::x(), Vector3::y(), Vector3::z());
-    let mut mesh = TriMesh::elliptic_cylinder(d.body_width / 2.0, d.body_depth / 2.0, d.body_height, 20);
+    let mut mesh =
+        TriMesh::elliptic_cylinder(d.body_width / 2.0, d.body_depth / 2.0, d.body_height, 20);
     let back = d.body_depth / 2.0;
     let lamina_z = back + d.canal_depth + d.lamina_thickness / 2.0;
     let pedicle_x = 0.32 * d.body_width;
@@ -32,7 +33,14 @@ pub fn local_geometry(level: VertebraLevel, d: &VertebraDims) -> (TriMesh, Local
     for side in [-1.0, 1.0] {
         let a = Point3::new(side * pedicle_x, 0.05 * d.body_height, back - 0.002);
         let b = Point3::new(side * pedicle_x, 0.05 * d.body_height, lamina_z);
-        mesh.append(&TriMesh::frustum(a, (0.004, 0.006), b, (0.004, 0.006), x, y));
+        mesh.append(&TriMesh::frustum(
+            a,
+            (0.004, 0.006),
+            b,
+            (0.004, 0.006),
+            x,
+            y,
+        ));
     }
     // Laminae: from the pedicles to the midline, sloping back.
     let junction = Point3::new(0.0, -0.05 * d.body_height, lamina_z + 0.004);
@@ -64,23 +72,56 @@ pub fn local_geometry(level: VertebraLevel, d: &VertebraDims) -> (TriMesh, Local
         sp_up,
     ));
     // Transverse processes (the sacral alae for S1).
-    let tp_z = if level == VertebraLevel::S1 { lamina_z - 0.004 } else { back + 0.6 * d.canal_depth };
+    let tp_z = if level == VertebraLevel::S1 {
+        lamina_z - 0.004
+    } else {
+        back + 0.6 * d.canal_depth
+    };
     for side in [-1.0, 1.0] {
         let a = Point3::new(side * pedicle_x, 0.1 * d.body_height, tp_z);
         let b = Point3::new(side * d.tp_reach, 0.1 * d.body_height, tp_z + 0.006);
-        let (ha, hb) = if level == VertebraLevel::S1 { ((0.014, 0.008), (0.010, 0.006)) } else { ((0.005, 0.004), (0.004, 0.003)) };
+        let (ha, hb) = if level == VertebraLevel::S1 {
+            ((0.014, 0.008), (0.010, 0.006))
+        } else {
+            ((0.005, 0.004), (0.004, 0.003))
+        };
         mesh.append(&TriMesh::frustum(a, ha, b, hb, y, z));
     }
     if level == VertebraLevel::S1 {
         // The rest of the sacrum below S1: a tapering dorsal plate with its median crest.
         let top = Point3::new(0.0, -0.5 * d.body_height, lamina_z);
         let bottom = Point3::new(0.0, -0.5 * d.body_height - 0.08, lamina_z - 0.02);
-        mesh.append(&TriMesh::frustum(top, (0.045, d.lamina_thickness), bottom, (0.015, d.lamina_thickness), x, z));
-        let crest_top = Point3::new(0.0, -0.5 * d.body_height - 0.01, lamina_z + d.lamina_thickness);
+        mesh.append(&TriMesh::frustum(
+            top,
+            (0.045, d.lamina_thickness),
+            bottom,
+            (0.015, d.lamina_thickness),
+            x,
+            z,
+        ));
+        let crest_top = Point3::new(
+            0.0,
+            -0.5 * d.body_height - 0.01,
+            lamina_z + d.lamina_thickness,
+        );
         let crest_bottom = Point3::new(0.0, -0.5 * d.body_height - 0.07, lamina_z - 0.012);
-        mesh.append(&TriMesh::frustum(crest_top, (0.003, 0.006), crest_bottom, (0.002, 0.004), x, z));
+        mesh.append(&TriMesh::frustum(
+            crest_top,
+            (0.003, 0.006),
+            crest_bottom,
+            (0.002, 0.004),
+            x,
+            z,
+        ));
     }
-    (mesh, LocalLandmarks { sp_tip, lamina_left: lamina_centres[0], lamina_right: lamina_centres[1] })
+    (
+        mesh,
+        LocalLandmarks {
+            sp_tip,
+            lamina_left: lamina_centres[0],
+            lamina_right: lamina_centres[1],
+        },
+    )
 }
 
 /// A vertebra placed in the patient frame.

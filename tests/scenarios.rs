@@ -1,0 +1,341 @@
+//! Every file in `scenarios/` parses and validates; a table of broken files gets errors
+//! that name the file, the key and what is allowed.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use spinetwin_core::config::{ConfigError, Scenario, load_scenario};
+use std::path::PathBuf;
+
+#[test]
+fn every_scenario_file_parses_and_validates() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let s = load_scenario(&path).unwrap_or_else(|e| panic!("{e}"));
+            names.push(path.file_stem().unwrap().to_string_lossy().into_owned());
+            // Round trip: the resolved scenario serialises and parses back identically.
+            let text = toml::to_string(&s).unwrap();
+            assert_eq!(
+                Scenario::from_toml_str(&text, "round-trip").unwrap(),
+                s,
+                "{}",
+                path.display()
+            );
+        }
+    }
+    names.sort();
+    for required in ["lordotic", "mild", "moderate", "phantom", "severe"] {
+        assert!(
+            names.iter().any(|n| n == required),
+            "scenarios/{required}.toml missing"
+        );
+    }
+}
+
+#[test]
+fn defaults_are_the_papers_and_the_authors_settings() {
+    let s = Scenario::from_toml_str("name = \"x\"\n[patient]\n", "min.toml").unwrap();
+    let g = &s.gains;
+    assert_eq!((g.force.kp, g.force.ki, g.force.kd), (3e-4, 3e-5, 3e-5));
+    assert_eq!(
+        (
+            g.force.v_lim_mm_s,
+            g.force.f_max_n,
+            g.force.f_crit_n,
+            g.force.moving_average
+        ),
+        (2.0, 30.0, 35.0, 15)
+    );
+    assert_eq!(
+        (
+            g.lateral.gain_near,
+            g.lateral.gain_far,
+            g.lateral.switch_px,
+            g.lateral.alpha
+        ),
+        (0.2, 0.5, 100.0, 0.5)
+    );
+    assert_eq!(
+        (g.kalman.q, g.kalman.r, g.kalman.threshold),
+        (0.5, 500.0, 0.5)
+    );
+    assert_eq!(
+        (g.region.lumbar.force_n, g.region.thoracic.pitch_gain),
+        (15.0, 0.07)
+    );
+    assert_eq!(g.pitch.moment_clip_nm, 0.8);
+    assert!(
+        !g.yaw.enabled,
+        "probe-axis alignment is off by default (not in the paper)"
+    );
+    assert_eq!(
+        (s.scan.speed_mm_s, s.scan.first_contact_n, s.scan.control_hz),
+        (4.0, 15.0, 30.0)
+    );
+    assert_eq!(
+        (
+            s.probe.width_mm,
+            s.probe.width_px,
+            s.probe.depth_mm,
+            s.probe.height_px,
+            s.probe.fps
+        ),
+        (80.0, 640, 60.0, 480, 10.0)
+    );
+    assert_eq!(s.scan.top.to_string(), "T1");
+}
+
+/// Which kind of error a broken file must give.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    Syntax,
+    Key,
+    Invalid,
+}
+
+const MIN: &str = "name = \"x\"\n[patient]\n";
+
+fn curve(upper: &str, apex: &str, lower: &str, cobb: &str, convex: &str) -> String {
+    format!(
+        "[[patient.curve]]\nupper = \"{upper}\"\napex = \"{apex}\"\nlower = \"{lower}\"\ncobb_deg = {cobb}\nconvex = \"{convex}\"\n"
+    )
+}
+
+#[test]
+fn broken_files_name_the_file_the_key_and_what_is_allowed() {
+    let c = |u, a, l, cobb, side| format!("{MIN}{}", curve(u, a, l, cobb, side));
+    let cases: Vec<(&str, String, Kind, &str, &str)> = vec![
+        // (what, text, kind, key, something the message must say)
+        (
+            "syntax",
+            "name = \"x\"\n[patient\n".into(),
+            Kind::Syntax,
+            "",
+            "line 2",
+        ),
+        (
+            "missing patient",
+            "name = \"x\"\n".into(),
+            Kind::Key,
+            ".",
+            "missing field `patient`",
+        ),
+        (
+            "unknown top key",
+            format!("{MIN}nme = 1\n").replace("[patient]\nnme", "nme = 1\n[patient]\n#"),
+            Kind::Key,
+            "nme",
+            "expected one of `name`",
+        ),
+        (
+            "misspelt patient key",
+            format!("{MIN}heigth_m = 1.6\n"),
+            Kind::Key,
+            "patient.heigth_m",
+            "`height_m`",
+        ),
+        (
+            "wrong type",
+            format!("{MIN}height_m = \"tall\"\n"),
+            Kind::Key,
+            "patient.height_m",
+            "expected f64",
+        ),
+        (
+            "missing pair member",
+            format!("{MIN}fat_mm = {{ lumbar = 18 }}\n"),
+            Kind::Key,
+            "patient.fat_mm",
+            "missing field `thoracic`",
+        ),
+        (
+            "unknown pair member",
+            format!("{MIN}fat_mm = {{ lumbar = 18, thoracic = 8, cervical = 3 }}\n"),
+            Kind::Key,
+            "patient.fat_mm.cervical",
+            "expected `lumbar` or `thoracic`",
+        ),
+        (
+            "bad level",
+            c("T13", "T8", "T12", "30", "right"),
+            Kind::Key,
+            "patient.curve[0].upper",
+            "allowed: S1, L5",
+        ),
+        (
+            "bad side",
+            c("T5", "T8", "T12", "30", "up"),
+            Kind::Key,
+            "patient.curve[0].convex",
+            "`left` or `right`",
+        ),
+        (
+            "height out of range",
+            format!("{MIN}height_m = 3.0\n"),
+            Kind::Invalid,
+            "patient.height_m",
+            "from 1.2 to 2.1",
+        ),
+        (
+            "negative stiffness",
+            format!("{MIN}stiffness_n_per_mm = {{ lumbar = -1, thoracic = 1 }}\n"),
+            Kind::Invalid,
+            "patient.stiffness_n_per_mm.lumbar",
+            "above 0",
+        ),
+        (
+            "nan fat",
+            format!("{MIN}fat_mm = {{ lumbar = nan, thoracic = 8 }}\n"),
+            Kind::Invalid,
+            "patient.fat_mm.lumbar",
+            "from 0 to 60",
+        ),
+        (
+            "zero cobb",
+            c("T5", "T8", "T12", "0", "right"),
+            Kind::Invalid,
+            "patient.curve[0].cobb_deg",
+            "above 0",
+        ),
+        (
+            "curve upside down",
+            c("T12", "T8", "T5", "30", "right"),
+            Kind::Invalid,
+            "patient.curve[0].apex",
+            "lower below apex below upper",
+        ),
+        (
+            "overlapping curves",
+            format!(
+                "{MIN}{}{}",
+                curve("T5", "T8", "T12", "30", "right"),
+                curve("T10", "L2", "L4", "20", "left")
+            ),
+            Kind::Invalid,
+            "patient.curve[0].lower",
+            "may share an end vertebra",
+        ),
+        (
+            "top at S1",
+            format!("{MIN}[scan]\ntop = \"S1\"\n"),
+            Kind::Invalid,
+            "scan.top",
+            "above S1",
+        ),
+        (
+            "unknown scan key",
+            format!("{MIN}[scan]\nspeed = 4\n"),
+            Kind::Key,
+            "scan.speed",
+            "`speed_mm_s`",
+        ),
+        (
+            "zero speed",
+            format!("{MIN}[scan]\nspeed_mm_s = 0\n"),
+            Kind::Invalid,
+            "scan.speed_mm_s",
+            "above 0",
+        ),
+        (
+            "workspace excludes start",
+            format!("{MIN}[scan.workspace]\nx_mm = [10, 20]\n"),
+            Kind::Invalid,
+            "scan.workspace.x_mm",
+            "min < 0 < max",
+        ),
+        (
+            "f_max above f_crit",
+            format!("{MIN}[gains.force]\nf_max_n = 40\n"),
+            Kind::Invalid,
+            "gains.force.f_max_n",
+            "f_crit",
+        ),
+        (
+            "setpoint above f_max",
+            format!("{MIN}[gains.region]\nlumbar = {{ force_n = 31 }}\n"),
+            Kind::Invalid,
+            "gains.region.lumbar.force_n",
+            "at most 30",
+        ),
+        (
+            "negative kp",
+            format!("{MIN}[gains.force]\nkp = -1e-4\n"),
+            Kind::Invalid,
+            "gains.force.kp",
+            "from 0 to 1",
+        ),
+        (
+            "alpha zero",
+            format!("{MIN}[gains.lateral]\nalpha = 0\n"),
+            Kind::Invalid,
+            "gains.lateral.alpha",
+            "above 0",
+        ),
+        (
+            "threshold one",
+            format!("{MIN}[gains.kalman]\nthreshold = 1.0\n"),
+            Kind::Invalid,
+            "gains.kalman.threshold",
+            "0.999",
+        ),
+        (
+            "unknown gains section",
+            format!("{MIN}[gains.force_pid]\nkp = 1\n"),
+            Kind::Key,
+            "gains.force_pid",
+            "`force`",
+        ),
+        (
+            "negative moving average",
+            format!("{MIN}[gains.force]\nmoving_average = -3\n"),
+            Kind::Key,
+            "gains.force.moving_average",
+            "invalid value",
+        ),
+        (
+            "bad expect level",
+            format!("{MIN}[expect]\ntop_level = \"C7\"\n"),
+            Kind::Key,
+            "expect.top_level",
+            "allowed",
+        ),
+        (
+            "empty name",
+            "name = \"  \"\n[patient]\n".into(),
+            Kind::Invalid,
+            "name",
+            "non-empty",
+        ),
+    ];
+    for (what, text, kind, key, says) in cases {
+        let err = Scenario::from_toml_str(&text, "broken.toml").expect_err(what);
+        let shown = err.to_string();
+        assert!(
+            shown.starts_with("broken.toml"),
+            "{what}: names the file: {shown}"
+        );
+        let got = match &err {
+            ConfigError::Syntax { .. } => Kind::Syntax,
+            ConfigError::Key { .. } => Kind::Key,
+            ConfigError::Invalid { .. } => Kind::Invalid,
+            ConfigError::Read { .. } => panic!("{what}: read error"),
+        };
+        assert_eq!(got, kind, "{what}: {shown}");
+        if kind != Kind::Syntax {
+            assert_eq!(err.key(), Some(key), "{what}: {shown}");
+        }
+        assert!(
+            shown.contains(says),
+            "{what}: message should say `{says}`: {shown}"
+        );
+    }
+}
+
+#[test]
+fn a_missing_file_is_a_read_error_naming_it() {
+    let err = load_scenario(std::path::Path::new("scenarios/does-not-exist.toml")).unwrap_err();
+    assert!(matches!(err, ConfigError::Read { .. }));
+    assert!(err.to_string().contains("does-not-exist.toml"));
+}
