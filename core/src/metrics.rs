@@ -306,4 +306,72 @@ mod tests {
         let mm = SignedStats::of(&[-8.0, 8.0]).unwrap().scaled(0.125);
         assert_eq!((mm.mean, mm.mean_abs, mm.std), (0.0, 1.0, 1.0));
     }
+
+    fn record(t: f64, state: ScanState, force: f64) -> CycleRecord {
+        CycleRecord {
+            t,
+            state,
+            force_n: Some(force),
+            force_peak_n: Some(force + 1.0),
+            wrench_tcp: None,
+            setpoint_n: 15.0,
+            pitch_gain: 0.07,
+            region: crate::anatomy::SpineRegion::Lumbar,
+            level: crate::anatomy::VertebraLevel::S1,
+            command_tcp: crate::hal::Twist::zero(),
+            force_limit: None,
+            estimate_px: 320.0,
+            variance_px2: 1.0,
+            position_init: nalgebra::Vector3::zeros(),
+            scanned_length: t * 0.004,
+            frame_age_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn force_contact_and_length_over_the_climb_only() {
+        let mut m = MetricsCollector::new(ProbeGeometry::default(), 2.0);
+        m.on_cycle(&record(0.0, ScanState::Approach, 30.0));
+        // 10 cycles at 13 N (error 2 N), then 3 cycles out of contact, then 2 back in.
+        let forces = [13.0; 10].into_iter().chain([0.0; 3]).chain([15.0; 2]);
+        for (i, f) in forces.enumerate() {
+            m.on_cycle(&record(1.0 + i as f64 * 0.1, ScanState::Scan, f));
+        }
+        let r = m.metrics();
+        let expected = ((10.0 * 4.0 + 3.0 * 225.0) / 15.0f64).sqrt();
+        assert!((r.force_rms_error_n.unwrap() - expected).abs() < 1e-9);
+        assert_eq!(r.force_max_n, Some(31.0), "the maximum covers every state");
+        assert!((r.contact_lost_s - 0.3).abs() < 1e-9 && (r.contact_lost_max_s - 0.3).abs() < 1e-9);
+        assert!((r.scanned_length_mm - (1.0 + 1.4) * 4.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn deviation_localization_and_pck_from_frames_with_truth() {
+        use crate::hal::{FrameTruth, ImagingSettings, UltrasoundFrame};
+        use crate::localizer::Detection;
+        use crate::tracking::KalmanStep;
+        let g = ProbeGeometry::default();
+        let mut m = MetricsCollector::new(g, 2.0);
+        let arm = crate::hal::ArmState {
+            t: 0.0,
+            base_from_tcp: nalgebra::Isometry3::identity(),
+            tcp_twist_base: crate::hal::Twist::zero(),
+            joints: Default::default(),
+        };
+        // Detections 8 px (1 mm), 24 px (3 mm) and 48 px (6 mm) off a tip 40 px right of centre.
+        for (i, err) in [8.0, 24.0, 48.0].into_iter().enumerate() {
+            let truth = FrameTruth { sp_px: Some((360.0, 100.0)), region: None, level: None };
+            let f = UltrasoundFrame::new(i as f64, 4, 4, vec![0; 16], ImagingSettings::default()).unwrap().with_truth(truth);
+            let d = Detection { u_px: 360.0 + err, v_px: 100.0, confidence: 0.9, region: None, latency_s: None };
+            let track = KalmanStep { estimate_px: 330.0, variance_px2: 1.0, accepted: true };
+            m.on_frame(&FrameRecord { frame: &f, detection: Some(&d), track, state: ScanState::Scan, arm: &arm });
+        }
+        let r = m.metrics();
+        let dev = r.deviation_mm.unwrap();
+        assert!((dev.mean - 5.0).abs() < 1e-9 && dev.std.abs() < 1e-9, "40 px = 5 mm");
+        assert!((r.estimate_deviation_mm.unwrap().mean - 1.25).abs() < 1e-9);
+        assert!((r.localization_error_mm.unwrap().mean - (1.0 + 3.0 + 6.0) / 3.0).abs() < 1e-9);
+        assert!((r.pck_2mm.unwrap() - 1.0 / 3.0).abs() < 1e-9);
+        assert!((r.pck_5mm.unwrap() - 2.0 / 3.0).abs() < 1e-9);
+    }
 }

@@ -205,6 +205,10 @@ impl Loop<'_, '_> {
             Ok(a) => a,
             Err(e) => {
                 self.device_abort(t, &e);
+                // Without a state there is no cycle, but the arm is still told to stop.
+                if let Err(e) = self.devices.arm.stop(self.controller.stop_decel()) {
+                    self.outcome.stop_errors.push(e.to_string());
+                }
                 return None;
             }
         };
