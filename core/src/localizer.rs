@@ -22,12 +22,12 @@ impl RegionProbabilities {
 
     /// The most probable class and its probability.
     pub fn argmax(&self) -> (RegionClass, f64) {
-        RegionClass::ALL
-            .iter()
-            .zip(self.0)
-            .fold((RegionClass::Gap, f64::NEG_INFINITY), |best, (c, p)| {
+        RegionClass::ALL.iter().zip(self.0).fold(
+            (RegionClass::Gap, f64::NEG_INFINITY),
+            |best, (c, p)| {
                 if p > best.1 { (*c, p) } else { best }
-            })
+            },
+        )
     }
 
     /// All probabilities finite, non-negative, and summing to about one.

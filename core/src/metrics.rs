@@ -360,15 +360,40 @@ mod tests {
         };
         // Detections 8 px (1 mm), 24 px (3 mm) and 48 px (6 mm) off a tip 40 px right of centre.
         for (i, err) in [8.0, 24.0, 48.0].into_iter().enumerate() {
-            let truth = FrameTruth { sp_px: Some((360.0, 100.0)), region: None, level: None };
-            let f = UltrasoundFrame::new(i as f64, 4, 4, vec![0; 16], ImagingSettings::default()).unwrap().with_truth(truth);
-            let d = Detection { u_px: 360.0 + err, v_px: 100.0, confidence: 0.9, region: None, latency_s: None };
-            let track = KalmanStep { estimate_px: 330.0, variance_px2: 1.0, accepted: true };
-            m.on_frame(&FrameRecord { frame: &f, detection: Some(&d), track, state: ScanState::Scan, arm: &arm });
+            let truth = FrameTruth {
+                sp_px: Some((360.0, 100.0)),
+                region: None,
+                level: None,
+            };
+            let f = UltrasoundFrame::new(i as f64, 4, 4, vec![0; 16], ImagingSettings::default())
+                .unwrap()
+                .with_truth(truth);
+            let d = Detection {
+                u_px: 360.0 + err,
+                v_px: 100.0,
+                confidence: 0.9,
+                region: None,
+                latency_s: None,
+            };
+            let track = KalmanStep {
+                estimate_px: 330.0,
+                variance_px2: 1.0,
+                accepted: true,
+            };
+            m.on_frame(&FrameRecord {
+                frame: &f,
+                detection: Some(&d),
+                track,
+                state: ScanState::Scan,
+                arm: &arm,
+            });
         }
         let r = m.metrics();
         let dev = r.deviation_mm.unwrap();
-        assert!((dev.mean - 5.0).abs() < 1e-9 && dev.std.abs() < 1e-9, "40 px = 5 mm");
+        assert!(
+            (dev.mean - 5.0).abs() < 1e-9 && dev.std.abs() < 1e-9,
+            "40 px = 5 mm"
+        );
         assert!((r.estimate_deviation_mm.unwrap().mean - 1.25).abs() < 1e-9);
         assert!((r.localization_error_mm.unwrap().mean - (1.0 + 3.0 + 6.0) / 3.0).abs() < 1e-9);
         assert!((r.pck_2mm.unwrap() - 1.0 / 3.0).abs() < 1e-9);

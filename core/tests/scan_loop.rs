@@ -145,7 +145,10 @@ impl Arm for Rig {
     fn state(&mut self) -> Result<ArmState, DeviceError> {
         let w = self.0.borrow();
         if w.faults.arm_fails_after.is_some_and(|t| w.t > t) {
-            return Err(DeviceError::Disconnected { device: DeviceKind::Arm, detail: "link dropped".into() });
+            return Err(DeviceError::Disconnected {
+                device: DeviceKind::Arm,
+                detail: "link dropped".into(),
+            });
         }
         let base_from_tcp = Isometry3::from_parts(Translation3::from(w.pos), w.rot);
         let tcp_twist_base = Twist {
@@ -384,14 +387,26 @@ fn a_non_finite_sample_never_reaches_a_command() {
 
 #[test]
 fn a_device_error_aborts_with_its_reason() {
-    let (outcome, _, world) = scan(Faults { arm_fails_after: Some(10.0), ..Faults::default() }, &scenario());
+    let (outcome, _, world) = scan(
+        Faults {
+            arm_fails_after: Some(10.0),
+            ..Faults::default()
+        },
+        &scenario(),
+    );
     match &outcome.abort_reason {
-        Some(AbortReason::Device { device: DeviceKind::Arm, detail }) => assert!(detail.contains("link dropped")),
+        Some(AbortReason::Device {
+            device: DeviceKind::Arm,
+            detail,
+        }) => assert!(detail.contains("link dropped")),
         other => panic!("{other:?}"),
     }
     // The loop told the arm to stop even though it could not read it.
     assert_eq!(world.borrow().target, Twist::zero());
-    assert!(!outcome.came_to_rest, "rest cannot be confirmed without arm state");
+    assert!(
+        !outcome.came_to_rest,
+        "rest cannot be confirmed without arm state"
+    );
 }
 
 #[test]
@@ -401,7 +416,16 @@ fn wrong_size_frames_are_rejected_and_counted() {
         fn poll(&mut self, out: &mut Vec<UltrasoundFrame>) -> Result<(), DeviceError> {
             let n = self.0.0.borrow_mut().frames.drain(..).count();
             for _ in 0..n {
-                out.push(UltrasoundFrame::new(0.0, 320, 240, vec![0; 320 * 240], ImagingSettings::default()).unwrap());
+                out.push(
+                    UltrasoundFrame::new(
+                        0.0,
+                        320,
+                        240,
+                        vec![0; 320 * 240],
+                        ImagingSettings::default(),
+                    )
+                    .unwrap(),
+                );
             }
             Ok(())
         }
@@ -411,10 +435,19 @@ fn wrong_size_frames_are_rejected_and_counted() {
     let (mut arm, mut ft) = (Rig(world.clone()), Rig(world.clone()));
     let mut us = Small(Rig(world.clone()));
     let mut clock = StepClock(Rig(world.clone()));
-    let devices = Devices { arm: &mut arm, force: &mut ft, frames: &mut us, clock: &mut clock };
+    let devices = Devices {
+        arm: &mut arm,
+        force: &mut ft,
+        frames: &mut us,
+        clock: &mut clock,
+    };
     let outcome = run_scan(devices, &mut Oracle, &s, &mut ());
     assert!(outcome.rejected_frames > 0);
     assert_eq!(outcome.rejected_frames, outcome.frames);
     // No usable frame: the scan aborts once the frame timeout passes.
-    assert!(matches!(outcome.abort_reason, Some(AbortReason::StaleFrames { .. })), "{:?}", outcome.abort_reason);
+    assert!(
+        matches!(outcome.abort_reason, Some(AbortReason::StaleFrames { .. })),
+        "{:?}",
+        outcome.abort_reason
+    );
 }
