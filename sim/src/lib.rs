@@ -6,3 +6,5 @@
 
 pub mod anatomy;
 pub mod mesh;
+pub mod error;
+pub mod robot;

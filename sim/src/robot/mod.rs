@@ -1,0 +1,370 @@
+//! The UR5 in Rapier: the URDF loaded as a multibody with joint motors, and a
+//! `speedl`-like Cartesian velocity interface (damped least squares on the multibody
+//! Jacobian, within joint speed, acceleration and position limits).
+
+mod dls;
+mod speedl;
+
+pub use dls::{DlsOutput, damped_least_squares};
+pub use speedl::SpeedlState;
+
+use crate::error::SimError;
+use nalgebra::{Isometry3, Matrix6, Translation3, Vector3, Vector6};
+use rapier3d::dynamics::InverseKinematicsOption;
+use rapier3d::prelude::*;
+use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
+use spinetwin_core::hal::{JointState, SpeedCommand, Twist};
+
+/// The UR5 description with the ultrasound tool.
+pub const UR5_URDF: &str = include_str!("../../../assets/urdf/ur5.urdf");
+
+/// TCP offset along the flange z axis (m): the authors' probe holder.
+pub const TCP_OFFSET: f64 = 0.315;
+
+/// A joint configuration near the scanning poses (tool horizontal, pointing +x, elbow up),
+/// the seed of the inverse kinematics.
+pub const SEED_Q: [f64; 6] = [2.867, -0.48, 2.03, -1.54, 1.30, 0.0];
+
+/// Joint limits of the UR5.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointLimits {
+    /// Lower position limits (rad).
+    pub lower: [f64; 6],
+    /// Upper position limits (rad).
+    pub upper: [f64; 6],
+    /// Speed limits (rad/s).
+    pub speed: [f64; 6],
+    /// Acceleration limits (rad/s^2).
+    pub accel: [f64; 6],
+}
+
+impl Default for JointLimits {
+    fn default() -> Self {
+        let tau = std::f64::consts::TAU;
+        let pi = std::f64::consts::PI;
+        Self {
+            lower: [-tau, -tau, -pi, -tau, -tau, -tau],
+            upper: [tau, tau, pi, tau, tau, tau],
+            speed: [pi; 6],
+            accel: [15.0; 6],
+        }
+    }
+}
+
+/// Counters of the arm's protective behaviour.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ArmDiagnostics {
+    /// Physics steps near a singularity (damping active).
+    pub singular_steps: u64,
+    /// Steps where a joint speed limit scaled the motion down.
+    pub speed_limited_steps: u64,
+    /// Steps where a joint stopped at its position limit.
+    pub joint_limit_steps: u64,
+    /// Smallest singular value of the TCP Jacobian seen.
+    pub min_singular_value: f64,
+}
+
+/// Position-loop stiffness (1/s^2) and damping (1/s) of the joint motors, acceleration
+/// based: a servo that tracks the integrated velocity reference.
+const MOTOR_STIFFNESS: f32 = 1.0e5;
+const MOTOR_DAMPING: f32 = 630.0;
+/// Keep this far from a position limit (rad).
+const LIMIT_MARGIN: f64 = 0.02;
+
+/// The simulated UR5.
+pub struct Ur5 {
+    world: PhysicsWorld,
+    mb: MultibodyJointHandle,
+    tool: RigidBodyHandle,
+    tool_link: usize,
+    joint_links: [usize; 6],
+    q_ref: [f64; 6],
+    qd_ref: [f64; 6],
+    limits: JointLimits,
+    speedl: SpeedlState,
+    diagnostics: ArmDiagnostics,
+    flange_from_tcp: Isometry3<f64>,
+    external: Option<(Vector3<f64>, Vector3<f64>)>,
+    qd_measured: [f64; 6],
+    dt: f64,
+}
+
+fn to_f64(p: &Pose) -> Isometry3<f64> {
+    let iso: Isometry3<f32> = (*p).into();
+    iso.cast::<f64>()
+}
+
+fn to_pose(p: &Isometry3<f64>) -> Pose {
+    p.cast::<f32>().into()
+}
+
+fn v3(v: Vector) -> Vector3<f64> {
+    Vector3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
+}
+
+impl Ur5 {
+    /// Load the arm, place its TCP at `base_from_tcp` by inverse kinematics from
+    /// [`SEED_Q`], and hold it there. `physics_hz` is the physics rate.
+    pub fn new(base_from_tcp: &Isometry3<f64>, physics_hz: f64) -> Result<Self, SimError> {
+        let options = UrdfLoaderOptions {
+            create_colliders_from_collision_shapes: false,
+            make_roots_fixed: true,
+            // A servoed arm never sleeps: a sleeping body would ignore its motors.
+            rigid_body_blueprint: RigidBodyBuilder::dynamic().can_sleep(false),
+            ..Default::default()
+        };
+        let (robot, urdf) = UrdfRobot::from_str(UR5_URDF, options, std::path::Path::new("."))
+            .map_err(|e| SimError::Urdf { detail: e.to_string() })?;
+        let link_index = |name: &str| {
+            robot
+                .links
+                .iter()
+                .position(|l| urdf.links.get(l.urdf_link_index).is_some_and(|u| u.name == name))
+                .ok_or_else(|| SimError::MissingPart { what: format!("link `{name}`") })
+        };
+        let tool_robot_link = link_index("probe_tool")?;
+        let mut world = PhysicsWorld::default();
+        world.gravity = Vector::Z * -9.81;
+        world.integration_parameters.dt = (1.0 / physics_hz) as f32;
+        let handles = robot.insert_using_multibody_joints(
+            &mut world.bodies,
+            &mut world.colliders,
+            &mut world.multibody_joints,
+            UrdfMultibodyOptions::DISABLE_SELF_CONTACTS,
+        );
+        let mb = handles
+            .joints
+            .iter()
+            .find_map(|j| j.joint)
+            .ok_or_else(|| SimError::MissingPart { what: "multibody joints".into() })?;
+        let tool = handles
+            .links
+            .get(tool_robot_link)
+            .map(|l| l.body)
+            .ok_or_else(|| SimError::MissingPart { what: "tool body".into() })?;
+        let (multibody, _) =
+            world.multibody_joints.get_mut(mb).ok_or_else(|| SimError::MissingPart { what: "multibody".into() })?;
+        multibody.forward_kinematics(&world.bodies, true);
+        let link_of_body = |b: RigidBodyHandle| multibody.links().position(|l| l.rigid_body_handle() == b);
+        let tool_link = link_of_body(tool).ok_or_else(|| SimError::MissingPart { what: "tool link".into() })?;
+        let mut joint_links = [0usize; 6];
+        let mut k = 0;
+        for (i, l) in multibody.links().enumerate() {
+            if l.joint().ndofs() == 1 && k < 6 {
+                joint_links[k] = i;
+                k += 1;
+            }
+        }
+        if k != 6 || multibody.ndofs() != 6 {
+            return Err(SimError::MissingPart { what: format!("six revolute joints (found {k})") });
+        }
+        let flange_from_tcp = Isometry3::from_parts(Translation3::new(0.0, 0.0, TCP_OFFSET), Default::default());
+        let mut arm = Self {
+            world,
+            mb,
+            tool,
+            tool_link,
+            joint_links,
+            q_ref: [0.0; 6],
+            qd_ref: [0.0; 6],
+            limits: JointLimits::default(),
+            speedl: SpeedlState::default(),
+            diagnostics: ArmDiagnostics { min_singular_value: f64::INFINITY, ..Default::default() },
+            flange_from_tcp,
+            external: None,
+            qd_measured: [0.0; 6],
+            dt: 1.0 / physics_hz,
+        };
+        arm.place(base_from_tcp)?;
+        Ok(arm)
+    }
+
+    fn multibody(&self) -> Option<&Multibody> {
+        self.world.multibody_joints.get(self.mb).map(|(m, _)| m)
+    }
+
+    /// Joint angles read from the multibody (rad).
+    pub fn q(&self) -> [f64; 6] {
+        let mut q = [0.0; 6];
+        if let Some(m) = self.multibody() {
+            for (k, &i) in self.joint_links.iter().enumerate() {
+                q[k] = m.link(i).map_or(0.0, |l| f64::from(l.joint().coords()[3]));
+            }
+        }
+        q
+    }
+
+    fn place(&mut self, base_from_tcp: &Isometry3<f64>) -> Result<(), SimError> {
+        let target = to_pose(&(base_from_tcp * self.flange_from_tcp.inverse()));
+        let joint_links = self.joint_links;
+        let (m, _) = self.world.multibody_joints.get_mut(self.mb).ok_or_else(|| SimError::MissingPart { what: "multibody".into() })?;
+        let mut disp = rapier3d::math::DVector::zeros(6);
+        for (k, &i) in joint_links.iter().enumerate() {
+            let current = m.link(i).map_or(0.0, |l| l.joint().coords()[3]);
+            disp[m.link(i).map_or(k, |l| l.assembly_id())] = SEED_Q[k] as f32 - current;
+        }
+        m.apply_displacements(disp.as_slice());
+        m.forward_kinematics(&self.world.bodies, false);
+        let options = InverseKinematicsOption {
+            max_iters: 400,
+            damping: 0.05,
+            epsilon_linear: 1e-6,
+            epsilon_angular: 1e-6,
+            ..Default::default()
+        };
+        let mut d = rapier3d::math::DVector::zeros(6);
+        m.inverse_kinematics(&self.world.bodies, self.tool_link, &options, &target, |_| true, &mut d);
+        m.apply_displacements(d.as_slice());
+        m.forward_kinematics(&self.world.bodies, false);
+        m.update_rigid_bodies(&mut self.world.bodies, false);
+        let got = self.tcp_pose();
+        let position_error_mm = (got.translation.vector - base_from_tcp.translation.vector).norm() * 1e3;
+        let angle_error_deg = got.rotation.angle_to(&base_from_tcp.rotation).to_degrees();
+        if !(position_error_mm < 0.5 && angle_error_deg < 0.1) {
+            return Err(SimError::Unreachable { position_error_mm, angle_error_deg });
+        }
+        self.q_ref = self.q();
+        self.qd_ref = [0.0; 6];
+        self.set_motors();
+        Ok(())
+    }
+
+    fn set_motors(&mut self) {
+        let (q_ref, qd_ref, links) = (self.q_ref, self.qd_ref, self.joint_links);
+        if let Some((m, _)) = self.world.multibody_joints.get_mut(self.mb) {
+            for (k, &i) in links.iter().enumerate() {
+                if let Some(l) = m.link_mut(i) {
+                    l.joint.data.set_motor(JointAxis::AngX, q_ref[k] as f32, qd_ref[k] as f32, MOTOR_STIFFNESS, MOTOR_DAMPING);
+                }
+            }
+        }
+    }
+
+    /// Pose of the TCP in the base frame.
+    pub fn tcp_pose(&self) -> Isometry3<f64> {
+        let flange = self.world.bodies.get(self.tool).map_or_else(Isometry3::identity, |b| to_f64(b.position()));
+        flange * self.flange_from_tcp
+    }
+
+    /// TCP velocity in the base frame: the TCP Jacobian times the joint velocities.
+    pub fn tcp_twist_base(&self) -> Twist {
+        let Some(j) = self.tcp_jacobian() else { return Twist::zero() };
+        let qd = nalgebra::Vector6::from_row_slice(&self.joint_state().velocities);
+        let v = j * qd;
+        Twist { linear: Vector3::new(v[0], v[1], v[2]), angular: Vector3::new(v[3], v[4], v[5]) }
+    }
+
+    /// Joint positions and velocities (the velocities from the last step's motion).
+    pub fn joint_state(&self) -> JointState {
+        JointState { positions: self.q(), velocities: self.qd_measured }
+    }
+
+    /// The protective-behaviour counters.
+    pub fn diagnostics(&self) -> ArmDiagnostics {
+        self.diagnostics
+    }
+
+    /// The joint limits in force.
+    pub fn limits(&self) -> &JointLimits {
+        &self.limits
+    }
+
+    /// A `speedl`-like command at time `t` (see [`SpeedCommand`]).
+    pub fn command(&mut self, cmd: &SpeedCommand, t: f64) {
+        self.speedl.command(cmd, t);
+    }
+
+    /// Ramp to rest with `decel` (m/s^2) from time `t`.
+    pub fn stop(&mut self, decel: f64, t: f64) {
+        self.speedl.stop(decel, t);
+    }
+
+    /// The external wrench on the tool for the next steps: force (N) and moment about the
+    /// TCP (N m), both in the base frame (what the patient does to the probe).
+    pub fn set_external_wrench(&mut self, force: Vector3<f64>, torque_about_tcp: Vector3<f64>) {
+        self.external = Some((force, torque_about_tcp));
+    }
+
+    /// The TCP Jacobian (base frame, linear rows first) from the multibody's body Jacobian.
+    pub fn tcp_jacobian(&self) -> Option<Matrix6<f64>> {
+        let m = self.multibody()?;
+        let j = m.body_jacobian(self.tool_link);
+        if j.ncols() != 6 {
+            return None;
+        }
+        let com = v3(self.world.bodies.get(self.tool)?.center_of_mass());
+        let r = self.tcp_pose().translation.vector - com;
+        let mut out = Matrix6::<f64>::zeros();
+        for c in 0..6 {
+            let jv = Vector3::new(f64::from(j[(0, c)]), f64::from(j[(1, c)]), f64::from(j[(2, c)]));
+            let jw = Vector3::new(f64::from(j[(3, c)]), f64::from(j[(4, c)]), f64::from(j[(5, c)]));
+            let v = jv + jw.cross(&r);
+            out.fixed_view_mut::<3, 1>(0, c).copy_from(&v);
+            out.fixed_view_mut::<3, 1>(3, c).copy_from(&jw);
+        }
+        Some(out)
+    }
+
+    /// Advance the physics by one step at time `t` (the start of the step).
+    pub fn step(&mut self, t: f64) {
+        let dt = self.dt;
+        let pose = self.tcp_pose();
+        let twist_tcp = self.speedl.advance(t, dt);
+        let v_base = Vector6::from_iterator(
+            (pose.rotation * twist_tcp.linear).iter().chain((pose.rotation * twist_tcp.angular).iter()).copied(),
+        );
+        let mut qd = [0.0; 6];
+        if let Some(j) = self.tcp_jacobian() {
+            let out = damped_least_squares(&j, &v_base);
+            self.diagnostics.min_singular_value = self.diagnostics.min_singular_value.min(out.sigma_min);
+            if out.damped {
+                self.diagnostics.singular_steps += 1;
+            }
+            qd = out.qd;
+        }
+        // Joint speed limits: scale the whole motion, keeping its direction.
+        let scale = qd.iter().zip(self.limits.speed).map(|(v, l)| v.abs() / l).fold(1.0, f64::max);
+        if scale > 1.0 {
+            qd.iter_mut().for_each(|v| *v /= scale);
+            self.diagnostics.speed_limited_steps += 1;
+        }
+        let mut at_limit = false;
+        for k in 0..6 {
+            let a = self.limits.accel[k] * dt;
+            qd[k] = qd[k].clamp(self.qd_ref[k] - a, self.qd_ref[k] + a);
+            let next = self.q_ref[k] + qd[k] * dt;
+            if (next < self.limits.lower[k] + LIMIT_MARGIN && qd[k] < 0.0)
+                || (next > self.limits.upper[k] - LIMIT_MARGIN && qd[k] > 0.0)
+            {
+                qd[k] = 0.0;
+                at_limit = true;
+            }
+            self.q_ref[k] += qd[k] * dt;
+        }
+        if at_limit {
+            self.diagnostics.joint_limit_steps += 1;
+        }
+        self.qd_ref = qd;
+        self.set_motors();
+        let tcp = pose.translation.vector;
+        if let Some(b) = self.world.bodies.get_mut(self.tool) {
+            b.reset_forces(true);
+            if let Some((f, m)) = self.external {
+                let com = v3(b.center_of_mass());
+                // Moment about the COM = moment about the TCP + (tcp - com) x f.
+                let m_com = m + (tcp - com).cross(&f);
+                b.add_force(Vector::new(f.x as f32, f.y as f32, f.z as f32), true);
+                b.add_torque(Vector::new(m_com.x as f32, m_com.y as f32, m_com.z as f32), true);
+            }
+        }
+        let q_before = self.q();
+        self.world.step();
+        let q_after = self.q();
+        for k in 0..6 {
+            self.qd_measured[k] = (q_after[k] - q_before[k]) / dt;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

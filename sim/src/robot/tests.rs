@@ -1,0 +1,104 @@
+use super::*;
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
+
+/// The scanning orientation: TCP z along base +x (into the patient), TCP y up.
+fn scan_pose(x: f64, y: f64, z: f64) -> Isometry3<f64> {
+    let r = Rotation3::from_matrix_unchecked(Matrix3::new(0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0));
+    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_rotation_matrix(&r))
+}
+
+/// Forward kinematics from the published DH parameters, for checking the URDF.
+fn dh_flange(q: &[f64; 6]) -> Isometry3<f64> {
+    use std::f64::consts::FRAC_PI_2;
+    let d = [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823];
+    let a = [0.0, -0.425, -0.39225, 0.0, 0.0, 0.0];
+    let alpha = [FRAC_PI_2, 0.0, 0.0, FRAC_PI_2, -FRAC_PI_2, 0.0];
+    let mut t = Isometry3::identity();
+    for i in 0..6 {
+        t = t
+            * Isometry3::rotation(Vector3::z() * q[i])
+            * Isometry3::translation(0.0, 0.0, d[i])
+            * Isometry3::translation(a[i], 0.0, 0.0)
+            * Isometry3::rotation(Vector3::x() * alpha[i]);
+    }
+    t
+}
+
+#[test]
+fn urdf_matches_the_dh_parameters() {
+    let start = scan_pose(0.80, 0.0, -0.20);
+    let arm = Ur5::new(&start, 500.0).unwrap();
+    let q = arm.q();
+    let flange = arm.tcp_pose() * arm.flange_from_tcp.inverse();
+    let dh = dh_flange(&q);
+    assert!((flange.translation.vector - dh.translation.vector).norm() < 1e-5, "{flange} vs {dh}");
+    assert!(flange.rotation.angle_to(&dh.rotation) < 1e-4);
+    assert!((arm.tcp_pose().translation.vector - start.translation.vector).norm() < 5e-4);
+}
+
+#[test]
+fn follows_a_tcp_velocity_command_and_holds_still() {
+    let start = scan_pose(0.80, 0.0, -0.20);
+    let mut arm = Ur5::new(&start, 500.0).unwrap();
+    let dt = 0.002;
+    // Hold still under gravity for a second.
+    for i in 0..500 {
+        arm.step(i as f64 * dt);
+    }
+    let sag = (arm.tcp_pose().translation.vector - start.translation.vector).norm();
+    assert!(sag < 1e-3, "holds its pose under gravity: {sag}");
+    // Climb along TCP +y (base +z) at 4 mm/s for 5 s, renewing the command at 30 Hz.
+    let p0 = arm.tcp_pose().translation.vector;
+    let cmd = SpeedCommand {
+        twist_tcp: Twist { linear: Vector3::new(0.0, 0.004, 0.0), angular: Vector3::zeros() },
+        linear_accel: 0.05,
+        angular_accel: 0.5,
+        hold: 0.1,
+    };
+    let mut t = 1.0;
+    for k in 0..150 {
+        arm.command(&cmd, t);
+        for _ in 0..((1.0 / 30.0) / dt).round() as usize {
+            arm.step(t);
+            t += dt;
+        }
+        if k == 100 {
+            let v = arm.tcp_twist_base().linear;
+            assert!((v.z - 0.004).abs() < 2e-4 && v.x.abs() < 2e-4 && v.y.abs() < 2e-4, "{v:?}");
+        }
+    }
+    let moved = arm.tcp_pose().translation.vector - p0;
+    assert!((moved.z - 0.020).abs() < 1e-3, "climbed {moved:?}");
+    assert!(moved.x.abs() < 5e-4 && moved.y.abs() < 5e-4);
+    assert!(arm.tcp_pose().rotation.angle_to(&start.rotation) < 2e-3, "keeps its orientation");
+    // Not renewed: it comes to rest.
+    for _ in 0..500 {
+        arm.step(t);
+        t += dt;
+    }
+    assert!(arm.tcp_twist_base().linear.norm() < 1e-4);
+}
+
+#[test]
+fn an_external_force_deflects_the_arm_a_little() {
+    let start = scan_pose(0.80, 0.0, -0.20);
+    let mut arm = Ur5::new(&start, 500.0).unwrap();
+    for i in 0..500 {
+        arm.step(i as f64 * 0.002);
+    }
+    let before = arm.tcp_pose().translation.vector;
+    // 30 N pushing the probe back toward the robot (the patient's reaction).
+    arm.set_external_wrench(Vector3::new(-30.0, 0.0, 0.0), Vector3::zeros());
+    for i in 500..1000 {
+        arm.step(i as f64 * 0.002);
+    }
+    let d = arm.tcp_pose().translation.vector - before;
+    assert!(d.x < 0.0, "the arm yields toward the force: {d:?}");
+    assert!(d.norm() < 2e-3, "servo stiffness keeps it within 2 mm: {d:?}");
+}
+
+#[test]
+fn an_unreachable_start_is_an_error() {
+    assert!(matches!(Ur5::new(&scan_pose(2.0, 0.0, 0.0), 500.0), Err(SimError::Unreachable { .. })));
+}
+
