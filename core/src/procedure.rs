@@ -532,6 +532,7 @@ mod tests {
             probe: Default::default(),
             gains: Default::default(),
             expect: Default::default(),
+            sim: Default::default(),
         }
     }
 

@@ -252,6 +252,7 @@ fn scenario() -> Scenario {
         probe: Default::default(),
         gains: Default::default(),
         expect: Default::default(),
+        sim: Default::default(),
     };
     s.scan.length_mm = Some(120.0);
     s.scan.top = "T12".parse().unwrap();

@@ -16,7 +16,9 @@ pub enum SimError {
         what: String,
     },
     /// No joint configuration reaches the requested start pose.
-    #[error("start pose unreachable: position error {position_error_mm:.2} mm, orientation error {angle_error_deg:.2} deg after inverse kinematics")]
+    #[error(
+        "start pose unreachable: position error {position_error_mm:.2} mm, orientation error {angle_error_deg:.2} deg after inverse kinematics"
+    )]
     Unreachable {
         /// Remaining position error (mm).
         position_error_mm: f64,

@@ -5,6 +5,9 @@
 //! model and the B-mode renderer build on them.
 
 pub mod anatomy;
-pub mod mesh;
+pub mod contact;
 pub mod error;
+pub mod ft300;
+pub mod image_truth;
+pub mod mesh;
 pub mod robot;

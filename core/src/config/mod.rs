@@ -6,6 +6,7 @@ mod error;
 mod gains;
 mod patient;
 mod scan;
+mod sim;
 mod validate;
 
 pub use error::ConfigError;
@@ -14,6 +15,7 @@ pub use gains::{
 };
 pub use patient::{Breathing, Curve, Patient, RegionPair, Side};
 pub use scan::{Expect, ProbeConfig, ScanConfig, Workspace};
+pub use sim::{Fault, FaultKind, FtConfig, OracleConfig, SimConfig};
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -44,6 +46,9 @@ pub struct Scenario {
     /// Pass criteria for tests and tuning.
     #[serde(default)]
     pub expect: Expect,
+    /// Simulation backend settings.
+    #[serde(default)]
+    pub sim: SimConfig,
 }
 
 impl Scenario {

@@ -15,7 +15,7 @@ pub use dims::{REFERENCE_HEIGHT_M, VertebraDims, dims};
 pub use export::{ExportError, write_anatomy};
 pub use skin::{BackSurface, MidlineSample};
 pub use truth::{AnatomyTruth, CurveTruth, DepthStats, LevelTruth, PATIENT_FRAME};
-pub use vertebra::Vertebra;
+pub use vertebra::{ProcessFeature, Vertebra};
 
 use crate::mesh::TriMesh;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -106,6 +106,11 @@ impl Anatomy {
                     sp_tip: pose * marks.sp_tip,
                     lamina_left: pose * marks.lamina_left,
                     lamina_right: pose * marks.lamina_right,
+                    processes: marks
+                        .processes
+                        .iter()
+                        .map(|p| p.transformed(&pose))
+                        .collect(),
                 }
             })
             .collect();
@@ -125,6 +130,7 @@ impl Anatomy {
                     furrow: 0.0,
                     hump: -lever * v.axial_rotation.sin(),
                     stiffness: at_level(&patient.stiffness_n_per_mm, v.level) * 1e3,
+                    z_lamina: 0.0,
                 }
             })
             .collect();

@@ -36,6 +36,8 @@ pub struct MidlineSample {
     pub hump: f64,
     /// Tissue stiffness (N/m) under a probe here.
     pub stiffness: f64,
+    /// Posterior position of the laminae (m).
+    pub z_lamina: f64,
 }
 
 /// The back surface.
@@ -55,6 +57,7 @@ impl BackSurface {
     pub fn new(mut samples: Vec<MidlineSample>, skin: f64, lamina_z: &[f64]) -> Self {
         for (s, lz) in samples.iter_mut().zip(lamina_z) {
             s.furrow = ((lz + s.muscle) - s.z_tip).max(0.0) + FURROW_MIN;
+            s.z_lamina = *lz;
         }
         samples.sort_by(|a, b| a.y.total_cmp(&b.y));
         Self { samples, skin }
@@ -78,6 +81,7 @@ impl BackSurface {
                 furrow: 0.0,
                 hump: 0.0,
                 stiffness: 1.0,
+                z_lamina: 0.0,
             };
         };
         if y <= first.y {
@@ -103,7 +107,16 @@ impl BackSurface {
             furrow: lerp(a.furrow, b.furrow),
             hump: lerp(a.hump, b.hump),
             stiffness: lerp(a.stiffness, b.stiffness),
+            z_lamina: lerp(a.z_lamina, b.z_lamina),
         }
+    }
+
+    /// Posterior position of the bone under (x, y): the spinous-process line near the
+    /// midline, the laminae beyond about 15 mm to each side.
+    pub fn bone_z(&self, x: f64, y: f64) -> f64 {
+        let m = self.midline(y);
+        let w = smoothstep(((x - m.x).abs() - 0.006) / 0.009);
+        m.z_tip + w * (m.z_lamina - m.z_tip)
     }
 
     /// Posterior position of the skin at (x, y).

@@ -10,8 +10,36 @@ use crate::mesh::TriMesh;
 use nalgebra::{Isometry3, Point3, Vector3};
 use spinetwin_core::anatomy::VertebraLevel;
 
-/// Landmarks of a vertebra in its local frame (m).
+/// A bony process seen in transverse images: a plate spanned by the segment `a -> b`
+/// and, across it, `up` with half-extents `half_a` at `a` and `half_b` at `b` (m).
 #[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProcessFeature {
+    /// Start of the process's axis.
+    pub a: Point3<f64>,
+    /// End of the axis (the spinous-process tip).
+    pub b: Point3<f64>,
+    /// Unit direction across the plate.
+    pub up: Vector3<f64>,
+    /// Half-extent along `up` at `a`.
+    pub half_a: f64,
+    /// Half-extent along `up` at `b`.
+    pub half_b: f64,
+}
+
+impl ProcessFeature {
+    /// The feature moved by `to_from_local`.
+    pub fn transformed(&self, to_from_local: &Isometry3<f64>) -> Self {
+        Self {
+            a: to_from_local * self.a,
+            b: to_from_local * self.b,
+            up: to_from_local * self.up,
+            ..*self
+        }
+    }
+}
+
+/// Landmarks of a vertebra in its local frame (m).
+#[derive(Clone, Debug, PartialEq)]
 pub struct LocalLandmarks {
     /// Tip of the spinous process.
     pub sp_tip: Point3<f64>,
@@ -19,6 +47,8 @@ pub struct LocalLandmarks {
     pub lamina_left: Point3<f64>,
     /// Centre of the right lamina.
     pub lamina_right: Point3<f64>,
+    /// The processes an image plane can cut: the spinous process (and the sacral crest).
+    pub processes: Vec<ProcessFeature>,
 }
 
 /// Build the local mesh and landmarks of a vertebra with the given dimensions.
@@ -63,6 +93,13 @@ pub fn local_geometry(level: VertebraLevel, d: &VertebraDims) -> (TriMesh, Local
     let sp_dir = Vector3::new(0.0, -d.sp_angle.sin(), d.sp_angle.cos());
     let sp_tip = junction + sp_dir * d.sp_length;
     let sp_up = x.cross(&sp_dir).normalize();
+    let mut processes = vec![ProcessFeature {
+        a: junction,
+        b: sp_tip,
+        up: sp_up,
+        half_a: d.sp_height / 2.0,
+        half_b: 0.3 * d.sp_height,
+    }];
     mesh.append(&TriMesh::frustum(
         junction,
         (0.004, d.sp_height / 2.0),
@@ -113,6 +150,18 @@ pub fn local_geometry(level: VertebraLevel, d: &VertebraDims) -> (TriMesh, Local
             x,
             z,
         ));
+        // The crest's posterior edge, as a process an image plane can cut.
+        let back = {
+            let b = (crest_bottom - crest_top).cross(&x).normalize();
+            if b.z < 0.0 { -b } else { b }
+        };
+        processes.push(ProcessFeature {
+            a: crest_top + back * 0.006,
+            b: crest_bottom + back * 0.004,
+            up: (crest_bottom - crest_top).normalize(),
+            half_a: 0.0,
+            half_b: 0.0,
+        });
     }
     (
         mesh,
@@ -120,6 +169,7 @@ pub fn local_geometry(level: VertebraLevel, d: &VertebraDims) -> (TriMesh, Local
             sp_tip,
             lamina_left: lamina_centres[0],
             lamina_right: lamina_centres[1],
+            processes,
         },
     )
 }
@@ -143,6 +193,8 @@ pub struct Vertebra {
     pub lamina_left: Point3<f64>,
     /// Right lamina centre (patient frame).
     pub lamina_right: Point3<f64>,
+    /// Processes an image plane can cut (patient frame).
+    pub processes: Vec<ProcessFeature>,
 }
 
 impl Vertebra {

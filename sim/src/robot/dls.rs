@@ -22,7 +22,11 @@ pub struct DlsOutput {
 /// below the threshold and zero above it: exact away from singularities, bounded and
 /// slowed near them. Non-finite input gives zero velocities.
 pub fn damped_least_squares(j: &Matrix6<f64>, v: &Vector6<f64>) -> DlsOutput {
-    let zero = DlsOutput { qd: [0.0; 6], sigma_min: 0.0, damped: true };
+    let zero = DlsOutput {
+        qd: [0.0; 6],
+        sigma_min: 0.0,
+        damped: true,
+    };
     if !(j.iter().all(|x| x.is_finite()) && v.iter().all(|x| x.is_finite())) {
         return zero;
     }
@@ -30,12 +34,18 @@ pub fn damped_least_squares(j: &Matrix6<f64>, v: &Vector6<f64>) -> DlsOutput {
     let ratio = (sigma_min / SIGMA_THRESHOLD).min(1.0);
     let lambda2 = MAX_DAMPING * MAX_DAMPING * (1.0 - ratio * ratio);
     let jjt = j * j.transpose() + Matrix6::identity() * lambda2;
-    let Some(y) = jjt.lu().solve(v) else { return DlsOutput { sigma_min, ..zero } };
+    let Some(y) = jjt.lu().solve(v) else {
+        return DlsOutput { sigma_min, ..zero };
+    };
     let qd = j.transpose() * y;
     if !qd.iter().all(|x| x.is_finite()) {
         return DlsOutput { sigma_min, ..zero };
     }
-    DlsOutput { qd: [qd[0], qd[1], qd[2], qd[3], qd[4], qd[5]], sigma_min, damped: lambda2 > 0.0 }
+    DlsOutput {
+        qd: [qd[0], qd[1], qd[2], qd[3], qd[4], qd[5]],
+        sigma_min,
+        damped: lambda2 > 0.0,
+    }
 }
 
 #[cfg(test)]
@@ -59,11 +69,19 @@ mod tests {
         let v = Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 1.0);
         let out = damped_least_squares(&j, &v);
         assert!(out.damped && out.sigma_min == 0.0);
-        assert!(out.qd.iter().all(|q| q.abs() < 1e-9), "no motion toward the lost direction: {:?}", out.qd);
+        assert!(
+            out.qd.iter().all(|q| q.abs() < 1e-9),
+            "no motion toward the lost direction: {:?}",
+            out.qd
+        );
         // Nearly singular: a large but finite velocity instead of blowing up.
         j[(5, 5)] = 1e-4;
         let out = damped_least_squares(&j, &v);
-        assert!(out.damped && out.qd[5].abs() < 1.0 / (2.0 * MAX_DAMPING) + 1e-9, "{:?}", out.qd);
+        assert!(
+            out.damped && out.qd[5].abs() < 1.0 / (2.0 * MAX_DAMPING) + 1e-9,
+            "{:?}",
+            out.qd
+        );
         let nan = damped_least_squares(&j, &Vector6::repeat(f64::NAN));
         assert_eq!(nan.qd, [0.0; 6]);
     }

@@ -114,13 +114,21 @@ impl Ur5 {
             ..Default::default()
         };
         let (robot, urdf) = UrdfRobot::from_str(UR5_URDF, options, std::path::Path::new("."))
-            .map_err(|e| SimError::Urdf { detail: e.to_string() })?;
+            .map_err(|e| SimError::Urdf {
+                detail: e.to_string(),
+            })?;
         let link_index = |name: &str| {
             robot
                 .links
                 .iter()
-                .position(|l| urdf.links.get(l.urdf_link_index).is_some_and(|u| u.name == name))
-                .ok_or_else(|| SimError::MissingPart { what: format!("link `{name}`") })
+                .position(|l| {
+                    urdf.links
+                        .get(l.urdf_link_index)
+                        .is_some_and(|u| u.name == name)
+                })
+                .ok_or_else(|| SimError::MissingPart {
+                    what: format!("link `{name}`"),
+                })
         };
         let tool_robot_link = link_index("probe_tool")?;
         let mut world = PhysicsWorld::default();
@@ -132,21 +140,34 @@ impl Ur5 {
             &mut world.multibody_joints,
             UrdfMultibodyOptions::DISABLE_SELF_CONTACTS,
         );
-        let mb = handles
-            .joints
-            .iter()
-            .find_map(|j| j.joint)
-            .ok_or_else(|| SimError::MissingPart { what: "multibody joints".into() })?;
+        let mb =
+            handles
+                .joints
+                .iter()
+                .find_map(|j| j.joint)
+                .ok_or_else(|| SimError::MissingPart {
+                    what: "multibody joints".into(),
+                })?;
         let tool = handles
             .links
             .get(tool_robot_link)
             .map(|l| l.body)
-            .ok_or_else(|| SimError::MissingPart { what: "tool body".into() })?;
+            .ok_or_else(|| SimError::MissingPart {
+                what: "tool body".into(),
+            })?;
         let (multibody, _) =
-            world.multibody_joints.get_mut(mb).ok_or_else(|| SimError::MissingPart { what: "multibody".into() })?;
+            world
+                .multibody_joints
+                .get_mut(mb)
+                .ok_or_else(|| SimError::MissingPart {
+                    what: "multibody".into(),
+                })?;
         multibody.forward_kinematics(&world.bodies, true);
-        let link_of_body = |b: RigidBodyHandle| multibody.links().position(|l| l.rigid_body_handle() == b);
-        let tool_link = link_of_body(tool).ok_or_else(|| SimError::MissingPart { what: "tool link".into() })?;
+        let link_of_body =
+            |b: RigidBodyHandle| multibody.links().position(|l| l.rigid_body_handle() == b);
+        let tool_link = link_of_body(tool).ok_or_else(|| SimError::MissingPart {
+            what: "tool link".into(),
+        })?;
         let mut joint_links = [0usize; 6];
         let mut k = 0;
         for (i, l) in multibody.links().enumerate() {
@@ -156,9 +177,12 @@ impl Ur5 {
             }
         }
         if k != 6 || multibody.ndofs() != 6 {
-            return Err(SimError::MissingPart { what: format!("six revolute joints (found {k})") });
+            return Err(SimError::MissingPart {
+                what: format!("six revolute joints (found {k})"),
+            });
         }
-        let flange_from_tcp = Isometry3::from_parts(Translation3::new(0.0, 0.0, TCP_OFFSET), Default::default());
+        let flange_from_tcp =
+            Isometry3::from_parts(Translation3::new(0.0, 0.0, TCP_OFFSET), Default::default());
         let mut arm = Self {
             world,
             mb,
@@ -169,7 +193,10 @@ impl Ur5 {
             qd_ref: [0.0; 6],
             limits: JointLimits::default(),
             speedl: SpeedlState::default(),
-            diagnostics: ArmDiagnostics { min_singular_value: f64::INFINITY, ..Default::default() },
+            diagnostics: ArmDiagnostics {
+                min_singular_value: f64::INFINITY,
+                ..Default::default()
+            },
             flange_from_tcp,
             external: None,
             qd_measured: [0.0; 6],
@@ -197,7 +224,13 @@ impl Ur5 {
     fn place(&mut self, base_from_tcp: &Isometry3<f64>) -> Result<(), SimError> {
         let target = to_pose(&(base_from_tcp * self.flange_from_tcp.inverse()));
         let joint_links = self.joint_links;
-        let (m, _) = self.world.multibody_joints.get_mut(self.mb).ok_or_else(|| SimError::MissingPart { what: "multibody".into() })?;
+        let (m, _) = self
+            .world
+            .multibody_joints
+            .get_mut(self.mb)
+            .ok_or_else(|| SimError::MissingPart {
+                what: "multibody".into(),
+            })?;
         let mut disp = rapier3d::math::DVector::zeros(6);
         for (k, &i) in joint_links.iter().enumerate() {
             let current = m.link(i).map_or(0.0, |l| l.joint().coords()[3]);
@@ -213,15 +246,26 @@ impl Ur5 {
             ..Default::default()
         };
         let mut d = rapier3d::math::DVector::zeros(6);
-        m.inverse_kinematics(&self.world.bodies, self.tool_link, &options, &target, |_| true, &mut d);
+        m.inverse_kinematics(
+            &self.world.bodies,
+            self.tool_link,
+            &options,
+            &target,
+            |_| true,
+            &mut d,
+        );
         m.apply_displacements(d.as_slice());
         m.forward_kinematics(&self.world.bodies, false);
         m.update_rigid_bodies(&mut self.world.bodies, false);
         let got = self.tcp_pose();
-        let position_error_mm = (got.translation.vector - base_from_tcp.translation.vector).norm() * 1e3;
+        let position_error_mm =
+            (got.translation.vector - base_from_tcp.translation.vector).norm() * 1e3;
         let angle_error_deg = got.rotation.angle_to(&base_from_tcp.rotation).to_degrees();
         if !(position_error_mm < 0.5 && angle_error_deg < 0.1) {
-            return Err(SimError::Unreachable { position_error_mm, angle_error_deg });
+            return Err(SimError::Unreachable {
+                position_error_mm,
+                angle_error_deg,
+            });
         }
         self.q_ref = self.q();
         self.qd_ref = [0.0; 6];
@@ -234,7 +278,13 @@ impl Ur5 {
         if let Some((m, _)) = self.world.multibody_joints.get_mut(self.mb) {
             for (k, &i) in links.iter().enumerate() {
                 if let Some(l) = m.link_mut(i) {
-                    l.joint.data.set_motor(JointAxis::AngX, q_ref[k] as f32, qd_ref[k] as f32, MOTOR_STIFFNESS, MOTOR_DAMPING);
+                    l.joint.data.set_motor(
+                        JointAxis::AngX,
+                        q_ref[k] as f32,
+                        qd_ref[k] as f32,
+                        MOTOR_STIFFNESS,
+                        MOTOR_DAMPING,
+                    );
                 }
             }
         }
@@ -242,21 +292,33 @@ impl Ur5 {
 
     /// Pose of the TCP in the base frame.
     pub fn tcp_pose(&self) -> Isometry3<f64> {
-        let flange = self.world.bodies.get(self.tool).map_or_else(Isometry3::identity, |b| to_f64(b.position()));
+        let flange = self
+            .world
+            .bodies
+            .get(self.tool)
+            .map_or_else(Isometry3::identity, |b| to_f64(b.position()));
         flange * self.flange_from_tcp
     }
 
     /// TCP velocity in the base frame: the TCP Jacobian times the joint velocities.
     pub fn tcp_twist_base(&self) -> Twist {
-        let Some(j) = self.tcp_jacobian() else { return Twist::zero() };
+        let Some(j) = self.tcp_jacobian() else {
+            return Twist::zero();
+        };
         let qd = nalgebra::Vector6::from_row_slice(&self.joint_state().velocities);
         let v = j * qd;
-        Twist { linear: Vector3::new(v[0], v[1], v[2]), angular: Vector3::new(v[3], v[4], v[5]) }
+        Twist {
+            linear: Vector3::new(v[0], v[1], v[2]),
+            angular: Vector3::new(v[3], v[4], v[5]),
+        }
     }
 
     /// Joint positions and velocities (the velocities from the last step's motion).
     pub fn joint_state(&self) -> JointState {
-        JointState { positions: self.q(), velocities: self.qd_measured }
+        JointState {
+            positions: self.q(),
+            velocities: self.qd_measured,
+        }
     }
 
     /// The protective-behaviour counters.
@@ -296,8 +358,16 @@ impl Ur5 {
         let r = self.tcp_pose().translation.vector - com;
         let mut out = Matrix6::<f64>::zeros();
         for c in 0..6 {
-            let jv = Vector3::new(f64::from(j[(0, c)]), f64::from(j[(1, c)]), f64::from(j[(2, c)]));
-            let jw = Vector3::new(f64::from(j[(3, c)]), f64::from(j[(4, c)]), f64::from(j[(5, c)]));
+            let jv = Vector3::new(
+                f64::from(j[(0, c)]),
+                f64::from(j[(1, c)]),
+                f64::from(j[(2, c)]),
+            );
+            let jw = Vector3::new(
+                f64::from(j[(3, c)]),
+                f64::from(j[(4, c)]),
+                f64::from(j[(5, c)]),
+            );
             let v = jv + jw.cross(&r);
             out.fixed_view_mut::<3, 1>(0, c).copy_from(&v);
             out.fixed_view_mut::<3, 1>(3, c).copy_from(&jw);
@@ -311,19 +381,27 @@ impl Ur5 {
         let pose = self.tcp_pose();
         let twist_tcp = self.speedl.advance(t, dt);
         let v_base = Vector6::from_iterator(
-            (pose.rotation * twist_tcp.linear).iter().chain((pose.rotation * twist_tcp.angular).iter()).copied(),
+            (pose.rotation * twist_tcp.linear)
+                .iter()
+                .chain((pose.rotation * twist_tcp.angular).iter())
+                .copied(),
         );
         let mut qd = [0.0; 6];
         if let Some(j) = self.tcp_jacobian() {
             let out = damped_least_squares(&j, &v_base);
-            self.diagnostics.min_singular_value = self.diagnostics.min_singular_value.min(out.sigma_min);
+            self.diagnostics.min_singular_value =
+                self.diagnostics.min_singular_value.min(out.sigma_min);
             if out.damped {
                 self.diagnostics.singular_steps += 1;
             }
             qd = out.qd;
         }
         // Joint speed limits: scale the whole motion, keeping its direction.
-        let scale = qd.iter().zip(self.limits.speed).map(|(v, l)| v.abs() / l).fold(1.0, f64::max);
+        let scale = qd
+            .iter()
+            .zip(self.limits.speed)
+            .map(|(v, l)| v.abs() / l)
+            .fold(1.0, f64::max);
         if scale > 1.0 {
             qd.iter_mut().for_each(|v| *v /= scale);
             self.diagnostics.speed_limited_steps += 1;
@@ -354,7 +432,10 @@ impl Ur5 {
                 // Moment about the COM = moment about the TCP + (tcp - com) x f.
                 let m_com = m + (tcp - com).cross(&f);
                 b.add_force(Vector::new(f.x as f32, f.y as f32, f.z as f32), true);
-                b.add_torque(Vector::new(m_com.x as f32, m_com.y as f32, m_com.z as f32), true);
+                b.add_torque(
+                    Vector::new(m_com.x as f32, m_com.y as f32, m_com.z as f32),
+                    true,
+                );
             }
         }
         let q_before = self.q();

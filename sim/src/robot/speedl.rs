@@ -13,7 +13,11 @@ pub struct SpeedlState {
     valid_until: f64,
 }
 
-fn ramp_vector(current: &mut nalgebra::Vector3<f64>, target: &nalgebra::Vector3<f64>, max_step: f64) {
+fn ramp_vector(
+    current: &mut nalgebra::Vector3<f64>,
+    target: &nalgebra::Vector3<f64>,
+    max_step: f64,
+) {
     let d = target - *current;
     let n = d.norm();
     if n <= max_step || n == 0.0 {
@@ -46,9 +50,21 @@ impl SpeedlState {
 
     /// The twist to follow during the step starting at `t` of length `dt`.
     pub fn advance(&mut self, t: f64, dt: f64) -> Twist {
-        let target = if t <= self.valid_until { self.target } else { Twist::zero() };
-        ramp_vector(&mut self.current.linear, &target.linear, self.linear_accel * dt);
-        ramp_vector(&mut self.current.angular, &target.angular, self.angular_accel * dt);
+        let target = if t <= self.valid_until {
+            self.target
+        } else {
+            Twist::zero()
+        };
+        ramp_vector(
+            &mut self.current.linear,
+            &target.linear,
+            self.linear_accel * dt,
+        );
+        ramp_vector(
+            &mut self.current.angular,
+            &target.angular,
+            self.angular_accel * dt,
+        );
         self.current
     }
 
@@ -65,7 +81,10 @@ mod tests {
 
     fn cmd(vy: f64, hold: f64) -> SpeedCommand {
         SpeedCommand {
-            twist_tcp: Twist { linear: Vector3::new(0.0, vy, 0.0), angular: Vector3::zeros() },
+            twist_tcp: Twist {
+                linear: Vector3::new(0.0, vy, 0.0),
+                angular: Vector3::zeros(),
+            },
             linear_accel: 0.05,
             angular_accel: 0.5,
             hold,
@@ -77,7 +96,9 @@ mod tests {
         let mut s = SpeedlState::default();
         s.command(&cmd(0.01, 0.1), 0.0);
         let dt = 0.002;
-        let v: Vec<f64> = (0..50).map(|i| s.advance(i as f64 * dt, dt).linear.y).collect();
+        let v: Vec<f64> = (0..50)
+            .map(|i| s.advance(i as f64 * dt, dt).linear.y)
+            .collect();
         assert!((v[0] - 0.05 * dt).abs() < 1e-12, "ramps at a");
         assert!((v[49] - 0.005).abs() < 1e-9, "half-way after 0.1 s");
         // The command expires at 0.1 s: the twist ramps back down and reaches rest.
@@ -102,7 +123,11 @@ mod tests {
         for i in 0..30 {
             s.advance(1.0 + i as f64 * 0.002, 0.002);
         }
-        assert_eq!(s.current().linear.y, 0.0, "0.01 m/s at 0.2 m/s^2 stops in 50 ms");
+        assert_eq!(
+            s.current().linear.y,
+            0.0,
+            "0.01 m/s at 0.2 m/s^2 stops in 50 ms"
+        );
         let mut bad = cmd(f64::NAN, 10.0);
         bad.linear_accel = 0.05;
         s.command(&cmd(0.01, 10.0), 2.0);

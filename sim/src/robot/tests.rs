@@ -3,8 +3,12 @@ use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
 
 /// The scanning orientation: TCP z along base +x (into the patient), TCP y up.
 fn scan_pose(x: f64, y: f64, z: f64) -> Isometry3<f64> {
-    let r = Rotation3::from_matrix_unchecked(Matrix3::new(0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0));
-    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_rotation_matrix(&r))
+    let r =
+        Rotation3::from_matrix_unchecked(Matrix3::new(0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0));
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_rotation_matrix(&r),
+    )
 }
 
 /// Forward kinematics from the published DH parameters, for checking the URDF.
@@ -31,7 +35,10 @@ fn urdf_matches_the_dh_parameters() {
     let q = arm.q();
     let flange = arm.tcp_pose() * arm.flange_from_tcp.inverse();
     let dh = dh_flange(&q);
-    assert!((flange.translation.vector - dh.translation.vector).norm() < 1e-5, "{flange} vs {dh}");
+    assert!(
+        (flange.translation.vector - dh.translation.vector).norm() < 1e-5,
+        "{flange} vs {dh}"
+    );
     assert!(flange.rotation.angle_to(&dh.rotation) < 1e-4);
     assert!((arm.tcp_pose().translation.vector - start.translation.vector).norm() < 5e-4);
 }
@@ -50,7 +57,10 @@ fn follows_a_tcp_velocity_command_and_holds_still() {
     // Climb along TCP +y (base +z) at 4 mm/s for 5 s, renewing the command at 30 Hz.
     let p0 = arm.tcp_pose().translation.vector;
     let cmd = SpeedCommand {
-        twist_tcp: Twist { linear: Vector3::new(0.0, 0.004, 0.0), angular: Vector3::zeros() },
+        twist_tcp: Twist {
+            linear: Vector3::new(0.0, 0.004, 0.0),
+            angular: Vector3::zeros(),
+        },
         linear_accel: 0.05,
         angular_accel: 0.5,
         hold: 0.1,
@@ -64,13 +74,19 @@ fn follows_a_tcp_velocity_command_and_holds_still() {
         }
         if k == 100 {
             let v = arm.tcp_twist_base().linear;
-            assert!((v.z - 0.004).abs() < 2e-4 && v.x.abs() < 2e-4 && v.y.abs() < 2e-4, "{v:?}");
+            assert!(
+                (v.z - 0.004).abs() < 2e-4 && v.x.abs() < 2e-4 && v.y.abs() < 2e-4,
+                "{v:?}"
+            );
         }
     }
     let moved = arm.tcp_pose().translation.vector - p0;
     assert!((moved.z - 0.020).abs() < 1e-3, "climbed {moved:?}");
     assert!(moved.x.abs() < 5e-4 && moved.y.abs() < 5e-4);
-    assert!(arm.tcp_pose().rotation.angle_to(&start.rotation) < 2e-3, "keeps its orientation");
+    assert!(
+        arm.tcp_pose().rotation.angle_to(&start.rotation) < 2e-3,
+        "keeps its orientation"
+    );
     // Not renewed: it comes to rest.
     for _ in 0..500 {
         arm.step(t);
@@ -94,11 +110,16 @@ fn an_external_force_deflects_the_arm_a_little() {
     }
     let d = arm.tcp_pose().translation.vector - before;
     assert!(d.x < 0.0, "the arm yields toward the force: {d:?}");
-    assert!(d.norm() < 2e-3, "servo stiffness keeps it within 2 mm: {d:?}");
+    assert!(
+        d.norm() < 2e-3,
+        "servo stiffness keeps it within 2 mm: {d:?}"
+    );
 }
 
 #[test]
 fn an_unreachable_start_is_an_error() {
-    assert!(matches!(Ur5::new(&scan_pose(2.0, 0.0, 0.0), 500.0), Err(SimError::Unreachable { .. })));
+    assert!(matches!(
+        Ur5::new(&scan_pose(2.0, 0.0, 0.0), 500.0),
+        Err(SimError::Unreachable { .. })
+    ));
 }
-

@@ -1,0 +1,127 @@
+use serde::{Deserialize, Serialize};
+
+/// A fault injected into the simulated force/torque sensor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// One sample (or all samples for `duration_s`) with `magnitude_n` added to F_z.
+    Spike,
+    /// No samples for `duration_s`.
+    Dropout,
+    /// F_z bias grows by `magnitude_n` per second for `duration_s`.
+    BiasDrift,
+    /// Non-finite samples for `duration_s` (at least one sample).
+    Nan,
+}
+
+/// One injected fault, timed from the start of the scan.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fault {
+    /// What happens.
+    pub kind: FaultKind,
+    /// When it starts (s after the scan starts).
+    pub at_s: f64,
+    /// How long it lasts (s); 0 for a single sample.
+    #[serde(default)]
+    pub duration_s: f64,
+    /// Spike size (N) or drift rate (N/s).
+    #[serde(default)]
+    pub magnitude_n: f64,
+}
+
+/// The simulated FT300.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FtConfig {
+    /// Sampling rate (Hz).
+    pub rate_hz: f64,
+    /// Force noise, standard deviation (N).
+    pub noise_n: f64,
+    /// Moment noise, standard deviation (N m).
+    pub noise_nm: f64,
+    /// Initial force bias, up to this size per axis (N); removed by zeroing before contact.
+    pub bias_n: f64,
+    /// Initial moment bias, up to this size per axis (N m).
+    pub bias_nm: f64,
+    /// Rotation of the sensor about the tool axis relative to the TCP frame (deg).
+    pub mount_yaw_deg: f64,
+}
+
+impl Default for FtConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 100.0,
+            noise_n: 0.1,
+            noise_nm: 0.003,
+            bias_n: 2.0,
+            bias_nm: 0.05,
+            mount_yaw_deg: 90.0,
+        }
+    }
+}
+
+/// The oracle localizer: ground truth with noise.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OracleConfig {
+    /// Gaussian noise on the location (px).
+    pub noise_px: f64,
+    /// Probability that a detection is an outlier anywhere in the image.
+    pub outlier_rate: f64,
+    /// Confidence of a visible spinous process, uniformly in [min, max].
+    pub confidence: [f64; 2],
+    /// Confidence in an intervertebral gap, uniformly in [min, max].
+    pub gap_confidence: [f64; 2],
+    /// Half-thickness of the image slab (elevation) in which a process counts as seen (mm).
+    pub slab_mm: f64,
+    /// Whether the oracle also reports region probabilities (a region head).
+    pub region_head: bool,
+}
+
+impl Default for OracleConfig {
+    fn default() -> Self {
+        Self {
+            noise_px: 4.0,
+            outlier_rate: 0.02,
+            confidence: [0.7, 0.95],
+            gap_confidence: [0.05, 0.4],
+            slab_mm: 1.0,
+            region_head: true,
+        }
+    }
+}
+
+/// Settings of the simulation backend.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Physics rate (Hz), at least 500.
+    pub physics_hz: f64,
+    /// Gap between the probe face and the skin at the start pose (mm).
+    pub start_gap_mm: f64,
+    /// Coulomb friction coefficient of the gel-covered skin.
+    pub friction_mu: f64,
+    /// Hunt-Crossley damping (s/m).
+    pub contact_damping_s_per_m: f64,
+    /// Force sensor model.
+    pub ft: FtConfig,
+    /// Oracle localizer.
+    pub oracle: OracleConfig,
+    /// Injected sensor faults.
+    pub fault: Vec<Fault>,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            physics_hz: 500.0,
+            start_gap_mm: 10.0,
+            friction_mu: 0.15,
+            contact_damping_s_per_m: 5.0,
+            ft: FtConfig::default(),
+            oracle: OracleConfig::default(),
+            fault: Vec::new(),
+        }
+    }
+}
