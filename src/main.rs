@@ -16,7 +16,7 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Run a scan (for now: generate and export the patient's anatomy; see README).
+    /// Run a closed-loop scan of a scenario (simulation by default).
     Scan(commands::scan::ScanArgs),
     /// Generate a scenario's anatomy and write its meshes and ground truth.
     Anatomy(commands::anatomy::AnatomyArgs),

@@ -289,7 +289,8 @@ impl ScanController {
         let mut transition = self.procedure.step(&input).cloned();
         let setting = self.schedule.step(dt);
         let force = force_n.unwrap_or(0.0);
-        let moments = wrench.map_or(Vector3::zeros(), |w| w.torque);
+        let pitch_moment = wrench.map_or(0.0, |w| self.pitch.moment_at_reference(&w).x);
+        let roll_moment = wrench.map_or(0.0, |w| self.roll.moment_at_reference(&w).y);
         let mut twist = Twist::zero();
         let mut force_limit = None;
         match self.procedure.state() {
@@ -313,8 +314,8 @@ impl ScanController {
                 let out = self.pid.step(setting.force_n, force, dt);
                 force_limit = Some(out.limit);
                 twist.linear.z = out.v_z;
-                twist.angular.x = self.pitch.step_with_gain(moments.x, setting.pitch_gain);
-                twist.angular.y = self.roll.step(moments.y);
+                twist.angular.x = self.pitch.step_with_gain(pitch_moment, setting.pitch_gain);
+                twist.angular.y = self.roll.step(roll_moment);
                 let y_axis = init_from_tcp.rotation * Vector3::y();
                 let probe_heading = y_axis.x.atan2(y_axis.y);
                 twist.angular.z = self

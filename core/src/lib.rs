@@ -30,5 +30,6 @@ pub mod localizer;
 pub mod metrics;
 pub mod probe;
 pub mod procedure;
+pub mod report;
 pub mod scan_loop;
 pub mod tracking;

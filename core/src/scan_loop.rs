@@ -75,19 +75,21 @@ pub trait ScanObserver {
 /// An observer that ignores everything.
 impl ScanObserver for () {}
 
-/// Fan out to several observers.
-impl ScanObserver for [&mut dyn ScanObserver] {
+/// Several observers as one.
+pub struct Fanout<'a, 'b>(pub &'a mut [&'b mut dyn ScanObserver]);
+
+impl ScanObserver for Fanout<'_, '_> {
     fn on_frame(&mut self, f: &FrameRecord<'_>) {
-        self.iter_mut().for_each(|o| o.on_frame(f));
+        self.0.iter_mut().for_each(|o| o.on_frame(f));
     }
     fn on_rejected_frame(&mut self, t: f64, r: &FrameRejection) {
-        self.iter_mut().for_each(|o| o.on_rejected_frame(t, r));
+        self.0.iter_mut().for_each(|o| o.on_rejected_frame(t, r));
     }
     fn on_cycle(&mut self, r: &CycleRecord) {
-        self.iter_mut().for_each(|o| o.on_cycle(r));
+        self.0.iter_mut().for_each(|o| o.on_cycle(r));
     }
     fn on_transition(&mut self, t: &Transition) {
-        self.iter_mut().for_each(|o| o.on_transition(t));
+        self.0.iter_mut().for_each(|o| o.on_transition(t));
     }
 }
 

@@ -115,28 +115,17 @@ impl Ft300 {
         })
     }
 
-    /// Take a sample at time `t` of the true load at the TCP (TCP frame). Samples the
-    /// sensor would not deliver (dropouts) are not queued.
-    pub fn sample(&mut self, t: f64, true_wrench_tcp: &Wrench) {
-        self.next_t += self.period;
-        self.samples += 1;
+    /// A raw reading (sensor frame, bias, noise and faults included) at time `t`.
+    fn raw(&mut self, t: f64, true_wrench_tcp: &Wrench) -> Wrench {
         let s = sensor_from_tcp_wrench(&self.tcp_from_sensor, true_wrench_tcp);
         let mut raw = arr(&s);
         for (i, v) in raw.iter_mut().enumerate() {
-            let sigma = if i < 3 {
-                self.config.noise_n
-            } else {
-                self.config.noise_nm
-            };
+            let sigma = if i < 3 { self.config.noise_n } else { self.config.noise_nm };
             let z: f64 = self.rng.sample(StandardNormal);
             *v += self.bias[i] + sigma * z;
         }
         // Faults act on the sensor's own z axis (the probe axis).
-        for f in self
-            .faults
-            .iter()
-            .filter(|f| f.kind == FaultKind::BiasDrift && t >= f.at_s)
-        {
+        for f in self.faults.iter().filter(|f| f.kind == FaultKind::BiasDrift && t >= f.at_s) {
             raw[2] += f.magnitude_n * (t - f.at_s).min(f.duration_s);
         }
         if let Some(f) = self.active(FaultKind::Spike, t) {
@@ -147,6 +136,15 @@ impl Ft300 {
         }
         let raw = wrench(raw);
         self.last_raw = Some(raw);
+        raw
+    }
+
+    /// Take the scheduled sample at time `t` of the true load at the TCP (TCP frame).
+    /// Samples the sensor would not deliver (dropouts) are not queued.
+    pub fn sample(&mut self, t: f64, true_wrench_tcp: &Wrench) {
+        self.next_t += self.period;
+        self.samples += 1;
+        let raw = self.raw(t, true_wrench_tcp);
         if self.active(FaultKind::Dropout, t).is_some() {
             return;
         }
@@ -157,6 +155,12 @@ impl Ft300 {
         }
         let wrench_tcp = tcp_from_sensor_wrench(&self.tcp_from_sensor, &wrench(zeroed));
         self.out.push(WrenchSample { t, wrench_tcp });
+    }
+
+    /// Zero the sensor on a reading taken now (before contact), as the driver does.
+    pub fn zero_on(&mut self, t: f64, true_wrench_tcp: &Wrench) {
+        self.raw(t, true_wrench_tcp);
+        self.zero_bias();
     }
 
     /// Take the latest raw reading as the zero (before contact).

@@ -9,5 +9,8 @@ pub mod contact;
 pub mod error;
 pub mod ft300;
 pub mod image_truth;
+pub mod oracle;
 pub mod mesh;
 pub mod robot;
+pub mod scan;
+pub mod world;

@@ -1,14 +1,16 @@
-//! `spinetwin scan`.
-//!
-//! The simulation backend (the UR5 in Rapier, contact and the FT300) is the next
-//! milestone; until it lands, `scan` validates the scenario, generates the patient's
-//! anatomy and writes it, and says so plainly. It never reports scan metrics it did not
-//! measure.
+//! `spinetwin scan`: one closed-loop scan, with a progress bar, a summary table and a
+//! JSON report.
 
-use crate::commands::anatomy;
 use crate::scenario_arg;
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use spinetwin_core::controller::CycleRecord;
+use spinetwin_core::procedure::Transition;
+use spinetwin_core::report::ScanReport;
+use spinetwin_core::scan_loop::ScanObserver;
+use spinetwin_sim::anatomy::Anatomy;
+use spinetwin_sim::scan::run_sim_scan;
 use std::path::PathBuf;
 
 /// Which backend drives the scan.
@@ -29,9 +31,114 @@ pub struct ScanArgs {
     /// Backend.
     #[arg(long, value_enum, default_value_t = Backend::Sim)]
     pub backend: Backend,
-    /// Output folder.
-    #[arg(long, default_value = "out/scan")]
-    pub out: PathBuf,
+    /// Where to write the JSON report.
+    #[arg(long, default_value = "out/scan/report.json")]
+    pub report: PathBuf,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Also write every control cycle as CSV here.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+}
+
+/// Drives the progress bar from the control loop's records.
+struct Progress {
+    bar: ProgressBar,
+    trace: Option<std::io::BufWriter<std::fs::File>>,
+    truth_u: Option<f64>,
+}
+
+impl ScanObserver for Progress {
+    fn on_frame(&mut self, f: &spinetwin_core::scan_loop::FrameRecord<'_>) {
+        self.truth_u = f.frame.truth.and_then(|t| t.sp_px).map(|p| p.0);
+    }
+    fn on_cycle(&mut self, r: &CycleRecord) {
+        if let Some(w) = self.trace.as_mut() {
+            use std::io::Write;
+            let wr = r.wrench_tcp.unwrap_or_default();
+            let c = &r.command_tcp;
+            let p = &r.position_init;
+            // A failed trace write is reported once at the end by the flush.
+            let _ = writeln!(
+                w,
+                "{:.4},{},{},{:.3},{:.3},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.2},{},{:.5},{:.5},{:.5}",
+                r.t,
+                r.state,
+                r.level,
+                r.force_n.unwrap_or(f64::NAN),
+                r.setpoint_n,
+                wr.torque.x,
+                wr.torque.y,
+                wr.force.y,
+                c.linear.x,
+                c.linear.y,
+                c.linear.z,
+                c.angular.x,
+                c.angular.y,
+                c.angular.z,
+                r.estimate_px,
+                self.truth_u.map_or(String::new(), |u| format!("{u:.2}")),
+                p.x,
+                p.y,
+                p.z
+            );
+        }
+        self.bar.set_position((r.scanned_length * 1e3).max(0.0) as u64);
+        self.bar.set_message(format!("{} {} {:.1} N", r.state, r.level, r.force_n.unwrap_or(0.0)));
+    }
+    fn on_transition(&mut self, t: &Transition) {
+        self.bar.println(format!("  t={:7.2} s  {} -> {}: {}", t.t, t.from, t.to, t.reason));
+    }
+}
+
+fn fmt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".to_owned(), |v| format!("{v:.digits$}"))
+}
+
+/// Print the summary table.
+pub fn print_summary(r: &ScanReport) {
+    println!("scan of `{}` on the {} backend (simulated: synthetic patient, oracle localizer)", r.scenario, r.backend);
+    let rows = [
+        ("completed", r.completed.to_string()),
+        ("abort reason", r.abort_reason.clone().unwrap_or_else(|| "-".into())),
+        ("scanned length", format!("{:.0} mm", r.scanned_length_mm)),
+        (
+            "top level (counted / true)",
+            format!(
+                "{} / {}",
+                r.top_level_reached.map_or("-".into(), |l| l.to_string()),
+                r.top_level_truth.map_or("-".into(), |l| l.to_string())
+            ),
+        ),
+        ("frames", r.frames.to_string()),
+        (
+            "deviation from centre (truth)",
+            format!(
+                "mean {} mm, mean |.| {} mm, std {} mm ({} / {} / {} px)",
+                fmt(r.deviation_mean_mm, 2),
+                fmt(r.deviation_mean_abs_mm, 2),
+                fmt(r.deviation_std_mm, 2),
+                fmt(r.deviation_mean_px, 1),
+                fmt(r.deviation_mean_abs_px, 1),
+                fmt(r.deviation_std_px, 1)
+            ),
+        ),
+        ("deviation of the Kalman path", format!("mean |.| {} mm", fmt(r.estimate_deviation_mean_abs_mm, 2))),
+        ("force RMS error / max", format!("{} N / {} N", fmt(r.force_rms_error_n, 2), fmt(r.force_max_n, 1))),
+        ("contact lost (total / longest)", format!("{:.2} s / {:.2} s", r.contact_lost_s, r.contact_lost_max_s)),
+        (
+            "truth Cobb / SPA",
+            r.truth.as_ref().map_or("-".into(), |t| format!("{:.1?} deg / {:.1?} deg", t.cobb_deg, t.spa_deg)),
+        ),
+        (
+            "time (sim / wall)",
+            format!("{:.1} s / {:.2} s, {:.0}x real time", r.sim_time_s, r.wall_time_s, r.realtime_factor),
+        ),
+    ];
+    for (k, v) in rows {
+        println!("  {k:<32} {v}");
+    }
 }
 
 /// Run the subcommand.
@@ -40,9 +147,37 @@ pub fn run(args: ScanArgs) -> Result<()> {
     if args.backend == Backend::Hw {
         bail!("the hardware backend is not implemented yet; nothing was moved");
     }
-    println!(
-        "note: the closed-loop simulation backend is not implemented yet; `scan` generates \
-         and exports the patient's anatomy instead (no robot motion, no scan metrics)."
+    let anatomy = Anatomy::generate(&scenario.patient);
+    let top = anatomy.vertebrae[scenario.scan.top.index()].sp_tip.y - anatomy.vertebrae[0].sp_tip.y;
+    let length_mm = scenario.scan.length_mm.unwrap_or(top * 1e3).max(1.0);
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(length_mm as u64) };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos:>4}/{len} mm  {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    anatomy::export(&scenario, &args.out.join("anatomy"))
+    let trace = match &args.trace {
+        Some(path) => {
+            use std::io::Write;
+            let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+            let mut w = std::io::BufWriter::new(f);
+            writeln!(w, "t,state,level,force_n,setpoint_n,mx,my,fy,vx,vy,vz,rx,ry,rz,estimate_px,truth_px,x_init,y_init,z_init")?;
+            Some(w)
+        }
+        None => None,
+    };
+    let mut progress = Progress { bar, trace, truth_u: None };
+    let result = run_sim_scan(&scenario, &mut progress).context("simulation failed")?;
+    progress.bar.finish_and_clear();
+    if let Some(mut w) = progress.trace.take() {
+        use std::io::Write;
+        w.flush().context("writing the trace")?;
+    }
+    print_summary(&result.report);
+    if let Some(dir) = args.report.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let json = serde_json::to_string_pretty(&result.report)?;
+    std::fs::write(&args.report, json).with_context(|| format!("writing {}", args.report.display()))?;
+    println!("  report written to {}", args.report.display());
+    Ok(())
 }

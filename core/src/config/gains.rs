@@ -75,6 +75,11 @@ pub struct MomentGains {
     pub moment_clip_nm: f64,
     /// Output clip (deg/s).
     pub max_deg_s: f64,
+    /// The moment is taken about the point this far behind the probe face along the
+    /// probe axis (mm). The default is the FT300's origin: the published system's sensor
+    /// and control frames coincide, so its moments include the lever of the tangential
+    /// force, which is what makes `r = -K m` turn the probe toward the skin normal.
+    pub moment_arm_mm: f64,
 }
 
 impl Default for MomentGains {
@@ -84,6 +89,7 @@ impl Default for MomentGains {
             gain: 0.07,
             moment_clip_nm: 0.8,
             max_deg_s: 5.0,
+            moment_arm_mm: 296.25,
         }
     }
 }

@@ -17,6 +17,13 @@ impl MomentRotation {
         Self { gains }
     }
 
+    /// The moments about the law's reference point, `moment_arm_mm` behind the TCP along
+    /// the probe axis, from a wrench at the TCP (TCP frame).
+    pub fn moment_at_reference(&self, wrench: &crate::hal::Wrench) -> nalgebra::Vector3<f64> {
+        let arm = nalgebra::Vector3::new(0.0, 0.0, self.gains.moment_arm_mm * 1e-3);
+        wrench.torque + arm.cross(&wrench.force)
+    }
+
     /// Rotation rate (rad/s) from the moment (N m) with the configured gain.
     pub fn step(&self, moment_nm: f64) -> f64 {
         self.step_with_gain(moment_nm, self.gains.gain)
@@ -73,6 +80,18 @@ mod tests {
         // Rate clip at 5 deg/s with a large gain.
         assert!((law.step_with_gain(0.8, 10.0) + 5f64.to_radians()).abs() < 1e-12);
         assert_eq!(law.step(f64::NAN), 0.0);
+    }
+
+    #[test]
+    fn moments_move_to_the_reference_point() {
+        let law = MomentRotation::new(MomentGains { moment_arm_mm: 300.0, ..MomentGains::default() });
+        let w = crate::hal::Wrench {
+            force: nalgebra::Vector3::new(1.0, 2.0, 15.0),
+            torque: nalgebra::Vector3::new(0.1, 0.2, 0.0),
+        };
+        let m = law.moment_at_reference(&w);
+        // m_ref = m + (0, 0, d) x f = (m_x - d f_y, m_y + d f_x, m_z).
+        assert!((m.x - (0.1 - 0.3 * 2.0)).abs() < 1e-12 && (m.y - (0.2 + 0.3 * 1.0)).abs() < 1e-12 && m.z == 0.0);
     }
 
     #[test]

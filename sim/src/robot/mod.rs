@@ -1,6 +1,14 @@
-//! The UR5 in Rapier: the URDF loaded as a multibody with joint motors, and a
-//! `speedl`-like Cartesian velocity interface (damped least squares on the multibody
-//! Jacobian, within joint speed, acceleration and position limits).
+//! The UR5 in Rapier: the URDF loaded (urdf-rs, rapier3d-urdf) as a Rapier multibody,
+//! whose forward kinematics and body Jacobian drive a `speedl`-like Cartesian velocity
+//! interface (damped least squares, within joint speed, acceleration and position
+//! limits).
+//!
+//! The joints are servos: each follows its integrated reference with a 4 ms lag, and
+//! the contact wrench on the tool deflects them through a joint stiffness,
+//! `dq = K^-1 J^T w` (quasi-static compliance), so the probe yields to the patient as a
+//! servoed arm does. Rapier's own joint motors were tried first and measured far too soft
+//! at the wrist (about 40 mrad under 5 N at the probe face), which let the probe slide
+//! centimetres under the tangential contact force; the explicit model replaces them.
 
 mod dls;
 mod speedl;
@@ -9,7 +17,7 @@ pub use dls::{DlsOutput, damped_least_squares};
 pub use speedl::SpeedlState;
 
 use crate::error::SimError;
-use nalgebra::{Isometry3, Matrix6, Translation3, Vector3, Vector6};
+use nalgebra::{Isometry3, Matrix6, Point3, Translation3, Vector3, Vector6};
 use rapier3d::dynamics::InverseKinematicsOption;
 use rapier3d::prelude::*;
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
@@ -64,10 +72,15 @@ pub struct ArmDiagnostics {
     pub min_singular_value: f64,
 }
 
-/// Position-loop stiffness (1/s^2) and damping (1/s) of the joint motors, acceleration
-/// based: a servo that tracks the integrated velocity reference.
-const MOTOR_STIFFNESS: f32 = 1.0e5;
-const MOTOR_DAMPING: f32 = 630.0;
+/// Position-loop stiffness (N m/rad) and damping (N m s/rad) of the joint motors, per
+/// joint (base to wrist): servos that track the integrated velocity reference. Absolute
+/// (force-based) gains: mass-scaled gains would make the light wrist links soft, and the
+/// 0.3 m tool lever would then let the probe slide under a few newtons.
+/// Joint stiffness of the servoed, geared joints (N m/rad), base to wrist: how far the
+/// contact load deflects the arm from its reference (quasi-static compliance).
+pub const JOINT_STIFFNESS: [f64; 6] = [3.0e4, 3.0e4, 2.0e4, 5.0e3, 5.0e3, 5.0e3];
+/// Time constant of the joint servos following their target (s).
+const SERVO_TIME_CONSTANT: f64 = 0.004;
 /// Keep this far from a position limit (rad).
 const LIMIT_MARGIN: f64 = 0.02;
 
@@ -86,6 +99,7 @@ pub struct Ur5 {
     flange_from_tcp: Isometry3<f64>,
     external: Option<(Vector3<f64>, Vector3<f64>)>,
     qd_measured: [f64; 6],
+    deflection: [f64; 6],
     dt: f64,
 }
 
@@ -200,6 +214,7 @@ impl Ur5 {
             flange_from_tcp,
             external: None,
             qd_measured: [0.0; 6],
+            deflection: [0.0; 6],
             dt: 1.0 / physics_hz,
         };
         arm.place(base_from_tcp)?;
@@ -239,8 +254,10 @@ impl Ur5 {
         m.apply_displacements(disp.as_slice());
         m.forward_kinematics(&self.world.bodies, false);
         let options = InverseKinematicsOption {
-            max_iters: 400,
-            damping: 0.05,
+            // Heavy damping keeps the steps small, so the solution stays on the seed's
+            // branch (elbow up, wrist clear of its singularity).
+            max_iters: 3000,
+            damping: 0.5,
             epsilon_linear: 1e-6,
             epsilon_angular: 1e-6,
             ..Default::default()
@@ -255,13 +272,24 @@ impl Ur5 {
             &mut d,
         );
         m.apply_displacements(d.as_slice());
+        // The solver ignores limits: take each angle's 2 pi turn nearest the seed.
+        let mut wrap = rapier3d::math::DVector::zeros(6);
+        for (k, &i) in joint_links.iter().enumerate() {
+            if let Some(l) = m.link(i) {
+                let q = f64::from(l.joint().coords()[3]);
+                let turns = ((SEED_Q[k] - q) / std::f64::consts::TAU).round();
+                wrap[l.assembly_id()] = (turns * std::f64::consts::TAU) as f32;
+            }
+        }
+        m.apply_displacements(wrap.as_slice());
         m.forward_kinematics(&self.world.bodies, false);
         m.update_rigid_bodies(&mut self.world.bodies, false);
         let got = self.tcp_pose();
         let position_error_mm =
             (got.translation.vector - base_from_tcp.translation.vector).norm() * 1e3;
         let angle_error_deg = got.rotation.angle_to(&base_from_tcp.rotation).to_degrees();
-        if !(position_error_mm < 0.5 && angle_error_deg < 0.1) {
+        let within = self.q().iter().zip(self.limits.lower.iter().zip(self.limits.upper)).all(|(q, (lo, hi))| q > lo && *q < hi);
+        if !(position_error_mm < 0.5 && angle_error_deg < 0.1 && within) {
             return Err(SimError::Unreachable {
                 position_error_mm,
                 angle_error_deg,
@@ -269,25 +297,31 @@ impl Ur5 {
         }
         self.q_ref = self.q();
         self.qd_ref = [0.0; 6];
-        self.set_motors();
         Ok(())
     }
 
-    fn set_motors(&mut self) {
-        let (q_ref, qd_ref, links) = (self.q_ref, self.qd_ref, self.joint_links);
-        if let Some((m, _)) = self.world.multibody_joints.get_mut(self.mb) {
-            for (k, &i) in links.iter().enumerate() {
-                if let Some(l) = m.link_mut(i) {
-                    l.joint.data.set_motor(
-                        JointAxis::AngX,
-                        q_ref[k] as f32,
-                        qd_ref[k] as f32,
-                        MOTOR_STIFFNESS,
-                        MOTOR_DAMPING,
-                    );
-                }
+    /// Joint servos: each joint moves toward its target (the integrated reference plus
+    /// the deflection the external load causes through the joint stiffness) with a
+    /// first-order lag; the multibody's coordinates advance by one step of that motion
+    /// and its forward kinematics places the links.
+    fn advance_joints(&mut self, deflection: &[f64; 6]) {
+        let q = self.q();
+        let (q_ref, qd_ref, links, dt) = (self.q_ref, self.qd_ref, self.joint_links, self.dt);
+        let gain = 1.0 / SERVO_TIME_CONSTANT.max(dt);
+        let Some((m, _)) = self.world.multibody_joints.get_mut(self.mb) else { return };
+        let mut disp = rapier3d::math::DVector::zeros(m.ndofs());
+        for (k, &i) in links.iter().enumerate() {
+            let Some(id) = m.link(i).map(|l| l.assembly_id()) else { continue };
+            let target = q_ref[k] + deflection[k];
+            // Reach the target exactly when the lag would overshoot it within one step.
+            let step = ((qd_ref[k] + gain * (target - q[k])) * dt).clamp(-(target - q[k]).abs().max(qd_ref[k].abs() * dt), (target - q[k]).abs().max(qd_ref[k].abs() * dt));
+            if let Some(x) = disp.get_mut(id) {
+                *x = step as f32;
             }
         }
+        m.apply_displacements(disp.as_slice());
+        m.forward_kinematics(&self.world.bodies, false);
+        m.update_rigid_bodies(&mut self.world.bodies, false);
     }
 
     /// Pose of the TCP in the base frame.
@@ -342,7 +376,8 @@ impl Ur5 {
     }
 
     /// The external wrench on the tool for the next steps: force (N) and moment about the
-    /// TCP (N m), both in the base frame (what the patient does to the probe).
+    /// TCP (N m), both in the base frame (what the patient does to the probe). It deflects
+    /// the joints through [`JOINT_STIFFNESS`].
     pub fn set_external_wrench(&mut self, force: Vector3<f64>, torque_about_tcp: Vector3<f64>) {
         self.external = Some((force, torque_about_tcp));
     }
@@ -354,7 +389,10 @@ impl Ur5 {
         if j.ncols() != 6 {
             return None;
         }
-        let com = v3(self.world.bodies.get(self.tool)?.center_of_mass());
+        let body = self.world.bodies.get(self.tool)?;
+        // The body Jacobian's linear rows are at the link's centre of mass.
+        let com = to_f64(body.position()) * Point3::from(v3(body.local_center_of_mass()));
+        let com = com.coords;
         let r = self.tcp_pose().translation.vector - com;
         let mut out = Matrix6::<f64>::zeros();
         for c in 0..6 {
@@ -423,23 +461,18 @@ impl Ur5 {
             self.diagnostics.joint_limit_steps += 1;
         }
         self.qd_ref = qd;
-        self.set_motors();
-        let tcp = pose.translation.vector;
-        if let Some(b) = self.world.bodies.get_mut(self.tool) {
-            b.reset_forces(true);
-            if let Some((f, m)) = self.external {
-                let com = v3(b.center_of_mass());
-                // Moment about the COM = moment about the TCP + (tcp - com) x f.
-                let m_com = m + (tcp - com).cross(&f);
-                b.add_force(Vector::new(f.x as f32, f.y as f32, f.z as f32), true);
-                b.add_torque(
-                    Vector::new(m_com.x as f32, m_com.y as f32, m_com.z as f32),
-                    true,
-                );
+        // The load deflects the joints: dq = C J^T w, with w the wrench at the TCP.
+        let mut deflection = [0.0; 6];
+        if let (Some((f, m)), Some(j)) = (self.external, self.tcp_jacobian()) {
+            let w = Vector6::new(f.x, f.y, f.z, m.x, m.y, m.z);
+            let tau = j.transpose() * w;
+            for k in 0..6 {
+                deflection[k] = tau[k] / JOINT_STIFFNESS[k];
             }
         }
+        self.deflection = deflection;
         let q_before = self.q();
-        self.world.step();
+        self.advance_joints(&deflection);
         let q_after = self.q();
         for k in 0..6 {
             self.qd_measured[k] = (q_after[k] - q_before[k]) / dt;

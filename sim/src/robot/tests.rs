@@ -123,3 +123,58 @@ fn an_unreachable_start_is_an_error() {
         Err(SimError::Unreachable { .. })
     ));
 }
+
+#[test]
+fn every_tcp_axis_moves_as_commanded() {
+    let start = scan_pose(0.80, 0.0, -0.20);
+    for axis in 0..6 {
+        let mut arm = Ur5::new(&start, 500.0).unwrap();
+        let mut twist = Twist::zero();
+        let speed = if axis < 3 { 0.005 } else { 0.02 };
+        if axis < 3 {
+            twist.linear[axis] = speed;
+        } else {
+            twist.angular[axis - 3] = speed;
+        }
+        let cmd = SpeedCommand { twist_tcp: twist, linear_accel: 0.5, angular_accel: 2.0, hold: 10.0 };
+        arm.command(&cmd, 0.0);
+        let dt = 0.002;
+        for i in 0..250 {
+            arm.step(i as f64 * dt);
+        }
+        let p0 = arm.tcp_pose();
+        for i in 250..750 {
+            arm.step(i as f64 * dt);
+        }
+        let p1 = arm.tcp_pose();
+        // Displacement over 1 s, expressed in the TCP frame at the start.
+        let d = p0.rotation.inverse() * (p1.translation.vector - p0.translation.vector);
+        let r = (p0.rotation.inverse() * p1.rotation).scaled_axis();
+        let mut want = [0.0; 6];
+        want[axis] = speed;
+        let got = [d.x, d.y, d.z, r.x, r.y, r.z];
+        for k in 0..6 {
+            let tol = if k < 3 { 2e-4 } else { 1e-3 };
+            assert!((got[k] - want[k]).abs() < tol, "axis {axis}: got {got:?}");
+        }
+    }
+}
+
+#[test]
+fn the_probe_holds_its_place_against_tangential_load() {
+    let start = scan_pose(0.80, 0.0, -0.20);
+    let mut arm = Ur5::new(&start, 500.0).unwrap();
+    for i in 0..500 {
+        arm.step(i as f64 * 0.002);
+    }
+    let before = arm.tcp_pose().translation.vector;
+    // 5 N along TCP y (base +z) at the probe face, 15 N pushing back along the probe.
+    arm.set_external_wrench(Vector3::new(-15.0, 0.0, 5.0), Vector3::zeros());
+    for i in 500..1500 {
+        arm.step(i as f64 * 0.002);
+    }
+    let d = arm.tcp_pose().translation.vector - before;
+    let e: Vec<f64> = arm.q_ref.iter().zip(arm.q()).map(|(a, b)| a - b).collect();
+    assert!(d.norm() < 1.5e-3, "servo compliance under 16 N: {:?} mm, joint errors {e:?}", d * 1e3);
+}
+

@@ -1,0 +1,133 @@
+//! The report of one scan, as written to `report.json`.
+
+use crate::anatomy::VertebraLevel;
+use crate::metrics::ScanMetrics;
+use crate::scan_loop::ScanOutcome;
+use serde::Serialize;
+
+/// Ground truth of the patient, where the backend knows it (simulation).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ReportTruth {
+    /// Cobb angle of each curve, measured on the generated geometry (deg).
+    pub cobb_deg: Vec<f64>,
+    /// Spinous-process angle of each curve (deg).
+    pub spa_deg: Vec<f64>,
+}
+
+/// One scan's report. Values the scan could not measure are `null`.
+#[derive(Clone, Debug, Serialize)]
+pub struct ScanReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// Backend (`sim`, `hw`, ...).
+    pub backend: String,
+    /// Whether the scan finished normally.
+    pub completed: bool,
+    /// Why it aborted.
+    pub abort_reason: Option<String>,
+    /// Time on the injected clock from start to rest (s).
+    pub sim_time_s: f64,
+    /// Wall time of the run (s).
+    pub wall_time_s: f64,
+    /// `sim_time_s / wall_time_s`.
+    pub realtime_factor: f64,
+    /// Frames received.
+    pub frames: u64,
+    /// Deviation of the true spinous process from the image centre (px): signed mean.
+    pub deviation_mean_px: Option<f64>,
+    /// ... mean absolute value.
+    pub deviation_mean_abs_px: Option<f64>,
+    /// ... standard deviation.
+    pub deviation_std_px: Option<f64>,
+    /// The same in mm.
+    pub deviation_mean_mm: Option<f64>,
+    /// Mean absolute deviation (mm).
+    pub deviation_mean_abs_mm: Option<f64>,
+    /// Standard deviation (mm).
+    pub deviation_std_mm: Option<f64>,
+    /// Mean absolute deviation of the Kalman path from the centre (mm), as the paper
+    /// computes it.
+    pub estimate_deviation_mean_abs_mm: Option<f64>,
+    /// Force RMS error during the climb (N).
+    pub force_rms_error_n: Option<f64>,
+    /// Largest raw contact force (N).
+    pub force_max_n: Option<f64>,
+    /// Total contact-lost time during the climb (s).
+    pub contact_lost_s: f64,
+    /// Longest single contact loss (s).
+    pub contact_lost_max_s: f64,
+    /// Climbed length (mm).
+    pub scanned_length_mm: f64,
+    /// The level the scan counted to.
+    pub top_level_reached: Option<VertebraLevel>,
+    /// The level under the probe at the end, from ground truth.
+    pub top_level_truth: Option<VertebraLevel>,
+    /// Localization error of accepted detections (mm), mean.
+    pub localization_error_mean_mm: Option<f64>,
+    /// PCK at 2 mm.
+    pub pck_2mm: Option<f64>,
+    /// PCK at 5 mm.
+    pub pck_5mm: Option<f64>,
+    /// The full metrics.
+    pub metrics: ScanMetrics,
+    /// The procedure's transitions.
+    pub outcome: ScanOutcome,
+    /// Ground truth.
+    pub truth: Option<ReportTruth>,
+}
+
+/// What a backend adds to the core's outcome and metrics.
+#[derive(Clone, Debug, Default)]
+pub struct ReportContext {
+    /// Scenario name.
+    pub scenario: String,
+    /// Backend name.
+    pub backend: String,
+    /// Wall time (s).
+    pub wall_time_s: f64,
+    /// Counted top level.
+    pub top_level_reached: Option<VertebraLevel>,
+    /// True level at the end.
+    pub top_level_truth: Option<VertebraLevel>,
+    /// Ground truth.
+    pub truth: Option<ReportTruth>,
+}
+
+impl ScanReport {
+    /// Assemble a report.
+    pub fn new(ctx: ReportContext, outcome: ScanOutcome, metrics: ScanMetrics) -> Self {
+        let sim_time_s = outcome.ended_at - outcome.started_at;
+        let d = metrics.deviation_px;
+        let mm = metrics.deviation_mm;
+        Self {
+            scenario: ctx.scenario,
+            backend: ctx.backend,
+            completed: outcome.completed(),
+            abort_reason: outcome.abort_reason.as_ref().map(|r| r.to_string()),
+            sim_time_s,
+            wall_time_s: ctx.wall_time_s,
+            realtime_factor: if ctx.wall_time_s > 0.0 { sim_time_s / ctx.wall_time_s } else { 0.0 },
+            frames: outcome.frames,
+            deviation_mean_px: d.map(|s| s.mean),
+            deviation_mean_abs_px: d.map(|s| s.mean_abs),
+            deviation_std_px: d.map(|s| s.std),
+            deviation_mean_mm: mm.map(|s| s.mean),
+            deviation_mean_abs_mm: mm.map(|s| s.mean_abs),
+            deviation_std_mm: mm.map(|s| s.std),
+            estimate_deviation_mean_abs_mm: metrics.estimate_deviation_mm.map(|s| s.mean_abs),
+            force_rms_error_n: metrics.force_rms_error_n,
+            force_max_n: metrics.force_max_n,
+            contact_lost_s: metrics.contact_lost_s,
+            contact_lost_max_s: metrics.contact_lost_max_s,
+            scanned_length_mm: metrics.scanned_length_mm,
+            top_level_reached: ctx.top_level_reached,
+            top_level_truth: ctx.top_level_truth,
+            localization_error_mean_mm: metrics.localization_error_mm.map(|s| s.mean),
+            pck_2mm: metrics.pck_2mm,
+            pck_5mm: metrics.pck_5mm,
+            metrics,
+            outcome,
+            truth: ctx.truth,
+        }
+    }
+}

@@ -1,0 +1,86 @@
+//! A whole closed-loop scan in simulation: the rig, the oracle localizer and the core's
+//! one control loop, with metrics and the report.
+
+use crate::error::SimError;
+use crate::oracle::OracleLocalizer;
+use crate::robot::ArmDiagnostics;
+use crate::world::{FrameContact, SimHandles, SimRig, sub_seed};
+use spinetwin_core::anatomy::VertebraLevel;
+use spinetwin_core::config::Scenario;
+use spinetwin_core::controller::CycleRecord;
+use spinetwin_core::localizer::Localizer;
+use spinetwin_core::metrics::MetricsCollector;
+use spinetwin_core::probe::ProbeGeometry;
+use spinetwin_core::report::{ReportContext, ReportTruth, ScanReport};
+use spinetwin_core::scan_loop::{Devices, Fanout, FrameRecord, ScanObserver, run_scan};
+use std::time::Instant;
+
+/// The result of a simulated scan.
+#[derive(Debug)]
+pub struct SimScanResult {
+    /// The report.
+    pub report: ScanReport,
+    /// The arm's protective-behaviour counters.
+    pub arm: ArmDiagnostics,
+    /// Contact under the probe per frame.
+    pub frame_contacts: Vec<FrameContact>,
+}
+
+/// Remembers the last counted and true levels.
+#[derive(Default)]
+struct Levels {
+    counted: Option<VertebraLevel>,
+    truth: Option<VertebraLevel>,
+}
+
+impl ScanObserver for Levels {
+    fn on_frame(&mut self, f: &FrameRecord<'_>) {
+        if let Some(l) = f.frame.truth.and_then(|t| t.level) {
+            self.truth = Some(l);
+        }
+    }
+    fn on_cycle(&mut self, r: &CycleRecord) {
+        self.counted = Some(r.level);
+    }
+}
+
+/// Run one scan of `scenario` with the oracle localizer; every event also goes to
+/// `observer` (progress, logging).
+pub fn run_sim_scan(scenario: &Scenario, observer: &mut dyn ScanObserver) -> Result<SimScanResult, SimError> {
+    let mut oracle = OracleLocalizer::new(scenario.sim.oracle, sub_seed(scenario.seed, 2));
+    run_sim_scan_with(scenario, &mut oracle, observer)
+}
+
+/// Run one scan with any localizer.
+pub fn run_sim_scan_with(
+    scenario: &Scenario,
+    localizer: &mut dyn Localizer,
+    observer: &mut dyn ScanObserver,
+) -> Result<SimScanResult, SimError> {
+    let wall = Instant::now();
+    let rig = SimRig::new(scenario)?;
+    let truth = ReportTruth { cobb_deg: rig.anatomy.truth.cobb_deg.clone(), spa_deg: rig.anatomy.truth.spa_deg.clone() };
+    let handles = SimHandles::new(rig);
+    let (mut arm, mut ft, mut us, mut clock) = (handles.clone(), handles.clone(), handles.clone(), handles.clone());
+    let mut metrics = MetricsCollector::new(ProbeGeometry::from(&scenario.probe), scenario.scan.contact_threshold_n);
+    let mut levels = Levels::default();
+    let outcome = {
+        let observers: &mut [&mut dyn ScanObserver] = &mut [&mut metrics, &mut levels, observer];
+        let devices = Devices { arm: &mut arm, force: &mut ft, frames: &mut us, clock: &mut clock };
+        run_scan(devices, localizer, scenario, &mut Fanout(observers))
+    };
+    let rig = handles.0.borrow();
+    let ctx = ReportContext {
+        scenario: scenario.name.clone(),
+        backend: "sim".into(),
+        wall_time_s: wall.elapsed().as_secs_f64(),
+        top_level_reached: levels.counted,
+        top_level_truth: levels.truth,
+        truth: Some(truth),
+    };
+    Ok(SimScanResult {
+        report: ScanReport::new(ctx, outcome, metrics.metrics()),
+        arm: rig.arm.diagnostics(),
+        frame_contacts: rig.frame_contacts().to_vec(),
+    })
+}
