@@ -165,6 +165,30 @@ impl RegionClass {
     }
 }
 
+/// Reference standing height (m) the typical dimensions below describe.
+pub const REFERENCE_HEIGHT_M: f64 = 1.70;
+
+/// Typical vertebral body heights (mm) of a 1.70 m adult, S1 first (index as
+/// [`VertebraLevel::index`]), from published morphometry (lumbar ~28 mm, thoracic 16-23 mm).
+pub const BODY_HEIGHT_MM: [f64; 18] = [
+    30.0, 27.0, 27.5, 27.5, 27.0, 26.0, 23.5, 22.5, 21.5, 20.5, 20.0, 19.5, 19.0, 18.5, 18.0, 17.5,
+    17.0, 16.0,
+];
+
+/// Typical disc thickness (mm) between each level and the next one up, S1 first.
+pub const DISC_ABOVE_MM: [f64; 18] = [
+    10.0, 11.0, 11.0, 10.0, 9.0, 7.0, 6.0, 5.5, 5.0, 5.0, 5.0, 4.5, 4.5, 4.5, 4.0, 4.0, 4.0, 4.0,
+];
+
+/// The typical arc length (m) along the spine from the S1 body centre to `level`'s body
+/// centre for a patient of `height_m`: the anatomical prior for where a level lies.
+pub fn typical_arc_from_s1(level: VertebraLevel, height_m: f64) -> f64 {
+    let k = height_m / REFERENCE_HEIGHT_M * 1e-3;
+    (1..=level.index())
+        .map(|i| (BODY_HEIGHT_MM[i - 1] / 2.0 + DISC_ABOVE_MM[i - 1] + BODY_HEIGHT_MM[i] / 2.0) * k)
+        .sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -190,6 +214,14 @@ mod tests {
             assert!(e.to_string().contains("allowed"), "{e}");
         }
         assert_eq!("t5".parse::<VertebraLevel>().unwrap().to_string(), "T5");
+    }
+
+    #[test]
+    fn typical_arc_lengths() {
+        assert_eq!(typical_arc_from_s1(VertebraLevel::S1, 1.7), 0.0);
+        let t1 = typical_arc_from_s1(VertebraLevel::T1, 1.7);
+        assert!((0.45..0.55).contains(&t1), "S1-T1 {t1} m at 1.70 m");
+        assert!((typical_arc_from_s1(VertebraLevel::T1, 1.5) / t1 - 1.5 / 1.7).abs() < 1e-12);
     }
 
     #[test]

@@ -113,6 +113,8 @@ pub struct ScanController {
     last_frame_base_from_tcp: Option<Isometry3<f64>>,
     last_t: Option<f64>,
     last_position_init: Vector3<f64>,
+    last_position_base: Option<Vector3<f64>>,
+    climbed: f64,
 }
 
 fn pose_is_finite(p: &Isometry3<f64>) -> bool {
@@ -159,6 +161,8 @@ impl ScanController {
             last_frame_base_from_tcp: None,
             last_t: None,
             last_position_init: Vector3::zeros(),
+            last_position_base: None,
+            climbed: 0.0,
         }
     }
 
@@ -220,9 +224,8 @@ impl ScanController {
             .kalman
             .step(shift_px, detection.map(|d| (d.u_px, d.confidence)));
         let init_from_tcp = self.init_from_tcp(arm);
-        let climbed = init_from_tcp.translation.vector.y;
         let confidence = detection.map_or(0.0, |d| d.confidence);
-        self.levels.observe(confidence, climbed);
+        self.levels.observe(confidence, self.climbed);
         match detection.and_then(|d| d.region) {
             Some(p) => {
                 let (class, prob) = p.argmax();
@@ -270,6 +273,16 @@ impl ScanController {
             init_from_tcp.translation.vector
         };
         self.last_position_init = position_init;
+        // Climbed length: the TCP's motion along its own +y, summed over the scan phase.
+        let position_base = arm.base_from_tcp.translation.vector;
+        if non_finite != Some(DeviceKind::Arm) {
+            if let Some(prev) = self.last_position_base
+                && self.procedure.state() == ScanState::Scan
+            {
+                self.climbed += (position_base - prev).dot(&(arm.base_from_tcp.rotation * Vector3::y()));
+            }
+            self.last_position_base = Some(position_base);
+        }
         let dt = self
             .last_t
             .map_or(self.control_dt, |l| t - l)
@@ -284,6 +297,7 @@ impl ScanController {
             frame_age_s,
             non_finite,
             position_init,
+            scanned_length: self.climbed,
             level: self.levels.level(),
         };
         let mut transition = self.procedure.step(&input).cloned();
@@ -373,7 +387,7 @@ impl ScanController {
             estimate_px: self.kalman.estimate(),
             variance_px2: self.kalman.variance(),
             position_init,
-            scanned_length: self.procedure.scanned_length(&position_init),
+            scanned_length: self.climbed,
             frame_age_s,
         };
         CycleOutput {

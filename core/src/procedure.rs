@@ -3,7 +3,7 @@
 //! `Idle -> Approach -> Scan -> Retract -> Done`, and from any moving state to
 //! `Aborted` on a safety condition. Every transition is logged with its reason.
 
-use crate::anatomy::VertebraLevel;
+use crate::anatomy::{VertebraLevel, typical_arc_from_s1};
 use crate::config::{Scenario, Workspace};
 use crate::hal::DeviceKind;
 use nalgebra::Vector3;
@@ -228,6 +228,8 @@ pub struct ProcedureInput {
     pub non_finite: Option<DeviceKind>,
     /// TCP position in the init frame (m).
     pub position_init: Vector3<f64>,
+    /// Length climbed along the probe's +y since the scan phase began (m).
+    pub scanned_length: f64,
     /// The counted vertebral level.
     pub level: VertebraLevel,
 }
@@ -255,8 +257,9 @@ pub struct ProcedureLimits {
     pub retract: f64,
     /// Scan top level.
     pub top: VertebraLevel,
-    /// Scanned-length cap (m).
-    pub length: Option<f64>,
+    /// Scanned length at which the scan finishes (m): the configured cap, or the typical
+    /// S1-to-top arc length for the patient's height.
+    pub length: f64,
     /// Duration bound from the start (s).
     pub duration_s: f64,
     /// Workspace box in the init frame (mm).
@@ -278,7 +281,9 @@ impl ProcedureLimits {
             approach_max: c.approach_max_mm * 1e-3,
             retract: c.retract_mm * 1e-3,
             top: c.top,
-            length: c.length_mm.map(|l| l * 1e-3),
+            length: c
+                .length_mm
+                .map_or_else(|| typical_arc_from_s1(c.top, s.patient.height_m), |l| l * 1e-3),
             duration_s: c.duration_limit_s(),
             workspace: c.workspace,
         }
@@ -328,15 +333,6 @@ impl Procedure {
                 ..
             }) => Some(r),
             _ => None,
-        }
-    }
-
-    /// Climbed distance since the scan phase began (m).
-    pub fn scanned_length(&self, position_init: &Vector3<f64>) -> f64 {
-        if self.state == ScanState::Scan {
-            position_init.y - self.entered_at.y
-        } else {
-            0.0
         }
     }
 
@@ -482,7 +478,7 @@ impl Procedure {
                 )
             }
             ScanState::Scan => {
-                let length = self.scanned_length(&i.position_init);
+                let length = i.scanned_length;
                 if i.level >= l.top {
                     self.go(
                         i.t,
@@ -490,7 +486,7 @@ impl Procedure {
                         TransitionReason::TopReached { level: i.level },
                         i.position_init,
                     )
-                } else if l.length.is_some_and(|cap| length >= cap) {
+                } else if length >= l.length {
                     let reason = TransitionReason::LengthReached {
                         length_mm: length * 1e3,
                     };
@@ -545,6 +541,7 @@ mod tests {
             frame_age_s: 0.05,
             non_finite: None,
             position_init: Vector3::zeros(),
+            scanned_length: 0.0,
             level: VertebraLevel::S1,
         }
     }
@@ -579,6 +576,7 @@ mod tests {
         );
         i.t = 50.0;
         i.position_init.y = 0.3;
+        i.scanned_length = 0.3;
         i.level = "T2".parse().unwrap();
         assert_eq!(p.step(&i), None);
         i.level = VertebraLevel::T1;
@@ -607,6 +605,13 @@ mod tests {
     }
 
     #[test]
+    fn the_default_length_is_the_typical_arc_to_the_top() {
+        let limits = ProcedureLimits::from_scenario(&scenario());
+        let expected = typical_arc_from_s1(VertebraLevel::T1, 1.60);
+        assert!((limits.length - expected).abs() < 1e-12);
+    }
+
+    #[test]
     fn length_cap_finishes() {
         let mut s = scenario();
         s.scan.length_mm = Some(100.0);
@@ -614,7 +619,9 @@ mod tests {
         p.start(0.0, Vector3::zeros());
         p.step(&input(0.1));
         let mut i = input(1.0);
-        i.position_init.y = 0.1001;
+        i.scanned_length = 0.0999;
+        assert_eq!(p.step(&i), None);
+        i.scanned_length = 0.1001;
         assert!(matches!(
             p.step(&i).unwrap().reason,
             TransitionReason::LengthReached { .. }

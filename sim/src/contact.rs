@@ -2,14 +2,19 @@
 //!
 //! The face (80 mm x 15 mm) is sampled on a grid. Each sample's penetration into the
 //! undeformed skin (along the local skin normal) gives a Hunt-Crossley pressure,
-//! `f = k' d^1.5 (1 + 1.5 c d')`, stiffening as the remaining tissue over the bone thins,
-//! with the region's stiffness; Coulomb friction (gel, regularised near zero speed)
-//! opposes sliding. The sum acts on the tool in the physics and is what the force sensor
-//! measures.
+//! `f = k' d^1.5 (1 + 1.5 c d')`, with the region's stiffness (the whole face pressed
+//! 10 mm in carries `stiffness x 10 mm`) and a stiff bone stop in the last 2 mm of tissue
+//! over bone; Coulomb friction (gel, regularised near zero speed) opposes sliding. The
+//! sum acts on the tool and is what the force sensor measures.
 
 use crate::anatomy::BackSurface;
 use nalgebra::{Isometry3, Point3, Vector3};
 use spinetwin_core::hal::{Twist, Wrench};
+
+/// Tissue thickness over bone below which the bone stop engages (m).
+const BONE_MARGIN: f64 = 0.002;
+/// Stiffness of the bone stop for the whole face (N/m).
+const BONE_STIFFNESS: f64 = 50_000.0;
 
 /// Probe face geometry and contact law parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -120,11 +125,13 @@ pub fn evaluate(
             comp_sum += depth;
             comp_n += 1;
             let m = back.midline(p.y);
-            let tissue = (back.skin_z(p.x, p.y) - back.bone_z(p.x, p.y)).max(1e-3);
-            let strain = (depth / tissue).min(0.9);
             let k = m.stiffness / n_samples;
-            let elastic =
-                k * depth.powf(1.5) / params.reference_indentation.sqrt() / (1.0 - strain);
+            let mut elastic = k * depth.powf(1.5) / params.reference_indentation.sqrt();
+            // Bone stop: the last millimetres of tissue over bone are nearly incompressible.
+            let remaining = back.skin_z(p.x, p.y) - back.bone_z(p.x, p.y) - depth;
+            if remaining < BONE_MARGIN {
+                elastic += BONE_STIFFNESS / n_samples * (BONE_MARGIN - remaining);
+            }
             // Velocity of the sample relative to the moving skin, patient frame.
             let v_base = tcp_twist_base.linear
                 + tcp_twist_base
@@ -230,10 +237,10 @@ mod tests {
             assert!(s.contact_left > 0.9 && s.contact_right > 0.9);
         }
         // Pressing gives a positive f_z in the core's convention, of the right size:
-        // about stiffness x 10 mm at the reference indentation, more as the tissue thins.
+        // 1 N/mm x 10 mm at 10 mm; here 8 mm at the midline, 11 mm over the muscles.
         let s = evaluate(&back(), &still(), &probe(-0.008, 0.0), &Twist::zero(), &p);
         assert!(
-            (5.0..30.0).contains(&s.wrench_tcp.force.z),
+            (7.0..12.0).contains(&s.wrench_tcp.force.z),
             "{}",
             s.wrench_tcp.force.z
         );

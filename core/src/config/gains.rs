@@ -75,10 +75,11 @@ pub struct MomentGains {
     pub moment_clip_nm: f64,
     /// Output clip (deg/s).
     pub max_deg_s: f64,
-    /// The moment is taken about the point this far behind the probe face along the
-    /// probe axis (mm). The default is the FT300's origin: the published system's sensor
-    /// and control frames coincide, so its moments include the lever of the tangential
-    /// force, which is what makes `r = -K m` turn the probe toward the skin normal.
+    /// The moment is taken about the point this far in front of the probe face along the
+    /// probe axis, inside the tissue (mm). There the edge-pressure moment and the lever of
+    /// the tangential force agree, and `r = -K m` turns the probe toward the skin normal.
+    /// The default mirrors the published system, which read its moments at the FT300,
+    /// 296 mm behind the face, where the tangential force's lever dominates.
     pub moment_arm_mm: f64,
 }
 

@@ -17,10 +17,11 @@ impl MomentRotation {
         Self { gains }
     }
 
-    /// The moments about the law's reference point, `moment_arm_mm` behind the TCP along
-    /// the probe axis, from a wrench at the TCP (TCP frame).
+    /// The moments about the law's reference point, `moment_arm_mm` in front of the probe
+    /// face along the probe axis (inside the tissue), from a wrench at the TCP (TCP frame).
     pub fn moment_at_reference(&self, wrench: &crate::hal::Wrench) -> nalgebra::Vector3<f64> {
-        let arm = nalgebra::Vector3::new(0.0, 0.0, self.gains.moment_arm_mm * 1e-3);
+        // m_P = m_TCP + (TCP - P) x f with P = (0, 0, d).
+        let arm = nalgebra::Vector3::new(0.0, 0.0, -self.gains.moment_arm_mm * 1e-3);
         wrench.torque + arm.cross(&wrench.force)
     }
 
@@ -90,8 +91,8 @@ mod tests {
             torque: nalgebra::Vector3::new(0.1, 0.2, 0.0),
         };
         let m = law.moment_at_reference(&w);
-        // m_ref = m + (0, 0, d) x f = (m_x - d f_y, m_y + d f_x, m_z).
-        assert!((m.x - (0.1 - 0.3 * 2.0)).abs() < 1e-12 && (m.y - (0.2 + 0.3 * 1.0)).abs() < 1e-12 && m.z == 0.0);
+        // m_ref = m + (0, 0, -d) x f = (m_x + d f_y, m_y - d f_x, m_z).
+        assert!((m.x - (0.1 + 0.3 * 2.0)).abs() < 1e-12 && (m.y - (0.2 - 0.3 * 1.0)).abs() < 1e-12 && m.z == 0.0);
     }
 
     #[test]

@@ -4,8 +4,8 @@
 //! ~35 mm, spinous process ~24 mm high; thoracic bodies 16-23 mm high, endplates 24 mm
 //! wide at T1 growing to ~40 mm at T12), rounded; index 0 is S1, 17 is T1.
 
-/// Reference standing height (m) the tables below describe.
-pub const REFERENCE_HEIGHT_M: f64 = 1.70;
+pub use spinetwin_core::anatomy::REFERENCE_HEIGHT_M;
+use spinetwin_core::anatomy::{BODY_HEIGHT_MM, DISC_ABOVE_MM};
 
 /// Dimensions of one vertebra (m).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -35,10 +35,6 @@ pub struct VertebraDims {
 const MM: f64 = 1e-3;
 
 // S1, L5, L4, L3, L2, L1, T12, T11, T10, T9, T8, T7, T6, T5, T4, T3, T2, T1
-const BODY_HEIGHT: [f64; 18] = [
-    30.0, 27.0, 27.5, 27.5, 27.0, 26.0, 23.5, 22.5, 21.5, 20.5, 20.0, 19.5, 19.0, 18.5, 18.0, 17.5,
-    17.0, 16.0,
-];
 const BODY_WIDTH: [f64; 18] = [
     50.0, 50.0, 49.0, 48.0, 46.0, 44.0, 40.0, 38.0, 36.0, 34.0, 32.0, 31.0, 30.0, 29.0, 28.0, 27.0,
     26.0, 24.0,
@@ -46,9 +42,6 @@ const BODY_WIDTH: [f64; 18] = [
 const BODY_DEPTH: [f64; 18] = [
     35.0, 35.0, 35.0, 35.0, 34.0, 33.0, 30.0, 29.0, 28.0, 27.0, 26.0, 25.0, 24.0, 23.0, 21.0, 19.0,
     18.0, 17.0,
-];
-const DISC_ABOVE: [f64; 18] = [
-    10.0, 11.0, 11.0, 10.0, 9.0, 7.0, 6.0, 5.5, 5.0, 5.0, 5.0, 4.5, 4.5, 4.5, 4.0, 4.0, 4.0, 4.0,
 ];
 const SP_LENGTH: [f64; 18] = [
     14.0, 26.0, 28.0, 29.0, 29.0, 28.0, 30.0, 32.0, 34.0, 36.0, 38.0, 38.0, 38.0, 37.0, 36.0, 34.0,
@@ -73,10 +66,10 @@ pub fn dims(index: usize, height_m: f64) -> VertebraDims {
     let i = index.min(17);
     let lumbar = i <= 5;
     VertebraDims {
-        body_height: BODY_HEIGHT[i] * k,
+        body_height: BODY_HEIGHT_MM[i] * k,
         body_width: BODY_WIDTH[i] * k,
         body_depth: BODY_DEPTH[i] * k,
-        disc_above: DISC_ABOVE[i] * k,
+        disc_above: DISC_ABOVE_MM[i] * k,
         canal_depth: if lumbar { 17.0 * k } else { 15.0 * k },
         lamina_thickness: 6.0 * k,
         sp_length: SP_LENGTH[i] * k,

@@ -19,7 +19,7 @@ pub use vertebra::{ProcessFeature, Vertebra};
 
 use crate::mesh::TriMesh;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use spinetwin_core::anatomy::{LEVEL_COUNT, VertebraLevel};
+use spinetwin_core::anatomy::{LEVEL_COUNT, VertebraLevel, typical_arc_from_s1};
 use spinetwin_core::config::{Patient, RegionPair};
 
 /// Hump height per radian of axial rotation (m), at the reference height: the posterior
@@ -76,13 +76,7 @@ impl Anatomy {
             .iter()
             .map(|l| dims(l.index(), patient.height_m))
             .collect();
-        let mut s_levels = vec![0.0; LEVEL_COUNT];
-        for i in 1..LEVEL_COUNT {
-            s_levels[i] = s_levels[i - 1]
-                + d[i - 1].body_height / 2.0
-                + d[i - 1].disc_above
-                + d[i].body_height / 2.0;
-        }
+        let s_levels: Vec<f64> = all.iter().map(|l| typical_arc_from_s1(*l, patient.height_m)).collect();
         let s_max = s_levels[LEVEL_COUNT - 1] + 0.05;
         let centreline = Centreline::new(patient, &s_levels, -0.15, s_max);
         let vertebrae: Vec<Vertebra> = all
