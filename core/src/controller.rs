@@ -279,7 +279,8 @@ impl ScanController {
             if let Some(prev) = self.last_position_base
                 && self.procedure.state() == ScanState::Scan
             {
-                self.climbed += (position_base - prev).dot(&(arm.base_from_tcp.rotation * Vector3::y()));
+                self.climbed +=
+                    (position_base - prev).dot(&(arm.base_from_tcp.rotation * Vector3::y()));
             }
             self.last_position_base = Some(position_base);
         }

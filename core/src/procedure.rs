@@ -281,9 +281,10 @@ impl ProcedureLimits {
             approach_max: c.approach_max_mm * 1e-3,
             retract: c.retract_mm * 1e-3,
             top: c.top,
-            length: c
-                .length_mm
-                .map_or_else(|| typical_arc_from_s1(c.top, s.patient.height_m), |l| l * 1e-3),
+            length: c.length_mm.map_or_else(
+                || typical_arc_from_s1(c.top, s.patient.height_m),
+                |l| l * 1e-3,
+            ),
             duration_s: c.duration_limit_s(),
             workspace: c.workspace,
         }

@@ -106,7 +106,11 @@ impl ScanReport {
             abort_reason: outcome.abort_reason.as_ref().map(|r| r.to_string()),
             sim_time_s,
             wall_time_s: ctx.wall_time_s,
-            realtime_factor: if ctx.wall_time_s > 0.0 { sim_time_s / ctx.wall_time_s } else { 0.0 },
+            realtime_factor: if ctx.wall_time_s > 0.0 {
+                sim_time_s / ctx.wall_time_s
+            } else {
+                0.0
+            },
             frames: outcome.frames,
             deviation_mean_px: d.map(|s| s.mean),
             deviation_mean_abs_px: d.map(|s| s.mean_abs),

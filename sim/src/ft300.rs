@@ -120,12 +120,20 @@ impl Ft300 {
         let s = sensor_from_tcp_wrench(&self.tcp_from_sensor, true_wrench_tcp);
         let mut raw = arr(&s);
         for (i, v) in raw.iter_mut().enumerate() {
-            let sigma = if i < 3 { self.config.noise_n } else { self.config.noise_nm };
+            let sigma = if i < 3 {
+                self.config.noise_n
+            } else {
+                self.config.noise_nm
+            };
             let z: f64 = self.rng.sample(StandardNormal);
             *v += self.bias[i] + sigma * z;
         }
         // Faults act on the sensor's own z axis (the probe axis).
-        for f in self.faults.iter().filter(|f| f.kind == FaultKind::BiasDrift && t >= f.at_s) {
+        for f in self
+            .faults
+            .iter()
+            .filter(|f| f.kind == FaultKind::BiasDrift && t >= f.at_s)
+        {
             raw[2] += f.magnitude_n * (t - f.at_s).min(f.duration_s);
         }
         if let Some(f) = self.active(FaultKind::Spike, t) {

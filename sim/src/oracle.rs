@@ -22,11 +22,18 @@ pub struct OracleLocalizer {
 impl OracleLocalizer {
     /// An oracle with its own seeded random stream.
     pub fn new(config: OracleConfig, seed: u64) -> Self {
-        Self { config, rng: ChaCha8Rng::seed_from_u64(seed) }
+        Self {
+            config,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
     }
 
     fn uniform(&mut self, r: [f64; 2]) -> f64 {
-        if r[1] > r[0] { self.rng.random_range(r[0]..=r[1]) } else { r[0] }
+        if r[1] > r[0] {
+            self.rng.random_range(r[0]..=r[1])
+        } else {
+            r[0]
+        }
     }
 }
 
@@ -40,7 +47,8 @@ impl Localizer for OracleLocalizer {
             localizer: "oracle".into(),
             width: frame.width(),
             height: frame.height(),
-            detail: "the oracle needs frames that carry ground truth (simulated or labelled)".into(),
+            detail: "the oracle needs frames that carry ground truth (simulated or labelled)"
+                .into(),
         })?;
         let (w, h) = (f64::from(frame.width()), f64::from(frame.height()));
         let outlier = self.rng.random::<f64>() < self.config.outlier_rate;
@@ -52,7 +60,10 @@ impl Localizer for OracleLocalizer {
             u = self.rng.random_range(0.0..w);
             v = self.rng.random_range(0.0..h);
         } else {
-            let (a, b): (f64, f64) = (self.rng.sample(StandardNormal), self.rng.sample(StandardNormal));
+            let (a, b): (f64, f64) = (
+                self.rng.sample(StandardNormal),
+                self.rng.sample(StandardNormal),
+            );
             u += self.config.noise_px * a;
             v += self.config.noise_px * b;
         }
@@ -80,15 +91,35 @@ mod tests {
     use spinetwin_core::hal::{FrameTruth, ImagingSettings};
 
     fn frame(sp: Option<(f64, f64)>) -> UltrasoundFrame {
-        let region = Some(if sp.is_some() { RegionClass::Lumbar } else { RegionClass::Gap });
-        UltrasoundFrame::new(0.0, 640, 480, vec![0; 640 * 480], ImagingSettings::default())
-            .unwrap()
-            .with_truth(FrameTruth { sp_px: sp, region, level: None })
+        let region = Some(if sp.is_some() {
+            RegionClass::Lumbar
+        } else {
+            RegionClass::Gap
+        });
+        UltrasoundFrame::new(
+            0.0,
+            640,
+            480,
+            vec![0; 640 * 480],
+            ImagingSettings::default(),
+        )
+        .unwrap()
+        .with_truth(FrameTruth {
+            sp_px: sp,
+            region,
+            level: None,
+        })
     }
 
     #[test]
     fn noisy_truth_confident_when_visible_and_not_in_gaps() {
-        let mut o = OracleLocalizer::new(OracleConfig { outlier_rate: 0.0, ..OracleConfig::default() }, 3);
+        let mut o = OracleLocalizer::new(
+            OracleConfig {
+                outlier_rate: 0.0,
+                ..OracleConfig::default()
+            },
+            3,
+        );
         let mut errs = Vec::new();
         for _ in 0..2000 {
             let d = o.localize(&frame(Some((300.0, 150.0)))).unwrap();
@@ -105,10 +136,31 @@ mod tests {
 
     #[test]
     fn outliers_at_their_rate_and_frames_without_truth_are_errors() {
-        let mut o = OracleLocalizer::new(OracleConfig { outlier_rate: 0.2, noise_px: 0.0, ..OracleConfig::default() }, 4);
-        let far = (0..5000).filter(|_| (o.localize(&frame(Some((320.0, 100.0)))).unwrap().u_px - 320.0).abs() > 1e-9).count();
+        let mut o = OracleLocalizer::new(
+            OracleConfig {
+                outlier_rate: 0.2,
+                noise_px: 0.0,
+                ..OracleConfig::default()
+            },
+            4,
+        );
+        let far = (0..5000)
+            .filter(|_| {
+                (o.localize(&frame(Some((320.0, 100.0)))).unwrap().u_px - 320.0).abs() > 1e-9
+            })
+            .count();
         assert!((far as f64 / 5000.0 - 0.2).abs() < 0.02, "{far}");
-        let bare = UltrasoundFrame::new(0.0, 640, 480, vec![0; 640 * 480], ImagingSettings::default()).unwrap();
-        assert!(matches!(o.localize(&bare), Err(LocalizeError::BadFrame { .. })));
+        let bare = UltrasoundFrame::new(
+            0.0,
+            640,
+            480,
+            vec![0; 640 * 480],
+            ImagingSettings::default(),
+        )
+        .unwrap();
+        assert!(matches!(
+            o.localize(&bare),
+            Err(LocalizeError::BadFrame { .. })
+        ));
     }
 }

@@ -46,7 +46,10 @@ impl ScanObserver for Levels {
 
 /// Run one scan of `scenario` with the oracle localizer; every event also goes to
 /// `observer` (progress, logging).
-pub fn run_sim_scan(scenario: &Scenario, observer: &mut dyn ScanObserver) -> Result<SimScanResult, SimError> {
+pub fn run_sim_scan(
+    scenario: &Scenario,
+    observer: &mut dyn ScanObserver,
+) -> Result<SimScanResult, SimError> {
     let mut oracle = OracleLocalizer::new(scenario.sim.oracle, sub_seed(scenario.seed, 2));
     run_sim_scan_with(scenario, &mut oracle, observer)
 }
@@ -59,14 +62,30 @@ pub fn run_sim_scan_with(
 ) -> Result<SimScanResult, SimError> {
     let wall = Instant::now();
     let rig = SimRig::new(scenario)?;
-    let truth = ReportTruth { cobb_deg: rig.anatomy.truth.cobb_deg.clone(), spa_deg: rig.anatomy.truth.spa_deg.clone() };
+    let truth = ReportTruth {
+        cobb_deg: rig.anatomy.truth.cobb_deg.clone(),
+        spa_deg: rig.anatomy.truth.spa_deg.clone(),
+    };
     let handles = SimHandles::new(rig);
-    let (mut arm, mut ft, mut us, mut clock) = (handles.clone(), handles.clone(), handles.clone(), handles.clone());
-    let mut metrics = MetricsCollector::new(ProbeGeometry::from(&scenario.probe), scenario.scan.contact_threshold_n);
+    let (mut arm, mut ft, mut us, mut clock) = (
+        handles.clone(),
+        handles.clone(),
+        handles.clone(),
+        handles.clone(),
+    );
+    let mut metrics = MetricsCollector::new(
+        ProbeGeometry::from(&scenario.probe),
+        scenario.scan.contact_threshold_n,
+    );
     let mut levels = Levels::default();
     let outcome = {
         let observers: &mut [&mut dyn ScanObserver] = &mut [&mut metrics, &mut levels, observer];
-        let devices = Devices { arm: &mut arm, force: &mut ft, frames: &mut us, clock: &mut clock };
+        let devices = Devices {
+            arm: &mut arm,
+            force: &mut ft,
+            frames: &mut us,
+            clock: &mut clock,
+        };
         run_scan(devices, localizer, scenario, &mut Fanout(observers))
     };
     let rig = handles.0.borrow();

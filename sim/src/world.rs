@@ -10,8 +10,8 @@ use crate::robot::{TCP_OFFSET, Ur5};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use spinetwin_core::config::Scenario;
 use spinetwin_core::hal::{
-    Arm, ArmState, Clock, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource, ImagingSettings, SpeedCommand,
-    UltrasoundFrame, WrenchSample,
+    Arm, ArmState, Clock, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource, ImagingSettings,
+    SpeedCommand, UltrasoundFrame, WrenchSample,
 };
 use spinetwin_core::probe::ProbeGeometry;
 use std::cell::RefCell;
@@ -71,7 +71,9 @@ pub struct SimRig {
 /// `base_from_patient` at rest: patient +y up (base +z), patient +z (posterior) toward
 /// the robot (base -x), patient +x (right) along base -y.
 fn base_from_patient_rest(anatomy: &Anatomy) -> Isometry3<f64> {
-    let r = Rotation3::from_matrix_unchecked(Matrix3::new(0.0, 0.0, -1.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0));
+    let r = Rotation3::from_matrix_unchecked(Matrix3::new(
+        0.0, 0.0, -1.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0,
+    ));
     let rot = UnitQuaternion::from_rotation_matrix(&r);
     let tip = anatomy.vertebrae[0].sp_tip;
     let skin = Point3::new(tip.x, tip.y, anatomy.back.skin_z(tip.x, tip.y));
@@ -81,7 +83,11 @@ fn base_from_patient_rest(anatomy: &Anatomy) -> Isometry3<f64> {
 
 /// The start pose: `gap` off the skin over the S1 spinous process along the skin normal,
 /// probe axis into the back, TCP +y cranial.
-pub fn start_pose(anatomy: &Anatomy, base_from_patient: &Isometry3<f64>, gap: f64) -> Isometry3<f64> {
+pub fn start_pose(
+    anatomy: &Anatomy,
+    base_from_patient: &Isometry3<f64>,
+    gap: f64,
+) -> Isometry3<f64> {
     let tip = anatomy.vertebrae[0].sp_tip;
     let n = contact::skin_normal(&anatomy.back, tip.x, tip.y);
     let skin = Point3::new(tip.x, tip.y, anatomy.back.skin_z(tip.x, tip.y));
@@ -89,7 +95,10 @@ pub fn start_pose(anatomy: &Anatomy, base_from_patient: &Isometry3<f64>, gap: f6
     let y = (Vector3::y() - n * n.y).normalize();
     let x = y.cross(&z);
     let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
-    let patient_from_tcp = Isometry3::from_parts(Translation3::from(skin.coords + n * gap), UnitQuaternion::from_rotation_matrix(&r));
+    let patient_from_tcp = Isometry3::from_parts(
+        Translation3::from(skin.coords + n * gap),
+        UnitQuaternion::from_rotation_matrix(&r),
+    );
     base_from_patient * patient_from_tcp
 }
 
@@ -101,8 +110,18 @@ impl SimRig {
         let sim = &scenario.sim;
         let start = start_pose(&anatomy, &base_from_patient0, sim.start_gap_mm * 1e-3);
         let arm = Ur5::new(&start, sim.physics_hz)?;
-        let ft = Ft300::new(sim.ft, sim.fault.clone(), TCP_OFFSET, sub_seed(scenario.seed, 1), 0.0);
-        let contact_params = ContactParams { mu: sim.friction_mu, damping: sim.contact_damping_s_per_m, ..ContactParams::default() };
+        let ft = Ft300::new(
+            sim.ft,
+            sim.fault.clone(),
+            TCP_OFFSET,
+            sub_seed(scenario.seed, 1),
+            0.0,
+        );
+        let contact_params = ContactParams {
+            mu: sim.friction_mu,
+            damping: sim.contact_damping_s_per_m,
+            ..ContactParams::default()
+        };
         let p = &scenario.probe;
         Ok(Self {
             t: 0.0,
@@ -119,7 +138,11 @@ impl SimRig {
             frame_period: 1.0 / p.fps,
             next_frame_t: 0.0,
             geometry: ProbeGeometry::from(p),
-            settings: ImagingSettings { depth_mm: p.depth_mm, gain_db: 0.0, frequency_mhz: p.frequency_mhz },
+            settings: ImagingSettings {
+                depth_mm: p.depth_mm,
+                gain_db: 0.0,
+                frequency_mhz: p.frequency_mhz,
+            },
             slab: sim.oracle.slab_mm * 1e-3,
             frame_contacts: Vec::new(),
         })
@@ -156,8 +179,17 @@ impl SimRig {
         let patient = self.patient_pose(t);
         let pose = self.arm.tcp_pose();
         let twist = self.arm.tcp_twist_base();
-        self.contact = contact::evaluate(&self.anatomy.back, &patient, &pose, &twist, &self.contact_params);
-        self.arm.set_external_wrench(self.contact.force_on_probe_base, self.contact.torque_on_probe_base);
+        self.contact = contact::evaluate(
+            &self.anatomy.back,
+            &patient,
+            &pose,
+            &twist,
+            &self.contact_params,
+        );
+        self.arm.set_external_wrench(
+            self.contact.force_on_probe_base,
+            self.contact.torque_on_probe_base,
+        );
         self.arm.step(t);
         self.t = t + self.dt;
         let eps = 1e-9;
@@ -174,7 +206,13 @@ impl SimRig {
     fn capture_frame(&mut self) {
         let patient = self.patient_pose(self.t);
         let pose = self.arm.tcp_pose();
-        let truth = frame_truth(&self.anatomy, &patient.base_from_patient, &pose, &self.geometry, self.slab);
+        let truth = frame_truth(
+            &self.anatomy,
+            &patient.base_from_patient,
+            &pose,
+            &self.geometry,
+            self.slab,
+        );
         let (w, h) = (self.geometry.width_px, self.geometry.height_px);
         // Pixels stay blank until the B-mode renderer lands; the truth is exact.
         let pixels = vec![0u8; w as usize * h as usize];
@@ -216,10 +254,16 @@ impl Arm for SimHandles {
 
     fn speed_tcp(&mut self, command: &SpeedCommand) -> Result<(), DeviceError> {
         let mut r = self.0.borrow_mut();
-        if !(command.twist_tcp.is_finite() && command.linear_accel.is_finite() && command.hold.is_finite()) {
+        if !(command.twist_tcp.is_finite()
+            && command.linear_accel.is_finite()
+            && command.hold.is_finite())
+        {
             let t = r.t;
             r.arm.stop(1.0, t);
-            return Err(DeviceError::Rejected { device: DeviceKind::Arm, detail: "non-finite speed command".into() });
+            return Err(DeviceError::Rejected {
+                device: DeviceKind::Arm,
+                detail: "non-finite speed command".into(),
+            });
         }
         let t = r.t;
         r.arm.command(command, t);
@@ -270,4 +314,3 @@ impl Clock for SimHandles {
         Ok(())
     }
 }
-

@@ -84,11 +84,20 @@ impl ScanObserver for Progress {
                 p.z
             );
         }
-        self.bar.set_position((r.scanned_length * 1e3).max(0.0) as u64);
-        self.bar.set_message(format!("{} {} {:.1} N", r.state, r.level, r.force_n.unwrap_or(0.0)));
+        self.bar
+            .set_position((r.scanned_length * 1e3).max(0.0) as u64);
+        self.bar.set_message(format!(
+            "{} {} {:.1} N",
+            r.state,
+            r.level,
+            r.force_n.unwrap_or(0.0)
+        ));
     }
     fn on_transition(&mut self, t: &Transition) {
-        self.bar.println(format!("  t={:7.2} s  {} -> {}: {}", t.t, t.from, t.to, t.reason));
+        self.bar.println(format!(
+            "  t={:7.2} s  {} -> {}: {}",
+            t.t, t.from, t.to, t.reason
+        ));
     }
 }
 
@@ -98,10 +107,16 @@ fn fmt(v: Option<f64>, digits: usize) -> String {
 
 /// Print the summary table.
 pub fn print_summary(r: &ScanReport) {
-    println!("scan of `{}` on the {} backend (simulated: synthetic patient, oracle localizer)", r.scenario, r.backend);
+    println!(
+        "scan of `{}` on the {} backend (simulated: synthetic patient, oracle localizer)",
+        r.scenario, r.backend
+    );
     let rows = [
         ("completed", r.completed.to_string()),
-        ("abort reason", r.abort_reason.clone().unwrap_or_else(|| "-".into())),
+        (
+            "abort reason",
+            r.abort_reason.clone().unwrap_or_else(|| "-".into()),
+        ),
         ("scanned length", format!("{:.0} mm", r.scanned_length_mm)),
         (
             "top level (counted / true)",
@@ -124,16 +139,34 @@ pub fn print_summary(r: &ScanReport) {
                 fmt(r.deviation_std_px, 1)
             ),
         ),
-        ("deviation of the Kalman path", format!("mean |.| {} mm", fmt(r.estimate_deviation_mean_abs_mm, 2))),
-        ("force RMS error / max", format!("{} N / {} N", fmt(r.force_rms_error_n, 2), fmt(r.force_max_n, 1))),
-        ("contact lost (total / longest)", format!("{:.2} s / {:.2} s", r.contact_lost_s, r.contact_lost_max_s)),
+        (
+            "deviation of the Kalman path",
+            format!("mean |.| {} mm", fmt(r.estimate_deviation_mean_abs_mm, 2)),
+        ),
+        (
+            "force RMS error / max",
+            format!(
+                "{} N / {} N",
+                fmt(r.force_rms_error_n, 2),
+                fmt(r.force_max_n, 1)
+            ),
+        ),
+        (
+            "contact lost (total / longest)",
+            format!("{:.2} s / {:.2} s", r.contact_lost_s, r.contact_lost_max_s),
+        ),
         (
             "truth Cobb / SPA",
-            r.truth.as_ref().map_or("-".into(), |t| format!("{:.1?} deg / {:.1?} deg", t.cobb_deg, t.spa_deg)),
+            r.truth.as_ref().map_or("-".into(), |t| {
+                format!("{:.1?} deg / {:.1?} deg", t.cobb_deg, t.spa_deg)
+            }),
         ),
         (
             "time (sim / wall)",
-            format!("{:.1} s / {:.2} s, {:.0}x real time", r.sim_time_s, r.wall_time_s, r.realtime_factor),
+            format!(
+                "{:.1} s / {:.2} s, {:.0}x real time",
+                r.sim_time_s, r.wall_time_s, r.realtime_factor
+            ),
         ),
     ];
     for (k, v) in rows {
@@ -150,7 +183,11 @@ pub fn run(args: ScanArgs) -> Result<()> {
     let anatomy = Anatomy::generate(&scenario.patient);
     let top = anatomy.vertebrae[scenario.scan.top.index()].sp_tip.y - anatomy.vertebrae[0].sp_tip.y;
     let length_mm = scenario.scan.length_mm.unwrap_or(top * 1e3).max(1.0);
-    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(length_mm as u64) };
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(length_mm as u64)
+    };
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos:>4}/{len} mm  {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -158,14 +195,22 @@ pub fn run(args: ScanArgs) -> Result<()> {
     let trace = match &args.trace {
         Some(path) => {
             use std::io::Write;
-            let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+            let f = std::fs::File::create(path)
+                .with_context(|| format!("creating {}", path.display()))?;
             let mut w = std::io::BufWriter::new(f);
-            writeln!(w, "t,state,level,force_n,setpoint_n,mx,my,fy,vx,vy,vz,rx,ry,rz,estimate_px,truth_px,x_init,y_init,z_init")?;
+            writeln!(
+                w,
+                "t,state,level,force_n,setpoint_n,mx,my,fy,vx,vy,vz,rx,ry,rz,estimate_px,truth_px,x_init,y_init,z_init"
+            )?;
             Some(w)
         }
         None => None,
     };
-    let mut progress = Progress { bar, trace, truth_u: None };
+    let mut progress = Progress {
+        bar,
+        trace,
+        truth_u: None,
+    };
     let result = run_sim_scan(&scenario, &mut progress).context("simulation failed")?;
     progress.bar.finish_and_clear();
     if let Some(mut w) = progress.trace.take() {
@@ -177,7 +222,8 @@ pub fn run(args: ScanArgs) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let json = serde_json::to_string_pretty(&result.report)?;
-    std::fs::write(&args.report, json).with_context(|| format!("writing {}", args.report.display()))?;
+    std::fs::write(&args.report, json)
+        .with_context(|| format!("writing {}", args.report.display()))?;
     println!("  report written to {}", args.report.display());
     Ok(())
 }

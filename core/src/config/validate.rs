@@ -81,7 +81,12 @@ fn moment(key: &str, g: &MomentGains) -> Check {
         50.0,
     )?;
     above(&format!("{key}.max_deg_s"), g.max_deg_s, 0.0, 90.0)?;
-    within(&format!("{key}.moment_arm_mm"), g.moment_arm_mm, 0.0, 1000.0)
+    within(
+        &format!("{key}.moment_arm_mm"),
+        g.moment_arm_mm,
+        0.0,
+        1000.0,
+    )
 }
 
 impl Scenario {

@@ -85,14 +85,21 @@ mod tests {
 
     #[test]
     fn moments_move_to_the_reference_point() {
-        let law = MomentRotation::new(MomentGains { moment_arm_mm: 300.0, ..MomentGains::default() });
+        let law = MomentRotation::new(MomentGains {
+            moment_arm_mm: 300.0,
+            ..MomentGains::default()
+        });
         let w = crate::hal::Wrench {
             force: nalgebra::Vector3::new(1.0, 2.0, 15.0),
             torque: nalgebra::Vector3::new(0.1, 0.2, 0.0),
         };
         let m = law.moment_at_reference(&w);
         // m_ref = m + (0, 0, -d) x f = (m_x + d f_y, m_y - d f_x, m_z).
-        assert!((m.x - (0.1 + 0.3 * 2.0)).abs() < 1e-12 && (m.y - (0.2 - 0.3 * 1.0)).abs() < 1e-12 && m.z == 0.0);
+        assert!(
+            (m.x - (0.1 + 0.3 * 2.0)).abs() < 1e-12
+                && (m.y - (0.2 - 0.3 * 1.0)).abs() < 1e-12
+                && m.z == 0.0
+        );
     }
 
     #[test]

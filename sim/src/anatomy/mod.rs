@@ -76,7 +76,10 @@ impl Anatomy {
             .iter()
             .map(|l| dims(l.index(), patient.height_m))
             .collect();
-        let s_levels: Vec<f64> = all.iter().map(|l| typical_arc_from_s1(*l, patient.height_m)).collect();
+        let s_levels: Vec<f64> = all
+            .iter()
+            .map(|l| typical_arc_from_s1(*l, patient.height_m))
+            .collect();
         let s_max = s_levels[LEVEL_COUNT - 1] + 0.05;
         let centreline = Centreline::new(patient, &s_levels, -0.15, s_max);
         let vertebrae: Vec<Vertebra> = all

@@ -45,7 +45,20 @@ pub struct MidlineSample {
 pub struct BackSurface {
     samples: Vec<MidlineSample>,
     skin: f64,
+    drape_y0: f64,
+    drape: Vec<f64>,
 }
+
+/// Width (m) of the Gaussian with which the skin's midline smooths over the
+/// spinous-process tips along the spine (both over prominences and across the lordotic
+/// hollow), instead of a line kinked at every tip.
+const DRAPE_SIGMA: f64 = 0.02;
+/// Passes that lift the smoothed midline back over any tip it cut into.
+const DRAPE_PASSES: usize = 4;
+/// Resolution of the tabulated envelope (m).
+const DRAPE_STEP: f64 = 0.0005;
+/// How far the table reaches beyond the first and last tips (m).
+const DRAPE_MARGIN: f64 = 0.25;
 
 fn smoothstep(t: f64) -> f64 {
     let t = t.clamp(0.0, 1.0);
@@ -60,7 +73,83 @@ impl BackSurface {
             s.z_lamina = *lz;
         }
         samples.sort_by(|a, b| a.y.total_cmp(&b.y));
-        Self { samples, skin }
+        let (y0, y1) = match (samples.first(), samples.last()) {
+            (Some(a), Some(b)) => (a.y - DRAPE_MARGIN, b.y + DRAPE_MARGIN),
+            _ => (0.0, 0.0),
+        };
+        let n = ((y1 - y0) / DRAPE_STEP).ceil() as usize + 1;
+        // Gaussian (Nadaraya-Watson) smoothing of tip + fat, then passes that add the
+        // smoothed shortfall where a tip would poke through, so no tip has less than its
+        // skin and fat over it.
+        let values: Vec<(f64, f64)> = samples.iter().map(|m| (m.y, m.z_tip + m.fat)).collect();
+        let smooth = |y: f64, v: &dyn Fn(usize) -> f64| {
+            let (mut num, mut den) = (0.0, 0.0);
+            for (i, (yi, _)) in values.iter().enumerate() {
+                let w = (-(y - yi).powi(2) / (2.0 * DRAPE_SIGMA * DRAPE_SIGMA)).exp();
+                num += w * v(i);
+                den += w;
+            }
+            if den > 1e-12 { num / den } else { f64::NAN }
+        };
+        let clamp_y = |y: f64| {
+            y.clamp(
+                values.first().map_or(y, |v| v.0),
+                values.last().map_or(y, |v| v.0),
+            )
+        };
+        let mut at_tips: Vec<f64> = values
+            .iter()
+            .map(|(y, _)| smooth(*y, &|i| values[i].1))
+            .collect();
+        let mut lifts: Vec<Vec<f64>> = Vec::new();
+        for _ in 0..DRAPE_PASSES {
+            let deficit: Vec<f64> = values
+                .iter()
+                .zip(&at_tips)
+                .map(|((_, v), g)| (v - g).max(0.0))
+                .collect();
+            let add: Vec<f64> = values
+                .iter()
+                .map(|(y, _)| smooth(*y, &|i| deficit[i]))
+                .collect();
+            at_tips.iter_mut().zip(&add).for_each(|(g, a)| *g += a);
+            // Where the smoothing still leaves a tip short, the last pass takes it exactly.
+            lifts.push(deficit);
+        }
+        let residual: Vec<f64> = values
+            .iter()
+            .zip(&at_tips)
+            .map(|((_, v), g)| (v - g).max(0.0))
+            .collect();
+        let drape = (0..n)
+            .map(|k| {
+                let y = clamp_y(y0 + k as f64 * DRAPE_STEP);
+                let mut z = smooth(y, &|i| values[i].1);
+                for d in &lifts {
+                    z += smooth(y, &|i| d[i]);
+                }
+                z + smooth(y, &|i| residual[i]) * 2.0
+            })
+            .collect();
+        Self {
+            samples,
+            skin,
+            drape_y0: y0,
+            drape,
+        }
+    }
+
+    /// The draped midline (tip plus fat envelope) at height `y`.
+    fn draped(&self, y: f64) -> f64 {
+        let n = self.drape.len();
+        if n == 0 {
+            return 0.0;
+        }
+        let f = ((y - self.drape_y0) / DRAPE_STEP).clamp(0.0, (n - 1) as f64);
+        let i = (f.floor() as usize).min(n.saturating_sub(2));
+        let w = f - i as f64;
+        let b = self.drape.get(i + 1).copied().unwrap_or(self.drape[i]);
+        self.drape[i] + w * (b - self.drape[i])
     }
 
     /// Skin thickness (m).
@@ -127,7 +216,7 @@ impl BackSurface {
         let flank = (d.abs() - FLANK_START).max(0.0).powi(2) / (2.0 * FLANK_RADIUS);
         let side = m.hump.signum();
         let hump = m.hump.abs() * smoothstep((side * d - 0.01) / 0.04);
-        m.z_tip + self.skin + m.fat + rise - flank + hump
+        self.draped(y) + self.skin + rise - flank + hump
     }
 
     /// Posterior position of the fat/muscle boundary at (x, y): skin minus skin and fat.

@@ -239,6 +239,7 @@ impl Ur5 {
     fn place(&mut self, base_from_tcp: &Isometry3<f64>) -> Result<(), SimError> {
         let target = to_pose(&(base_from_tcp * self.flange_from_tcp.inverse()));
         let joint_links = self.joint_links;
+        let tool_link = self.tool_link;
         let (m, _) = self
             .world
             .multibody_joints
@@ -254,24 +255,42 @@ impl Ur5 {
         m.apply_displacements(disp.as_slice());
         m.forward_kinematics(&self.world.bodies, false);
         let options = InverseKinematicsOption {
-            // Heavy damping keeps the steps small, so the solution stays on the seed's
-            // branch (elbow up, wrist clear of its singularity).
-            max_iters: 3000,
-            damping: 0.5,
-            epsilon_linear: 1e-6,
-            epsilon_angular: 1e-6,
+            max_iters: 200,
+            damping: 0.2,
+            epsilon_linear: 1e-7,
+            epsilon_angular: 1e-7,
             ..Default::default()
         };
-        let mut d = rapier3d::math::DVector::zeros(6);
-        m.inverse_kinematics(
-            &self.world.bodies,
-            self.tool_link,
-            &options,
-            &target,
-            |_| true,
-            &mut d,
+        // Continuation from the seed's own pose to the target, in small steps, so the
+        // solution stays on the seed's branch (elbow up, wrist clear of its singularity).
+        m.forward_kinematics(&self.world.bodies, false);
+        let seed_pose = to_f64(
+            m.link(tool_link)
+                .map_or(&Pose::IDENTITY, |l| l.local_to_world()),
         );
-        m.apply_displacements(d.as_slice());
+        let goal = to_f64(&target);
+        const STEPS: usize = 40;
+        let mut d = rapier3d::math::DVector::zeros(6);
+        for k in 1..=STEPS {
+            let w = k as f64 / STEPS as f64;
+            let p = seed_pose
+                .translation
+                .vector
+                .lerp(&goal.translation.vector, w);
+            let r = seed_pose.rotation.slerp(&goal.rotation, w);
+            let waypoint = to_pose(&Isometry3::from_parts(Translation3::from(p), r));
+            d.fill(0.0);
+            m.inverse_kinematics(
+                &self.world.bodies,
+                tool_link,
+                &options,
+                &waypoint,
+                |_| true,
+                &mut d,
+            );
+            m.apply_displacements(d.as_slice());
+            m.forward_kinematics(&self.world.bodies, false);
+        }
         // The solver ignores limits: take each angle's 2 pi turn nearest the seed.
         let mut wrap = rapier3d::math::DVector::zeros(6);
         for (k, &i) in joint_links.iter().enumerate() {
@@ -288,7 +307,11 @@ impl Ur5 {
         let position_error_mm =
             (got.translation.vector - base_from_tcp.translation.vector).norm() * 1e3;
         let angle_error_deg = got.rotation.angle_to(&base_from_tcp.rotation).to_degrees();
-        let within = self.q().iter().zip(self.limits.lower.iter().zip(self.limits.upper)).all(|(q, (lo, hi))| q > lo && *q < hi);
+        let within = self
+            .q()
+            .iter()
+            .zip(self.limits.lower.iter().zip(self.limits.upper))
+            .all(|(q, (lo, hi))| q > lo && *q < hi);
         if !(position_error_mm < 0.5 && angle_error_deg < 0.1 && within) {
             return Err(SimError::Unreachable {
                 position_error_mm,
@@ -308,13 +331,20 @@ impl Ur5 {
         let q = self.q();
         let (q_ref, qd_ref, links, dt) = (self.q_ref, self.qd_ref, self.joint_links, self.dt);
         let gain = 1.0 / SERVO_TIME_CONSTANT.max(dt);
-        let Some((m, _)) = self.world.multibody_joints.get_mut(self.mb) else { return };
+        let Some((m, _)) = self.world.multibody_joints.get_mut(self.mb) else {
+            return;
+        };
         let mut disp = rapier3d::math::DVector::zeros(m.ndofs());
         for (k, &i) in links.iter().enumerate() {
-            let Some(id) = m.link(i).map(|l| l.assembly_id()) else { continue };
+            let Some(id) = m.link(i).map(|l| l.assembly_id()) else {
+                continue;
+            };
             let target = q_ref[k] + deflection[k];
             // Reach the target exactly when the lag would overshoot it within one step.
-            let step = ((qd_ref[k] + gain * (target - q[k])) * dt).clamp(-(target - q[k]).abs().max(qd_ref[k].abs() * dt), (target - q[k]).abs().max(qd_ref[k].abs() * dt));
+            let step = ((qd_ref[k] + gain * (target - q[k])) * dt).clamp(
+                -(target - q[k]).abs().max(qd_ref[k].abs() * dt),
+                (target - q[k]).abs().max(qd_ref[k].abs() * dt),
+            );
             if let Some(x) = disp.get_mut(id) {
                 *x = step as f32;
             }

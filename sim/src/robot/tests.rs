@@ -136,7 +136,12 @@ fn every_tcp_axis_moves_as_commanded() {
         } else {
             twist.angular[axis - 3] = speed;
         }
-        let cmd = SpeedCommand { twist_tcp: twist, linear_accel: 0.5, angular_accel: 2.0, hold: 10.0 };
+        let cmd = SpeedCommand {
+            twist_tcp: twist,
+            linear_accel: 0.5,
+            angular_accel: 2.0,
+            hold: 10.0,
+        };
         arm.command(&cmd, 0.0);
         let dt = 0.002;
         for i in 0..250 {
@@ -175,6 +180,9 @@ fn the_probe_holds_its_place_against_tangential_load() {
     }
     let d = arm.tcp_pose().translation.vector - before;
     let e: Vec<f64> = arm.q_ref.iter().zip(arm.q()).map(|(a, b)| a - b).collect();
-    assert!(d.norm() < 1.5e-3, "servo compliance under 16 N: {:?} mm, joint errors {e:?}", d * 1e3);
+    assert!(
+        d.norm() < 1.5e-3,
+        "servo compliance under 16 N: {:?} mm, joint errors {e:?}",
+        d * 1e3
+    );
 }
-
