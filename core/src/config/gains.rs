@@ -134,6 +134,9 @@ pub struct KalmanGains {
     /// Shift the prediction by the probe's own lateral motion between frames
     /// (not in the paper; off by default).
     pub motion_compensation: bool,
+    /// Reject detections further than this many standard deviations of the innovation
+    /// from the prediction (outlier gating; not in the paper; 0 = off, the default).
+    pub gate_sigma: f64,
 }
 
 impl Default for KalmanGains {
@@ -143,6 +146,7 @@ impl Default for KalmanGains {
             r: 500.0,
             threshold: 0.5,
             motion_compensation: false,
+            gate_sigma: 0.0,
         }
     }
 }

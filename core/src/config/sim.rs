@@ -117,7 +117,7 @@ impl Default for SimConfig {
         Self {
             physics_hz: 500.0,
             start_gap_mm: 10.0,
-            friction_mu: 0.15,
+            friction_mu: 0.10,
             contact_damping_s_per_m: 5.0,
             ft: FtConfig::default(),
             oracle: OracleConfig::default(),

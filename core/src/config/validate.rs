@@ -263,6 +263,7 @@ impl Scenario {
         above("gains.kalman.q", g.kalman.q, 0.0, 1e6)?;
         above("gains.kalman.r", g.kalman.r, 0.0, 1e9)?;
         within("gains.kalman.threshold", g.kalman.threshold, 0.0, 0.999)?;
+        within("gains.kalman.gate_sigma", g.kalman.gate_sigma, 0.0, 100.0)?;
         let r = &g.region;
         for (name, s) in [
             ("sacrum", r.sacrum),

@@ -22,7 +22,12 @@ pub struct Kalman1d {
     gains: KalmanGains,
     x: f64,
     p: f64,
+    gated_run: u32,
 }
+
+/// After this many confident detections in a row fall outside the gate, the filter
+/// re-acquires on the newest one instead of rejecting the target forever.
+pub const GATE_REACQUIRE_FRAMES: u32 = 10;
 
 impl Kalman1d {
     /// Start at `initial_px` (the image centre, where the operator placed the probe)
@@ -32,6 +37,7 @@ impl Kalman1d {
             gains,
             x: initial_px,
             p: gains.r,
+            gated_run: 0,
         }
     }
 
@@ -45,6 +51,11 @@ impl Kalman1d {
         self.p
     }
 
+    fn within_gate(&self, z: f64) -> bool {
+        let g = self.gains.gate_sigma;
+        g <= 0.0 || (z - self.x).abs() <= g * (self.p + self.gains.r).sqrt()
+    }
+
     /// One frame: `shift_px` is the expected image motion of a fixed target since the last
     /// frame (ignored unless motion compensation is on); `measurement` is the detected
     /// column and its confidence, if the localizer gave one.
@@ -55,10 +66,21 @@ impl Kalman1d {
         self.p += self.gains.q;
         let accepted = match measurement {
             Some((z, confidence)) if z.is_finite() && confidence > self.gains.threshold => {
-                let k = self.p / (self.p + self.gains.r);
-                self.x += k * (z - self.x);
-                self.p *= 1.0 - k;
-                true
+                if self.within_gate(z) {
+                    self.gated_run = 0;
+                    let k = self.p / (self.p + self.gains.r);
+                    self.x += k * (z - self.x);
+                    self.p *= 1.0 - k;
+                    true
+                } else {
+                    self.gated_run += 1;
+                    if self.gated_run >= GATE_REACQUIRE_FRAMES {
+                        self.gated_run = 0;
+                        self.x = z;
+                        self.p = self.gains.r;
+                    }
+                    false
+                }
             }
             _ => false,
         };
@@ -135,6 +157,31 @@ mod tests {
             s.accepted && s.estimate_px - 320.0 < 15.0,
             "{}",
             s.estimate_px
+        );
+    }
+
+    #[test]
+    fn gating_rejects_far_outliers_only_when_enabled() {
+        let gated = KalmanGains {
+            gate_sigma: 3.0,
+            ..KalmanGains::default()
+        };
+        let mut f = Kalman1d::new(gated, 320.0);
+        for _ in 0..100 {
+            f.step(0.0, Some((320.0, 0.9)));
+        }
+        // sqrt(P + R) is about 23 px: 600 px is far outside 3 sigma, 340 px inside.
+        assert!(!f.step(0.0, Some((600.0, 0.9))).accepted);
+        assert!(f.step(0.0, Some((340.0, 0.9))).accepted);
+        // A target that really moved is re-acquired after a run of gated detections.
+        for i in 0..GATE_REACQUIRE_FRAMES {
+            let s = f.step(0.0, Some((500.0, 0.9)));
+            assert_eq!(s.estimate_px == 500.0, i + 1 == GATE_REACQUIRE_FRAMES);
+        }
+        let mut open = Kalman1d::new(KalmanGains::default(), 320.0);
+        assert!(
+            open.step(0.0, Some((600.0, 0.9))).accepted,
+            "the paper's filter has no gate"
         );
     }
 

@@ -5,5 +5,5 @@ mod kalman;
 mod level_counter;
 
 pub use heading::PathHeading;
-pub use kalman::{Kalman1d, KalmanStep};
+pub use kalman::{GATE_REACQUIRE_FRAMES, Kalman1d, KalmanStep};
 pub use level_counter::LevelCounter;
