@@ -127,8 +127,11 @@ impl ScanOutcome {
 
 /// Seconds the loop keeps cycling after the end, waiting for the arm to come to rest.
 const SETTLE_S: f64 = 3.0;
-/// Speed below which the arm counts as at rest (m/s).
-const REST_SPEED: f64 = 1e-3;
+/// The arm is at rest once its TCP has stayed within this distance (m) ...
+const REST_DISTANCE: f64 = 1.5e-3;
+/// ... for this long (s). A stopped probe against a breathing back still yields a little
+/// through the arm's compliance, so rest is judged on position, not instant speed.
+const REST_WINDOW_S: f64 = 0.5;
 
 struct Loop<'a, 'd> {
     devices: Devices<'d>,
@@ -240,8 +243,23 @@ impl Loop<'_, '_> {
     }
 }
 
-fn speed(arm: &ArmState) -> f64 {
-    arm.tcp_twist_base.linear.norm()
+/// Tracks whether the TCP has stayed put for [`REST_WINDOW_S`].
+#[derive(Default)]
+struct RestDetector {
+    anchor: Option<(f64, nalgebra::Vector3<f64>)>,
+}
+
+impl RestDetector {
+    fn at_rest(&mut self, t: f64, arm: &ArmState) -> bool {
+        let p = arm.base_from_tcp.translation.vector;
+        match self.anchor {
+            Some((t0, p0)) if (p - p0).norm() <= REST_DISTANCE => t - t0 >= REST_WINDOW_S,
+            _ => {
+                self.anchor = Some((t, p));
+                false
+            }
+        }
+    }
 }
 
 /// Run one scan: bias the sensor, approach, climb, retract, and stop the arm, with every
@@ -298,6 +316,7 @@ pub fn run_scan(
     }
     let max_cycles = ((scenario.scan.duration_limit_s() + SETTLE_S + 10.0) / dt).ceil() as u64;
     let mut ended_at_cycle: Option<u64> = None;
+    let mut rest = RestDetector::default();
     for k in 1..=max_cycles {
         let t = t0 + k as f64 * dt;
         if let Err(e) = lp.devices.clock.sleep_until(t) {
@@ -312,7 +331,7 @@ pub fn run_scan(
         lp.outcome.ended_at = t;
         if lp.controller.procedure().state().is_terminal() {
             let end = *ended_at_cycle.get_or_insert(k);
-            let at_rest = arm.as_ref().is_some_and(|a| speed(a) < REST_SPEED);
+            let at_rest = arm.as_ref().is_some_and(|a| rest.at_rest(t, a));
             if at_rest || (k - end) as f64 * dt > SETTLE_S || arm.is_none() {
                 lp.outcome.came_to_rest = at_rest;
                 break;
