@@ -22,6 +22,8 @@ enum Command {
     Anatomy(commands::anatomy::AnatomyArgs),
     /// Parse and validate scenario files and print what they resolve to.
     Check(commands::check::CheckArgs),
+    /// Time simulated scans: the real-time factor, single run and median.
+    Bench(commands::bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -30,6 +32,7 @@ fn main() -> ExitCode {
         Command::Scan(a) => commands::scan::run(a),
         Command::Anatomy(a) => commands::anatomy::run(a),
         Command::Check(a) => commands::check::run(a),
+        Command::Bench(a) => commands::bench::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -77,7 +77,8 @@ fn every_scenario_scans_from_s1_to_the_top_and_meets_its_criteria() {
             "moderate" => 2.8,
             _ => 4.0,
         };
-        if !(r.deviation_mean_abs_mm.unwrap_or(f64::INFINITY) <= bound) {
+        let deviation = r.deviation_mean_abs_mm.unwrap_or(f64::INFINITY);
+        if deviation > bound {
             failures.push(format!(
                 "{}: deviation {:?} above {bound} mm",
                 s.name, r.deviation_mean_abs_mm

@@ -189,6 +189,18 @@ pub fn typical_arc_from_s1(level: VertebraLevel, height_m: f64) -> f64 {
         .sum()
 }
 
+/// The level whose typical position (see [`typical_arc_from_s1`]) is nearest to `arc`
+/// metres up the spine from S1, for a patient of `height_m`.
+pub fn typical_level_at(arc: f64, height_m: f64) -> VertebraLevel {
+    VertebraLevel::all()
+        .min_by(|a, b| {
+            let da = (typical_arc_from_s1(*a, height_m) - arc).abs();
+            let db = (typical_arc_from_s1(*b, height_m) - arc).abs();
+            da.total_cmp(&db)
+        })
+        .unwrap_or(VertebraLevel::S1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -222,6 +234,12 @@ mod tests {
         let t1 = typical_arc_from_s1(VertebraLevel::T1, 1.7);
         assert!((0.45..0.55).contains(&t1), "S1-T1 {t1} m at 1.70 m");
         assert!((typical_arc_from_s1(VertebraLevel::T1, 1.5) / t1 - 1.5 / 1.7).abs() < 1e-12);
+        for l in VertebraLevel::all() {
+            assert_eq!(
+                typical_level_at(typical_arc_from_s1(l, 1.6) + 0.002, 1.6),
+                l
+            );
+        }
     }
 
     #[test]

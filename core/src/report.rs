@@ -58,8 +58,12 @@ pub struct ScanReport {
     pub contact_lost_max_s: f64,
     /// Climbed length (mm).
     pub scanned_length_mm: f64,
-    /// The level the scan counted to.
+    /// The level the scan reached: where the climbed length lies on the typical spine of
+    /// the patient's height (the same prior that finishes the scan).
     pub top_level_reached: Option<VertebraLevel>,
+    /// The level the perception counted to (passages of spinous processes and gaps);
+    /// it undercounts where the thoracic processes overlap without gaps.
+    pub levels_counted: Option<VertebraLevel>,
     /// The level under the probe at the end, from ground truth.
     pub top_level_truth: Option<VertebraLevel>,
     /// Localization error of accepted detections (mm), mean.
@@ -85,8 +89,10 @@ pub struct ReportContext {
     pub backend: String,
     /// Wall time (s).
     pub wall_time_s: f64,
-    /// Counted top level.
+    /// Reached level by the length prior.
     pub top_level_reached: Option<VertebraLevel>,
+    /// Counted level.
+    pub levels_counted: Option<VertebraLevel>,
     /// True level at the end.
     pub top_level_truth: Option<VertebraLevel>,
     /// Ground truth.
@@ -125,6 +131,7 @@ impl ScanReport {
             contact_lost_max_s: metrics.contact_lost_max_s,
             scanned_length_mm: metrics.scanned_length_mm,
             top_level_reached: ctx.top_level_reached,
+            levels_counted: ctx.levels_counted,
             top_level_truth: ctx.top_level_truth,
             localization_error_mean_mm: metrics.localization_error_mm.map(|s| s.mean),
             pck_2mm: metrics.pck_2mm,

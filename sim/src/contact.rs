@@ -113,7 +113,8 @@ pub fn evaluate(
             let p = patient_from_base * p_base;
             let n = skin_normal(back, p.x, p.y);
             let depth = (back.skin_z(p.x, p.y) - p.z) * n.z;
-            if !(depth > 0.0) {
+            let touching = depth > 0.0;
+            if !touching {
                 continue;
             }
             if x > 0.0 {

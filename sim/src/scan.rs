@@ -5,7 +5,7 @@ use crate::error::SimError;
 use crate::oracle::OracleLocalizer;
 use crate::robot::ArmDiagnostics;
 use crate::world::{FrameContact, SimHandles, SimRig, sub_seed};
-use spinetwin_core::anatomy::VertebraLevel;
+use spinetwin_core::anatomy::{VertebraLevel, typical_level_at};
 use spinetwin_core::config::Scenario;
 use spinetwin_core::controller::CycleRecord;
 use spinetwin_core::localizer::Localizer;
@@ -26,11 +26,12 @@ pub struct SimScanResult {
     pub frame_contacts: Vec<FrameContact>,
 }
 
-/// Remembers the last counted and true levels.
+/// Remembers the last counted and true levels and the climbed length.
 #[derive(Default)]
 struct Levels {
     counted: Option<VertebraLevel>,
     truth: Option<VertebraLevel>,
+    climbed: f64,
 }
 
 impl ScanObserver for Levels {
@@ -41,6 +42,7 @@ impl ScanObserver for Levels {
     }
     fn on_cycle(&mut self, r: &CycleRecord) {
         self.counted = Some(r.level);
+        self.climbed = self.climbed.max(r.scanned_length);
     }
 }
 
@@ -93,7 +95,8 @@ pub fn run_sim_scan_with(
         scenario: scenario.name.clone(),
         backend: "sim".into(),
         wall_time_s: wall.elapsed().as_secs_f64(),
-        top_level_reached: levels.counted,
+        top_level_reached: Some(typical_level_at(levels.climbed, scenario.patient.height_m)),
+        levels_counted: levels.counted,
         top_level_truth: levels.truth,
         truth: Some(truth),
     };

@@ -1,5 +1,6 @@
 //! The subcommands.
 
 pub mod anatomy;
+pub mod bench;
 pub mod check;
 pub mod scan;

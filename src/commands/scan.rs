@@ -94,10 +94,8 @@ impl ScanObserver for Progress {
         ));
     }
     fn on_transition(&mut self, t: &Transition) {
-        self.bar.println(format!(
-            "  t={:7.2} s  {} -> {}: {}",
-            t.t, t.from, t.to, t.reason
-        ));
+        let line = format!("  t={:7.2} s  {} -> {}: {}", t.t, t.from, t.to, t.reason);
+        self.bar.suspend(|| println!("{line}"));
     }
 }
 
@@ -119,10 +117,11 @@ pub fn print_summary(r: &ScanReport) {
         ),
         ("scanned length", format!("{:.0} mm", r.scanned_length_mm)),
         (
-            "top level (counted / true)",
+            "top level (reached / counted / true)",
             format!(
-                "{} / {}",
+                "{} / {} / {}",
                 r.top_level_reached.map_or("-".into(), |l| l.to_string()),
+                r.levels_counted.map_or("-".into(), |l| l.to_string()),
                 r.top_level_truth.map_or("-".into(), |l| l.to_string())
             ),
         ),
@@ -170,7 +169,7 @@ pub fn print_summary(r: &ScanReport) {
         ),
     ];
     for (k, v) in rows {
-        println!("  {k:<32} {v}");
+        println!("  {k:<38} {v}");
     }
 }
 

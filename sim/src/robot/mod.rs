@@ -146,7 +146,6 @@ impl Ur5 {
         };
         let tool_robot_link = link_index("probe_tool")?;
         let mut world = PhysicsWorld::default();
-        world.gravity = Vector::Z * -9.81;
         world.integration_parameters.dt = (1.0 / physics_hz) as f32;
         let handles = robot.insert_using_multibody_joints(
             &mut world.bodies,
@@ -341,10 +340,11 @@ impl Ur5 {
             };
             let target = q_ref[k] + deflection[k];
             // Reach the target exactly when the lag would overshoot it within one step.
-            let step = ((qd_ref[k] + gain * (target - q[k])) * dt).clamp(
-                -(target - q[k]).abs().max(qd_ref[k].abs() * dt),
-                (target - q[k]).abs().max(qd_ref[k].abs() * dt),
-            );
+            // The reference velocity plus a first-order correction toward the target, never
+            // overshooting it by more than one step of the reference motion.
+            let error = target - q[k];
+            let bound = error.abs().max(qd_ref[k].abs() * dt);
+            let step = ((qd_ref[k] + gain * error) * dt).clamp(-bound, bound);
             if let Some(x) = disp.get_mut(id) {
                 *x = step as f32;
             }
@@ -443,7 +443,8 @@ impl Ur5 {
         Some(out)
     }
 
-    /// Advance the physics by one step at time `t` (the start of the step).
+    /// Advance the arm by one physics step at time `t` (the start of the step).
+    #[allow(clippy::needless_range_loop)] // six joints, indexed across several arrays
     pub fn step(&mut self, t: f64) {
         let dt = self.dt;
         let pose = self.tcp_pose();
