@@ -112,6 +112,21 @@ fn every_scenario_scans_from_s1_to_the_top_and_meets_its_criteria() {
         );
         assert!(cycles.iter().all(|c| c.command_tcp.is_finite()));
         assert!(result.report.outcome.came_to_rest);
+        // Per-frame contact of both halves of the face and the compression are reported.
+        let json = result.to_json().unwrap();
+        let sim = &json["sim"];
+        assert_eq!(sim["frames"].as_array().unwrap().len() as u64, r.frames);
+        assert!(
+            sim["contact_fraction_left_mean"].as_f64().unwrap() > 0.5,
+            "{}",
+            s.name
+        );
+        assert!(
+            sim["contact_fraction_right_mean"].as_f64().unwrap() > 0.5,
+            "{}",
+            s.name
+        );
+        assert!(sim["compression_max_mm"].as_f64().unwrap() > 1.0);
     }
     assert!(failures.is_empty(), "{failures:#?}");
 }

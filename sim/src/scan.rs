@@ -26,6 +26,28 @@ pub struct SimScanResult {
     pub frame_contacts: Vec<FrameContact>,
 }
 
+impl SimScanResult {
+    /// The report as JSON, with a `sim` section: the arm's protective-behaviour counters,
+    /// the mean contact fraction of each half of the probe face, the deepest tissue
+    /// compression, and the contact per frame.
+    pub fn to_json(&self) -> Result<serde_json::Value, serde_json::Error> {
+        let mut v = serde_json::to_value(&self.report)?;
+        let n = self.frame_contacts.len().max(1) as f64;
+        let mean = |f: fn(&FrameContact) -> f64| self.frame_contacts.iter().map(f).sum::<f64>() / n;
+        let sim = serde_json::json!({
+            "arm": self.arm,
+            "contact_fraction_left_mean": mean(|c| c.contact_left),
+            "contact_fraction_right_mean": mean(|c| c.contact_right),
+            "compression_max_mm": self.frame_contacts.iter().map(|c| c.compression_max_mm).fold(0.0, f64::max),
+            "frames": self.frame_contacts,
+        });
+        if let Some(o) = v.as_object_mut() {
+            o.insert("sim".into(), sim);
+        }
+        Ok(v)
+    }
+}
+
 /// Remembers the last counted and true levels and the climbed length.
 #[derive(Default)]
 struct Levels {

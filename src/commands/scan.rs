@@ -220,7 +220,7 @@ pub fn run(args: ScanArgs) -> Result<()> {
     if let Some(dir) = args.report.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let json = serde_json::to_string_pretty(&result.report)?;
+    let json = serde_json::to_string_pretty(&result.to_json()?)?;
     std::fs::write(&args.report, json)
         .with_context(|| format!("writing {}", args.report.display()))?;
     println!("  report written to {}", args.report.display());

@@ -395,6 +395,34 @@ impl Ur5 {
         &self.limits
     }
 
+    /// Move the joints to `q` at once (a set-up step, not a motion) and hold there.
+    pub fn set_joint_positions(&mut self, q: &[f64; 6]) {
+        let current = self.q();
+        let links = self.joint_links;
+        if let Some((m, _)) = self.world.multibody_joints.get_mut(self.mb) {
+            let mut disp = rapier3d::math::DVector::zeros(m.ndofs());
+            for (k, &i) in links.iter().enumerate() {
+                if let Some(x) = m
+                    .link(i)
+                    .map(|l| l.assembly_id())
+                    .and_then(|id| disp.get_mut(id))
+                {
+                    *x = (q[k] - current[k]) as f32;
+                }
+            }
+            m.apply_displacements(disp.as_slice());
+            m.forward_kinematics(&self.world.bodies, false);
+            m.update_rigid_bodies(&mut self.world.bodies, false);
+        }
+        self.q_ref = self.q();
+        self.qd_ref = [0.0; 6];
+    }
+
+    /// Replace the joint limits (the current pose must lie within them).
+    pub fn set_limits(&mut self, limits: JointLimits) {
+        self.limits = limits;
+    }
+
     /// A `speedl`-like command at time `t` (see [`SpeedCommand`]).
     pub fn command(&mut self, cmd: &SpeedCommand, t: f64) {
         self.speedl.command(cmd, t);

@@ -186,3 +186,78 @@ fn the_probe_holds_its_place_against_tangential_load() {
         d * 1e3
     );
 }
+
+#[test]
+fn a_joint_stops_at_its_limit_and_the_stop_is_reported() {
+    let start = scan_pose(0.80, 0.0, -0.20);
+    let mut arm = Ur5::new(&start, 500.0).unwrap();
+    let q0 = arm.q();
+    // Narrow the wrist-3 range to 0.05 rad either side of where it is, then spin it.
+    let mut limits = *arm.limits();
+    limits.lower[5] = q0[5] - 0.05;
+    limits.upper[5] = q0[5] + 0.05;
+    arm.set_limits(limits);
+    let mut twist = Twist::zero();
+    twist.angular.z = 0.2; // about the probe axis: mostly wrist 3
+    let cmd = SpeedCommand {
+        twist_tcp: twist,
+        linear_accel: 0.5,
+        angular_accel: 2.0,
+        hold: 10.0,
+    };
+    arm.command(&cmd, 0.0);
+    for i in 0..1500 {
+        arm.step(i as f64 * 0.002);
+        let q = arm.q();
+        assert!(q.iter().all(|v| v.is_finite()));
+        assert!(
+            q[5] <= limits.upper[5] + 1e-3 && q[5] >= limits.lower[5] - 1e-3,
+            "wrist 3 at {}",
+            q[5]
+        );
+    }
+    assert!(arm.diagnostics().joint_limit_steps > 0, "reported");
+}
+
+#[test]
+fn near_a_wrist_singularity_motion_is_damped_reported_and_bounded() {
+    // Wrist 2 at zero aligns wrists 1 and 3: a singular pose.
+    let start = scan_pose(0.80, 0.0, -0.20);
+    let mut arm = Ur5::new(&start, 500.0).unwrap();
+    let mut q = arm.q();
+    q[4] = 0.0;
+    let cmd = SpeedCommand {
+        twist_tcp: Twist {
+            linear: Vector3::new(0.003, 0.004, 0.0),
+            angular: Vector3::new(0.0, 0.05, 0.0),
+        },
+        linear_accel: 0.5,
+        angular_accel: 2.0,
+        hold: 10.0,
+    };
+    arm.set_joint_positions(&q);
+    arm.command(&cmd, 0.0);
+    for i in 0..1000 {
+        arm.step(i as f64 * 0.002);
+        let js = arm.joint_state();
+        assert!(
+            js.positions
+                .iter()
+                .chain(js.velocities.iter())
+                .all(|v| v.is_finite())
+        );
+        assert!(
+            js.velocities
+                .iter()
+                .zip(arm.limits().speed)
+                .all(|(v, l)| v.abs() <= l * 1.01),
+            "{:?}",
+            js.velocities
+        );
+    }
+    let d = arm.diagnostics();
+    assert!(
+        d.singular_steps > 0 && d.min_singular_value < crate::robot::dls::SIGMA_THRESHOLD,
+        "{d:?}"
+    );
+}
