@@ -46,16 +46,40 @@ pub struct JointLimits {
     pub accel: [f64; 6],
 }
 
-impl Default for JointLimits {
-    fn default() -> Self {
-        let tau = std::f64::consts::TAU;
-        let pi = std::f64::consts::PI;
-        Self {
-            lower: [-tau, -tau, -pi, -tau, -tau, -tau],
-            upper: [tau, tau, pi, tau, tau, tau],
-            speed: [pi; 6],
-            accel: [15.0; 6],
+/// The UR5's joint acceleration limit used for every joint (rad/s^2); URDF has none.
+pub const JOINT_ACCEL_LIMIT: f64 = 15.0;
+
+impl JointLimits {
+    /// The limits of the revolute joints of `robot`, base to wrist, read with urdf-rs.
+    pub fn from_urdf(robot: &urdf_rs::Robot) -> Result<Self, SimError> {
+        let revolute: Vec<&urdf_rs::Joint> = robot
+            .joints
+            .iter()
+            .filter(|j| matches!(j.joint_type, urdf_rs::JointType::Revolute))
+            .collect();
+        if revolute.len() != 6 {
+            return Err(SimError::MissingPart {
+                what: format!("six revolute joints with limits (found {})", revolute.len()),
+            });
         }
+        let mut l = Self {
+            lower: [0.0; 6],
+            upper: [0.0; 6],
+            speed: [0.0; 6],
+            accel: [JOINT_ACCEL_LIMIT; 6],
+        };
+        for (k, j) in revolute.iter().enumerate() {
+            let lim = &j.limit;
+            if !(lim.lower < lim.upper && lim.velocity > 0.0) {
+                return Err(SimError::Urdf {
+                    detail: format!("joint `{}` has no usable limits", j.name),
+                });
+            }
+            l.lower[k] = lim.lower;
+            l.upper[k] = lim.upper;
+            l.speed[k] = lim.velocity;
+        }
+        Ok(l)
     }
 }
 
@@ -204,7 +228,7 @@ impl Ur5 {
             joint_links,
             q_ref: [0.0; 6],
             qd_ref: [0.0; 6],
-            limits: JointLimits::default(),
+            limits: JointLimits::from_urdf(&urdf)?,
             speedl: SpeedlState::default(),
             diagnostics: ArmDiagnostics {
                 min_singular_value: f64::INFINITY,

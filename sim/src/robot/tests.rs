@@ -261,3 +261,16 @@ fn near_a_wrist_singularity_motion_is_damped_reported_and_bounded() {
         "{d:?}"
     );
 }
+
+#[test]
+fn joint_limits_come_from_the_urdf() {
+    let robot = urdf_rs::read_from_string(UR5_URDF).unwrap();
+    let l = JointLimits::from_urdf(&robot).unwrap();
+    // The UR5's published limits: +/- 2 pi, the elbow +/- pi, 180 deg/s.
+    use std::f64::consts::{PI, TAU};
+    for k in 0..6 {
+        let range = if k == 2 { PI } else { TAU };
+        assert!((l.upper[k] - range).abs() < 1e-5 && (l.lower[k] + range).abs() < 1e-5);
+        assert!((l.speed[k] - PI).abs() < 1e-5);
+    }
+}
