@@ -520,17 +520,7 @@ mod tests {
     use crate::config::{Patient, Scenario};
 
     fn scenario() -> Scenario {
-        Scenario {
-            name: "t".into(),
-            seed: 0,
-            description: None,
-            patient: Patient::default(),
-            scan: Default::default(),
-            probe: Default::default(),
-            gains: Default::default(),
-            expect: Default::default(),
-            sim: Default::default(),
-        }
+        Scenario::new("t", 0, Patient::default())
     }
 
     fn input(t: f64) -> ProcedureInput {

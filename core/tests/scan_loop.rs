@@ -243,17 +243,7 @@ impl Localizer for Oracle {
 }
 
 fn scenario() -> Scenario {
-    let mut s: Scenario = Scenario {
-        name: "rig".into(),
-        seed: 1,
-        description: None,
-        patient: Patient::default(),
-        scan: Default::default(),
-        probe: Default::default(),
-        gains: Default::default(),
-        expect: Default::default(),
-        sim: Default::default(),
-    };
+    let mut s = Scenario::new("rig", 1, Patient::default());
     s.scan.length_mm = Some(120.0);
     s.scan.top = "T12".parse().unwrap();
     s

@@ -31,6 +31,9 @@ pub struct ScanArgs {
     /// Backend.
     #[arg(long, value_enum, default_value_t = Backend::Sim)]
     pub backend: Backend,
+    /// Gains file (TOML, the `[gains]` tables at top level) replacing the scenario's gains.
+    #[arg(long)]
+    pub gains: Option<PathBuf>,
     /// Where to write the JSON report.
     #[arg(long, default_value = "out/scan/report.json")]
     pub report: PathBuf,
@@ -175,7 +178,11 @@ pub fn print_summary(r: &ScanReport) {
 
 /// Run the subcommand.
 pub fn run(args: ScanArgs) -> Result<()> {
-    let scenario = scenario_arg::load(args.scenario.as_deref())?;
+    let mut scenario = scenario_arg::load(args.scenario.as_deref())?;
+    if let Some(path) = &args.gains {
+        scenario.gains = spinetwin_core::config::load_gains(path)?;
+        scenario.check(&path.display().to_string())?;
+    }
     if args.backend == Backend::Hw {
         bail!("the hardware backend is not implemented yet; nothing was moved");
     }

@@ -52,13 +52,45 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// A scenario for `patient` with every other setting at its default.
+    pub fn new(name: &str, seed: u64, patient: Patient) -> Self {
+        Self {
+            name: name.to_owned(),
+            seed,
+            description: None,
+            patient,
+            scan: ScanConfig::default(),
+            probe: ProbeConfig::default(),
+            gains: Gains::default(),
+            expect: Expect::default(),
+            sim: SimConfig::default(),
+        }
+    }
+
+    /// Check every value against its allowed range; `origin` names the source in errors.
+    pub fn check(&self, origin: &str) -> Result<(), ConfigError> {
+        self.validate().map_err(|v| v.into_error(origin))
+    }
+
     /// Parse and validate scenario text; `origin` names it in errors (a path or
     /// `<embedded default>`).
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
         let scenario: Scenario = parse_toml(text, origin)?;
-        scenario.validate().map_err(|v| v.into_error(origin))?;
+        scenario.check(origin)?;
         Ok(scenario)
     }
+}
+
+/// Read and parse a gains file (the `[gains]` tables at its top level, as `spinetwin
+/// tune` writes them); validate it by applying it to a scenario and calling
+/// [`Scenario::check`].
+pub fn load_gains(path: &Path) -> Result<Gains, ConfigError> {
+    let origin = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        file: origin.clone(),
+        source,
+    })?;
+    parse_toml(&text, &origin)
 }
 
 /// Read, parse and validate a scenario file.
