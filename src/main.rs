@@ -24,6 +24,8 @@ enum Command {
     Check(commands::check::CheckArgs),
     /// Time simulated scans: the real-time factor, single run and median.
     Bench(commands::bench::BenchArgs),
+    /// Tune gains against scenario files (or `tune merge` shard results).
+    Tune(commands::tune::TuneArgs),
 }
 
 fn main() -> ExitCode {
@@ -33,6 +35,7 @@ fn main() -> ExitCode {
         Command::Anatomy(a) => commands::anatomy::run(a),
         Command::Check(a) => commands::check::run(a),
         Command::Bench(a) => commands::bench::run(a),
+        Command::Tune(a) => commands::tune::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -13,4 +13,5 @@ pub mod mesh;
 pub mod oracle;
 pub mod robot;
 pub mod scan;
+pub mod tune;
 pub mod world;

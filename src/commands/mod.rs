@@ -4,3 +4,4 @@ pub mod anatomy;
 pub mod bench;
 pub mod check;
 pub mod scan;
+pub mod tune;

@@ -1,0 +1,325 @@
+//! Running the optimiser: candidates, parallel evaluation, sharding and replay.
+
+use super::objective::{INFEASIBLE, ScenarioResult, aggregate, scenario_result};
+use super::space::{TuneSpace, set_param};
+use crate::scan::run_sim_scan;
+use cmaes::{CMAESOptions, DVector};
+use serde::{Deserialize, Serialize};
+use spinetwin_core::config::{Gains, Scenario};
+use std::collections::HashMap;
+use std::io::{BufRead, Write};
+use std::path::Path;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// One evaluated candidate.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// The candidate's key: its coordinates' exact bits (see [`candidate_key`]).
+    pub key: String,
+    /// Generation (0 = the starting gains).
+    pub generation: usize,
+    /// The optimiser's coordinates (unit interval per parameter, before clamping).
+    pub unit: Vec<f64>,
+    /// Parameter values, in the space's order.
+    pub values: Vec<f64>,
+    /// The cohort objective, `None` when infeasible.
+    pub objective: Option<f64>,
+    /// Per scenario.
+    pub scenarios: Vec<ScenarioResult>,
+}
+
+/// A deterministic slice `index` of `count` of each generation's candidates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// Which slice (0-based).
+    pub index: usize,
+    /// How many slices.
+    pub count: usize,
+}
+
+/// What a tuning run produced.
+#[derive(Clone, Debug)]
+pub struct TuneOutcome {
+    /// Every evaluation, the start first, then in generation order.
+    pub evaluations: Vec<Evaluation>,
+    /// The starting gains' evaluation.
+    pub start: Evaluation,
+    /// The best feasible evaluation.
+    pub best: Option<Evaluation>,
+    /// The gains of the best evaluation.
+    pub best_gains: Option<Gains>,
+    /// Generations run.
+    pub generations: usize,
+    /// False when a shard stopped at a generation other shards must complete.
+    pub complete: bool,
+}
+
+/// Tuning failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TuneError {
+    /// The optimiser refused its options.
+    #[error("optimiser options rejected: {0}")]
+    Options(String),
+    /// A results file could not be read or written.
+    #[error("results file {path}: {detail}")]
+    Results {
+        /// The file.
+        path: String,
+        /// What failed.
+        detail: String,
+    },
+    /// No scenario to tune on.
+    #[error("no scenario given")]
+    NoScenario,
+}
+
+/// A stable key for a candidate: its coordinates' bits.
+pub fn candidate_key(unit: &[f64]) -> String {
+    unit.iter()
+        .map(|v| format!("{:016x}", v.to_bits()))
+        .collect::<Vec<_>>()
+        .join("")
+}
+
+fn shard_of(key: &str, count: usize) -> usize {
+    // FNV-1a over the key: deterministic across machines and runs.
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in key.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    (h % count.max(1) as u64) as usize
+}
+
+/// A configured tuning run.
+pub struct TuneRun<'a> {
+    /// The search space.
+    pub space: &'a TuneSpace,
+    /// The cohort.
+    pub scenarios: &'a [Scenario],
+    /// The gains the search starts from (and every unlisted gain keeps).
+    pub start: Gains,
+    /// Maximum number of candidate evaluations (besides the start).
+    pub budget: usize,
+    /// Evaluate only this slice (and stop at the first generation not fully recorded).
+    pub shard: Option<Shard>,
+    /// Results already known (from shards), by candidate key.
+    pub recorded: HashMap<String, Evaluation>,
+}
+
+impl TuneRun<'_> {
+    fn candidate(&self, unit: &[f64]) -> (Vec<f64>, Gains) {
+        let values: Vec<f64> = self
+            .space
+            .param
+            .iter()
+            .zip(unit)
+            .map(|(p, u)| p.from_unit(*u))
+            .collect();
+        let mut s = self.scenarios[0].clone();
+        s.gains = self.start.clone();
+        for (p, v) in self.space.param.iter().zip(&values) {
+            set_param(&mut s, &p.name, *v);
+        }
+        (values, s.gains)
+    }
+
+    /// Evaluate gains (with the candidate's scan settings) on every scenario.
+    fn evaluate(&self, generation: usize, unit: &[f64]) -> Evaluation {
+        let (values, _) = self.candidate(unit);
+        let w = &self.space.objective;
+        let scenarios: Vec<ScenarioResult> = self
+            .scenarios
+            .iter()
+            .map(|base| {
+                let mut s = base.clone();
+                s.gains = self.start.clone();
+                for (p, v) in self.space.param.iter().zip(&values) {
+                    set_param(&mut s, &p.name, *v);
+                }
+                let invalid = |reason: String| ScenarioResult {
+                    scenario: s.name.clone(),
+                    feasible: false,
+                    cost: INFEASIBLE,
+                    reason: Some(reason),
+                    deviation_mean_abs_mm: None,
+                    force_rms_error_n: None,
+                    force_max_n: None,
+                    contact_lost_s: 0.0,
+                    sim_time_s: 0.0,
+                };
+                if let Err(e) = s.check(&s.name) {
+                    return invalid(e.to_string());
+                }
+                match run_sim_scan(&s, &mut ()) {
+                    Ok(r) => scenario_result(&r.report, w, s.gains.force.f_crit_n),
+                    Err(e) => invalid(e.to_string()),
+                }
+            })
+            .collect();
+        Evaluation {
+            key: candidate_key(unit),
+            generation,
+            unit: unit.to_vec(),
+            objective: aggregate(&scenarios, w),
+            values,
+            scenarios,
+        }
+    }
+
+    /// Run: the start, then CMA-ES generations until the budget is spent. `progress` is
+    /// called after every evaluation with (evaluations so far, best objective so far).
+    pub fn run(
+        &self,
+        progress: &(dyn Fn(usize, Option<f64>) + Sync),
+    ) -> Result<TuneOutcome, TuneError> {
+        if self.scenarios.is_empty() {
+            return Err(TuneError::NoScenario);
+        }
+        let start_unit: Vec<f64> = self
+            .space
+            .param
+            .iter()
+            .map(|p| {
+                let mut s = self.scenarios[0].clone();
+                s.gains = self.start.clone();
+                let v = p
+                    .start
+                    .or_else(|| super::space::get_param(&s, &p.name))
+                    .unwrap_or(p.min);
+                p.to_unit(v.clamp(p.min, p.max))
+            })
+            .collect();
+        let start_key = candidate_key(&start_unit);
+        let start = match self.recorded.get(&start_key) {
+            Some(e) => e.clone(),
+            None => self.evaluate(0, &start_unit),
+        };
+        let done = AtomicUsize::new(1);
+        let best_so_far = Mutex::new(start.objective);
+        progress(1, start.objective);
+        let generation = AtomicUsize::new(1);
+        let new_results: Mutex<Vec<Evaluation>> = Mutex::new(Vec::new());
+        let pending = AtomicUsize::new(0);
+        let objective = |x: &DVector<f64>| -> f64 {
+            let unit: Vec<f64> = x.iter().copied().collect();
+            let key = candidate_key(&unit);
+            let g = generation.load(Ordering::SeqCst);
+            let e = match self.recorded.get(&key) {
+                Some(e) => e.clone(),
+                None => {
+                    if let Some(sh) = self.shard
+                        && shard_of(&key, sh.count) != sh.index
+                    {
+                        pending.fetch_add(1, Ordering::SeqCst);
+                        return INFEASIBLE;
+                    }
+                    self.evaluate(g, &unit)
+                }
+            };
+            // Keep the search inside the box: clamping plus a penalty for leaving it.
+            let outside: f64 = unit.iter().map(|u| (u - u.clamp(0.0, 1.0)).powi(2)).sum();
+            let value = e.objective.unwrap_or(INFEASIBLE) + 1e3 * outside;
+            if let Ok(mut b) = best_so_far.lock()
+                && let Some(o) = e.objective
+                && b.is_none_or(|v| o < v)
+            {
+                *b = Some(o);
+            }
+            if let Ok(mut r) = new_results.lock() {
+                r.push(e);
+            }
+            let n = done.fetch_add(1, Ordering::SeqCst) + 1;
+            progress(n, best_so_far.lock().ok().and_then(|b| *b));
+            value
+        };
+        let dims = start_unit.len();
+        let mut options = CMAESOptions::new(start_unit.clone(), self.space.sigma)
+            .seed(self.space.seed)
+            .max_function_evals(self.budget.max(2));
+        if let Some(p) = self.space.population {
+            options = options.population_size(p);
+        }
+        let _ = dims;
+        let mut cmaes = options
+            .build(objective)
+            .map_err(|e| TuneError::Options(format!("{e:?}")))?;
+        let mut generations = 0;
+        let mut complete = true;
+        loop {
+            generation.store(cmaes.generation() + 1, Ordering::SeqCst);
+            let finished = cmaes.next_parallel();
+            generations += 1;
+            if pending.swap(0, Ordering::SeqCst) > 0 {
+                // Other shards own the rest of this generation: stop here.
+                complete = false;
+                break;
+            }
+            if finished.is_some() || done.load(Ordering::SeqCst) > self.budget {
+                break;
+            }
+        }
+        drop(cmaes);
+        let mut evaluations = new_results.into_inner().unwrap_or_default();
+        evaluations.sort_by(|a, b| a.generation.cmp(&b.generation).then(a.key.cmp(&b.key)));
+        evaluations.dedup_by(|a, b| a.key == b.key);
+        evaluations.insert(0, start.clone());
+        let best = evaluations
+            .iter()
+            .filter(|e| e.objective.is_some())
+            .min_by(|a, b| {
+                a.objective
+                    .unwrap_or(f64::INFINITY)
+                    .total_cmp(&b.objective.unwrap_or(f64::INFINITY))
+            })
+            .cloned();
+        let best_gains = best.as_ref().map(|b| self.candidate(&b.unit).1);
+        Ok(TuneOutcome {
+            evaluations,
+            start,
+            best,
+            best_gains,
+            generations,
+            complete,
+        })
+    }
+}
+
+/// Write evaluations as JSON lines.
+pub fn write_results(path: &Path, evaluations: &[Evaluation]) -> Result<(), TuneError> {
+    let err = |detail: String| TuneError::Results {
+        path: path.display().to_string(),
+        detail,
+    };
+    let mut f =
+        std::io::BufWriter::new(std::fs::File::create(path).map_err(|e| err(e.to_string()))?);
+    for e in evaluations {
+        let line = serde_json::to_string(e).map_err(|e| err(e.to_string()))?;
+        writeln!(f, "{line}").map_err(|e| err(e.to_string()))?;
+    }
+    f.flush().map_err(|e| err(e.to_string()))
+}
+
+/// Read evaluations written by [`write_results`] (one or several files), keyed by
+/// candidate.
+pub fn read_results(paths: &[&Path]) -> Result<HashMap<String, Evaluation>, TuneError> {
+    let mut out = HashMap::new();
+    for path in paths {
+        let err = |detail: String| TuneError::Results {
+            path: path.display().to_string(),
+            detail,
+        };
+        let f = std::fs::File::open(path).map_err(|e| err(e.to_string()))?;
+        for (i, line) in std::io::BufReader::new(f).lines().enumerate() {
+            let line = line.map_err(|e| err(e.to_string()))?;
+            if line.trim().is_empty() {
+                continue;
+            }
+            let e: Evaluation =
+                serde_json::from_str(&line).map_err(|e| err(format!("line {}: {e}", i + 1)))?;
+            out.insert(e.key.clone(), e);
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,209 @@
+//! `spinetwin tune`: tune gains against scenario files; `spinetwin tune merge`: combine
+//! shard results.
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use spinetwin_core::config::{Gains, load_gains, load_scenario};
+use spinetwin_sim::tune::{
+    Shard, TuneRun, TuneSpace, convergence_png, read_results, report_markdown, write_results,
+};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `spinetwin tune`.
+#[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct TuneArgs {
+    #[command(subcommand)]
+    command: Option<TuneCommand>,
+    #[command(flatten)]
+    run: TuneRunArgs,
+}
+
+#[derive(Subcommand, Debug)]
+enum TuneCommand {
+    /// Combine shard result files into one results file.
+    Merge(MergeArgs),
+}
+
+/// Arguments of `spinetwin tune merge`.
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// The combined results file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Result files (JSON lines) to combine.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+}
+
+/// Arguments of a tuning run.
+#[derive(Args, Debug)]
+pub struct TuneRunArgs {
+    /// Scenario files of the cohort (one or more).
+    #[arg(long = "scenario")]
+    scenarios: Vec<PathBuf>,
+    /// The search space file.
+    #[arg(long)]
+    space: Option<PathBuf>,
+    /// Candidate evaluations to spend.
+    #[arg(long, default_value_t = 48)]
+    budget: usize,
+    /// Starting gains (TOML, as `scan --gains` takes); defaults to the first scenario's.
+    #[arg(long)]
+    start: Option<PathBuf>,
+    /// Where to write the best gains.
+    #[arg(long, default_value = "out/tune/gains.toml")]
+    out: PathBuf,
+    /// Evaluate only slice `i/n` of each generation and write its results (see README).
+    #[arg(long)]
+    shard: Option<String>,
+    /// Results already evaluated (from `tune merge`), replayed instead of re-run.
+    #[arg(long)]
+    results: Option<PathBuf>,
+}
+
+fn parse_shard(s: &str) -> Result<Shard> {
+    let (i, n) = s
+        .split_once('/')
+        .with_context(|| format!("--shard `{s}`: expected i/n, for example 0/4"))?;
+    let (index, count): (usize, usize) = (i.trim().parse()?, n.trim().parse()?);
+    if count == 0 || index >= count {
+        bail!("--shard `{s}`: need 0 <= i < n");
+    }
+    Ok(Shard { index, count })
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Run the subcommand.
+pub fn run(args: TuneArgs) -> Result<()> {
+    if let Some(TuneCommand::Merge(m)) = args.command {
+        let paths: Vec<&Path> = m.files.iter().map(|p| p.as_path()).collect();
+        let all = read_results(&paths)?;
+        let mut evals: Vec<_> = all.into_values().collect();
+        evals.sort_by(|a, b| a.generation.cmp(&b.generation).then(a.key.cmp(&b.key)));
+        write_results(&m.out, &evals)?;
+        println!(
+            "merged {} evaluations from {} files into {}",
+            evals.len(),
+            m.files.len(),
+            m.out.display()
+        );
+        return Ok(());
+    }
+    let a = args.run;
+    if a.scenarios.is_empty() {
+        bail!("give at least one --scenario");
+    }
+    let space_path = a.space.context("give the search space with --space FILE")?;
+    let space = TuneSpace::load(&space_path)?;
+    let scenarios = a
+        .scenarios
+        .iter()
+        .map(|p| load_scenario(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    let start: Gains = match &a.start {
+        Some(p) => load_gains(p)?,
+        None => scenarios[0].gains.clone(),
+    };
+    let shard = a.shard.as_deref().map(parse_shard).transpose()?;
+    let recorded = match &a.results {
+        Some(p) if p.exists() => read_results(&[p.as_path()])?,
+        _ => Default::default(),
+    };
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!(
+        "tuning {} parameters on {} scenarios, budget {} evaluations, {threads} threads (simulated scans, oracle localizer)",
+        space.param.len(),
+        scenarios.len(),
+        a.budget
+    );
+    let bar = ProgressBar::new(a.budget as u64 + 1);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} evaluations  {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let progress = |n: usize, best: Option<f64>| {
+        bar.set_position(n as u64);
+        bar.set_message(best.map_or("best: none feasible yet".into(), |b| {
+            format!("best so far {b:.4}")
+        }));
+    };
+    let run = TuneRun {
+        space: &space,
+        scenarios: &scenarios,
+        start,
+        budget: a.budget,
+        shard,
+        recorded,
+    };
+    let wall = std::time::Instant::now();
+    let outcome = run.run(&progress)?;
+    let minutes = wall.elapsed().as_secs_f64() / 60.0;
+    bar.finish_and_clear();
+    let scans = outcome.evaluations.len() * scenarios.len();
+    println!(
+        "{} candidates ({scans} closed-loop scans) in {:.1} s wall: {:.0} scans per minute",
+        outcome.evaluations.len(),
+        minutes * 60.0,
+        scans as f64 / minutes.max(1e-9)
+    );
+    let dir = a
+        .out
+        .parent()
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+    if let Some(sh) = shard {
+        let path = dir.join(format!("results-shard-{}-of-{}.jsonl", sh.index, sh.count));
+        std::fs::create_dir_all(&dir)?;
+        write_results(&path, &outcome.evaluations)?;
+        println!(
+            "shard {}/{}: {} evaluations written to {} ({})",
+            sh.index,
+            sh.count,
+            outcome.evaluations.len(),
+            path.display(),
+            if outcome.complete {
+                "search finished"
+            } else {
+                "merge the shards and run again for the next generation"
+            }
+        );
+        return Ok(());
+    }
+    std::fs::create_dir_all(&dir)?;
+    write_results(&dir.join("results.jsonl"), &outcome.evaluations)?;
+    let png = convergence_png(&outcome).context("drawing the convergence plot")?;
+    write(&dir.join("convergence.png"), &png)?;
+    write(
+        &dir.join("report.md"),
+        report_markdown(&space, &outcome, "convergence.png").as_bytes(),
+    )?;
+    let fmt = |v: Option<f64>| v.map_or("infeasible".to_owned(), |v| format!("{v:.4}"));
+    println!(
+        "start objective {}, best {}",
+        fmt(outcome.start.objective),
+        fmt(outcome.best.as_ref().and_then(|b| b.objective))
+    );
+    match &outcome.best_gains {
+        Some(g) => {
+            write(&a.out, toml::to_string_pretty(g)?.as_bytes())?;
+            println!(
+                "best gains written to {} (use with `spinetwin scan --gains`)",
+                a.out.display()
+            );
+        }
+        None => println!("no feasible candidate: no gains written"),
+    }
+    println!(
+        "report: {}, convergence plot: {}",
+        dir.join("report.md").display(),
+        dir.join("convergence.png").display()
+    );
+    Ok(())
+}

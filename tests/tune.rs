@@ -1,0 +1,192 @@
+//! Gain tuning end to end: from deliberately poor gains to good ones on two scenarios,
+//! sharded runs equal to unsharded ones, and the CLI's outputs. Simulated scans with the
+//! oracle localizer.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use spinetwin_core::config::{Scenario, load_scenario};
+use spinetwin_core::metrics::check_expect;
+use spinetwin_sim::scan::run_sim_scan;
+use spinetwin_sim::tune::{Shard, TuneOutcome, TuneRun, TuneSpace};
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A shortened copy of a shipped scenario (150 mm of the lumbar spine, 1 mm breathing)
+/// with poor gains: force Kp ten times too small, lateral gains five times too small.
+fn poor(name: &str, length_mm: f64) -> Scenario {
+    let mut s = load_scenario(&root().join("scenarios").join(format!("{name}.toml"))).unwrap();
+    s.scan.length_mm = Some(length_mm);
+    s.expect.top_level = None;
+    s.patient.breathing.amplitude_mm = 1.0;
+    s.gains.force.kp /= 10.0;
+    s.gains.lateral.gain_near /= 5.0;
+    s.gains.lateral.gain_far /= 5.0;
+    s
+}
+
+fn space(text_changes: &[(&str, &str)]) -> TuneSpace {
+    let mut text = std::fs::read_to_string(root().join("examples/tune/space.toml")).unwrap();
+    for (a, b) in text_changes {
+        text = text.replace(a, b);
+    }
+    TuneSpace::from_toml_str(&text, "space.toml").unwrap()
+}
+
+fn run(
+    space: &TuneSpace,
+    scenarios: &[Scenario],
+    budget: usize,
+    shard: Option<Shard>,
+    recorded: HashMap<String, spinetwin_sim::tune::Evaluation>,
+) -> TuneOutcome {
+    let run = TuneRun {
+        space,
+        scenarios,
+        start: scenarios[0].gains.clone(),
+        budget,
+        shard,
+        recorded,
+    };
+    run.run(&|_, _| {}).unwrap()
+}
+
+#[test]
+fn from_poor_gains_to_gains_that_pass_the_scenarios() {
+    let scenarios = [poor("mild", 150.0), poor("lordotic", 150.0)];
+    let space = space(&[]);
+    let outcome = run(&space, &scenarios, 40, None, HashMap::new());
+    let start = outcome
+        .start
+        .objective
+        .expect("the poor start is feasible, only bad");
+    let best = outcome.best.as_ref().unwrap().objective.unwrap();
+    println!(
+        "objective: start {start:.4}, best {best:.4} after {} evaluations",
+        outcome.evaluations.len()
+    );
+    assert!(
+        best <= 0.7 * start,
+        "at least 30% better: {best} vs {start}"
+    );
+    // The winner passes each scenario's [expect] criteria when scanned again.
+    let gains = outcome.best_gains.unwrap();
+    for base in &scenarios {
+        let mut s = base.clone();
+        s.gains = gains.clone();
+        let r = run_sim_scan(&s, &mut ()).unwrap().report;
+        let failures = check_expect(&s.expect, &r.outcome, &r.metrics, r.top_level_truth);
+        assert!(failures.is_empty(), "{}: {failures:?}", s.name);
+        let mut with_poor = base.clone();
+        with_poor.gains = scenarios[0].gains.clone();
+        let before = run_sim_scan(&with_poor, &mut ()).unwrap().report;
+        assert!(r.deviation_mean_abs_mm.unwrap() < before.deviation_mean_abs_mm.unwrap());
+    }
+    assert!(
+        outcome.evaluations.len() <= 41 + 8,
+        "within the budget (one generation of slack)"
+    );
+}
+
+#[test]
+fn sharded_runs_give_the_unsharded_result() {
+    let scenarios = [poor("mild", 40.0)];
+    let space = space(&[("population = 8", "population = 4")]);
+    let budget = 12;
+    let whole = run(&space, &scenarios, budget, None, HashMap::new());
+    let mut recorded = HashMap::new();
+    for _round in 0..20 {
+        let mut finished = true;
+        for index in 0..2 {
+            let part = run(
+                &space,
+                &scenarios,
+                budget,
+                Some(Shard { index, count: 2 }),
+                recorded.clone(),
+            );
+            finished &= part.complete;
+            for e in part.evaluations {
+                recorded.insert(e.key.clone(), e);
+            }
+        }
+        if finished {
+            break;
+        }
+    }
+    let replayed = run(&space, &scenarios, budget, None, recorded);
+    assert_eq!(
+        replayed.evaluations, whole.evaluations,
+        "same candidates, same results"
+    );
+    assert_eq!(replayed.best_gains, whole.best_gains);
+}
+
+#[test]
+fn the_cli_writes_gains_that_scan_accepts_and_a_report_and_plot() {
+    let dir = std::env::temp_dir().join(format!("spinetwin-tune-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let s = poor("phantom", 30.0);
+    let scenario = dir.join("short.toml");
+    std::fs::write(&scenario, toml::to_string(&s).unwrap()).unwrap();
+    let space_file = dir.join("space.toml");
+    let text = std::fs::read_to_string(root().join("examples/tune/space.toml"))
+        .unwrap()
+        .replace("population = 8", "population = 4");
+    std::fs::write(&space_file, text).unwrap();
+    let bin = env!("CARGO_BIN_EXE_spinetwin");
+    let gains = dir.join("gains.toml");
+    let out = std::process::Command::new(bin)
+        .args(["tune", "--budget", "8", "--scenario"])
+        .arg(&scenario)
+        .arg("--space")
+        .arg(&space_file)
+        .arg("--out")
+        .arg(&gains)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(
+        report.contains("Top candidates") && report.contains("Winner against the starting gains")
+    );
+    let png = std::fs::read(dir.join("convergence.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let scan = std::process::Command::new(bin)
+        .args(["scan", "--quiet", "--scenario"])
+        .arg(&scenario)
+        .arg("--gains")
+        .arg(&gains)
+        .arg("--report")
+        .arg(dir.join("report.json"))
+        .output()
+        .unwrap();
+    assert!(
+        scan.status.success(),
+        "{}",
+        String::from_utf8_lossy(&scan.stderr)
+    );
+    // A bad search space is refused with the key named.
+    std::fs::write(
+        &space_file,
+        "[[param]]\nname = \"force.kx\"\nmin = 1\nmax = 2\n",
+    )
+    .unwrap();
+    let bad = std::process::Command::new(bin)
+        .args(["tune", "--budget", "4", "--scenario"])
+        .arg(&scenario)
+        .arg("--space")
+        .arg(&space_file)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("param[0].name"));
+    std::fs::remove_dir_all(&dir).ok();
+}
