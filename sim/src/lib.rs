@@ -11,6 +11,7 @@ pub mod ft300;
 pub mod image_truth;
 pub mod mesh;
 pub mod oracle;
+pub mod render;
 pub mod robot;
 pub mod scan;
 pub mod tune;

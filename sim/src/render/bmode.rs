@@ -1,0 +1,384 @@
+//! The B-mode renderer: scan lines cast into the tissue, echoes from interfaces and
+//! world-fixed scatterers in complex baseband, a Gaussian point-spread function,
+//! attenuation, time-gain compensation and log compression.
+
+use super::scene::{Hit, Scene, all_hits, first_hit};
+use super::tissue::{Tissue, reflection};
+use nalgebra::{Isometry3, Point3, Vector3};
+use rayon::prelude::*;
+
+/// Rendering settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderParams {
+    /// Scan lines across the aperture.
+    pub lines: usize,
+    /// Aperture (m).
+    pub width: f64,
+    /// Imaging depth (m).
+    pub depth: f64,
+    /// Output size (px).
+    pub width_px: u32,
+    /// Output size (px).
+    pub height_px: u32,
+    /// Centre frequency (MHz).
+    pub frequency_mhz: f64,
+    /// Displayed dynamic range (dB).
+    pub dynamic_range_db: f64,
+    /// Overall gain (dB).
+    pub gain_db: f64,
+    /// Axial PSF full width at half maximum (m).
+    pub axial_fwhm: f64,
+    /// Lateral PSF FWHM at the face and at full depth (m).
+    pub lateral_fwhm: (f64, f64),
+    /// Seed of the scatterer field.
+    pub seed: u64,
+}
+
+impl Default for RenderParams {
+    fn default() -> Self {
+        Self {
+            lines: 256,
+            width: 0.080,
+            depth: 0.060,
+            width_px: 640,
+            height_px: 480,
+            frequency_mhz: 7.5,
+            dynamic_range_db: 60.0,
+            gain_db: 0.0,
+            axial_fwhm: 0.3e-3,
+            lateral_fwhm: (0.5e-3, 1.0e-3),
+            seed: 0,
+        }
+    }
+}
+
+/// Speed of sound used for the carrier phase (m/s).
+const SPEED_OF_SOUND: f64 = 1540.0;
+/// Coherent gain of specular echoes against diffuse scattering.
+const SPECULAR_GAIN: f64 = 12.0;
+/// Amplitude shown at 0 dB (the top of the dynamic range).
+const REFERENCE: f64 = 18.0;
+/// Time-gain compensation (dB/cm, round trip), for 0.7 dB/cm/MHz of soft tissue.
+const TGC_DB_PER_CM_MHZ: f64 = 1.4;
+/// The beam starts this far behind the face (m), to find the skin when pressed in.
+const BACKOFF: f64 = 0.03;
+/// Skin thickness (m).
+const SKIN: f64 = 0.002;
+/// A face sample closer than this to the skin counts as coupled (m).
+const COUPLING: f64 = 1e-4;
+/// Size of a scatterer cell of the world-fixed field (m).
+const CELL: [f64; 3] = [0.2e-3, 0.2e-3, 0.2e-3];
+const TABLE: usize = 1 << 14;
+
+/// One homogeneous stretch of a line, in image depth `z` (m from the face).
+#[derive(Clone, Copy, Debug)]
+struct Span {
+    z0: f64,
+    z1: f64,
+    tissue: Tissue,
+    /// Undeformed distance along the ray at z0, and per metre of image depth.
+    t0: f64,
+    dt_dz: f64,
+}
+
+/// A renderer for one anatomy.
+pub struct Renderer {
+    params: RenderParams,
+    scene: Scene,
+    table: Vec<(f32, f32)>,
+    axial: Vec<f64>,
+    lateral: Vec<Vec<f64>>,
+}
+
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn gaussian_kernel(sigma_samples: f64) -> Vec<f64> {
+    let half = (3.0 * sigma_samples).ceil().max(1.0) as i64;
+    let k: Vec<f64> = (-half..=half)
+        .map(|i| (-(i as f64).powi(2) / (2.0 * sigma_samples * sigma_samples)).exp())
+        .collect();
+    let sum: f64 = k.iter().sum();
+    k.into_iter().map(|v| v / sum).collect()
+}
+
+impl Renderer {
+    /// A renderer for a scene.
+    pub fn new(scene: Scene, params: RenderParams) -> Self {
+        // Complex Gaussian scatterer amplitudes, indexed by a hash of the cell.
+        let table = (0..TABLE as u64)
+            .map(|i| {
+                let h = splitmix(i ^ splitmix(params.seed));
+                let u1 = ((h >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+                let u2 = (splitmix(h) >> 11) as f64 / (1u64 << 53) as f64;
+                let r = (-2.0 * u1.ln()).sqrt() / std::f64::consts::SQRT_2;
+                let a = std::f64::consts::TAU * u2;
+                ((r * a.cos()) as f32, (r * a.sin()) as f32)
+            })
+            .collect();
+        let dz = params.depth / f64::from(params.height_px);
+        let axial = gaussian_kernel(params.axial_fwhm / 2.355 / dz);
+        let line_spacing = params.width / params.lines as f64;
+        let lateral = (0..params.height_px)
+            .map(|r| {
+                let f = f64::from(r) / f64::from(params.height_px);
+                let fwhm =
+                    params.lateral_fwhm.0 + f * (params.lateral_fwhm.1 - params.lateral_fwhm.0);
+                gaussian_kernel(fwhm / 2.355 / line_spacing)
+            })
+            .collect();
+        Self {
+            params,
+            scene,
+            table,
+            axial,
+            lateral,
+        }
+    }
+
+    /// The settings.
+    pub fn params(&self) -> &RenderParams {
+        &self.params
+    }
+
+    fn scatterer(&self, p: &Point3<f64>) -> (f64, f64) {
+        let c = [
+            (p.x / CELL[0]).floor() as i64,
+            (p.y / CELL[1]).floor() as i64,
+            (p.z / CELL[2]).floor() as i64,
+        ];
+        let h = splitmix(
+            (c[0] as u64).wrapping_mul(0x8CB9_2BA7_2F3D_8DD7)
+                ^ (c[1] as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                ^ (c[2] as u64),
+        );
+        let (re, im) = self.table[(h as usize) & (TABLE - 1)];
+        (f64::from(re), f64::from(im))
+    }
+
+    /// The spans of one line, or `None` when the face is not coupled to the skin there.
+    fn spans(
+        &self,
+        origin: [f64; 3],
+        dir: [f64; 3],
+        bone_hits: &mut Vec<Hit>,
+    ) -> Option<(Vec<Span>, Vec<(f64, f64, f64)>)> {
+        let depth = self.params.depth;
+        let max = BACKOFF + depth + 0.02;
+        let skin = first_hit(&self.scene.skin, origin, dir, max)?;
+        let face = BACKOFF;
+        if skin.t > face + COUPLING {
+            return None;
+        }
+        let fat =
+            first_hit(&self.scene.fat_muscle, origin, dir, max).map_or(f64::INFINITY, |h| h.t);
+        all_hits(&self.scene.bone, origin, dir, max, bone_hits);
+        // Soft tissue from the skin to the first bone is compressed into face..bone.
+        let bone_t = bone_hits.first().map_or(skin.t + depth + 0.02, |h| h.t);
+        let scale = ((bone_t - face) / (bone_t - skin.t)).clamp(0.05, 1.0);
+        let z_of = |t: f64| {
+            if t <= bone_t {
+                (t - skin.t) * scale
+            } else {
+                bone_t - face + (t - bone_t)
+            }
+        };
+        // Boundaries in undeformed distance, with the tissue after each.
+        let mut bounds: Vec<(f64, Tissue, f64)> = vec![(skin.t, Tissue::Skin, skin.cos)];
+        let skin_end = skin.t + SKIN;
+        bounds.push((skin_end.min(fat), Tissue::Fat, 1.0));
+        if fat.is_finite() && fat > skin_end {
+            let c = first_hit(&self.scene.fat_muscle, origin, dir, max).map_or(1.0, |h| h.cos);
+            bounds.push((fat, Tissue::Muscle, c));
+        }
+        let soft_after = |t: f64| {
+            if t >= fat {
+                Tissue::Muscle
+            } else {
+                Tissue::Fat
+            }
+        };
+        for (i, h) in bone_hits.iter().enumerate() {
+            bounds.push((
+                h.t,
+                if i % 2 == 0 {
+                    Tissue::Bone
+                } else {
+                    soft_after(h.t)
+                },
+                h.cos,
+            ));
+        }
+        bounds.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut spans = Vec::with_capacity(bounds.len());
+        let mut interfaces = Vec::with_capacity(bounds.len());
+        let mut prev = Tissue::Gel;
+        for (i, &(t, tissue, cos)) in bounds.iter().enumerate() {
+            let t_end = bounds.get(i + 1).map_or(max, |b| b.0);
+            let (z0, z1) = (z_of(t), z_of(t_end));
+            if z1 > z0 {
+                spans.push(Span {
+                    z0,
+                    z1,
+                    tissue,
+                    t0: t,
+                    dt_dz: (t_end - t) / (z1 - z0),
+                });
+            }
+            let r = reflection(prev, tissue);
+            interfaces.push((z0, (r.sqrt() * cos * cos), t));
+            prev = tissue;
+        }
+        Some((spans, interfaces))
+    }
+
+    /// Render one line into complex baseband samples (rows of the image).
+    fn line(&self, patient_from_tcp: &Isometry3<f64>, x_tcp: f64, out: &mut [(f64, f64)]) {
+        out.iter_mut().for_each(|v| *v = (0.0, 0.0));
+        let o = patient_from_tcp * Point3::new(x_tcp, 0.0, -BACKOFF);
+        let d: Vector3<f64> = patient_from_tcp.rotation * Vector3::z();
+        let (origin, dir) = ([o.x, o.y, o.z], [d.x, d.y, d.z]);
+        let mut hits = Vec::new();
+        let Some((spans, interfaces)) = self.spans(origin, dir, &mut hits) else {
+            return;
+        };
+        let p = &self.params;
+        let rows = out.len();
+        let dz = p.depth / rows as f64;
+        let k2 = 4.0 * std::f64::consts::PI * p.frequency_mhz * 1e6 / SPEED_OF_SOUND;
+        let mut raw = vec![(0.0f64, 0.0f64); rows];
+        // Diffuse scattering with round-trip attenuation and transmission losses.
+        let mut loss_db = 0.0;
+        let mut transmission = 1.0;
+        let mut s = 0;
+        let mut z_prev: f64 = 0.0;
+        for (r, v) in raw.iter_mut().enumerate() {
+            let z = (r as f64 + 0.5) * dz;
+            while s + 1 < spans.len() && z >= spans[s].z1 {
+                loss_db += 2.0
+                    * spans[s].tissue.attenuation_db_cm_mhz()
+                    * p.frequency_mhz
+                    * (spans[s].z1 - z_prev.max(spans[s].z0))
+                    * 100.0;
+                z_prev = spans[s].z1;
+                s += 1;
+                let rr = interfaces.get(s).map_or(0.0, |i| i.1 * i.1);
+                transmission *= (1.0 - rr).max(0.0);
+            }
+            let Some(span) = spans.get(s).filter(|sp| z >= sp.z0 && z < sp.z1) else {
+                continue;
+            };
+            let here = loss_db
+                + 2.0
+                    * span.tissue.attenuation_db_cm_mhz()
+                    * p.frequency_mhz
+                    * (z - z_prev.max(span.z0))
+                    * 100.0;
+            let t = span.t0 + (z - span.z0) * span.dt_dz;
+            let point = Point3::new(
+                origin[0] + dir[0] * t,
+                origin[1] + dir[1] * t,
+                origin[2] + dir[2] * t,
+            );
+            let (re, im) = self.scatterer(&point);
+            let a = span.tissue.backscatter() * transmission * 10f64.powf(-here / 20.0);
+            *v = (re * a, im * a);
+        }
+        // Axial PSF on the diffuse part.
+        let half = self.axial.len() / 2;
+        for (r, o) in out.iter_mut().enumerate() {
+            let (mut re, mut im) = (0.0, 0.0);
+            for (k, w) in self.axial.iter().enumerate() {
+                let j = r as i64 + k as i64 - half as i64;
+                if j >= 0 && (j as usize) < rows {
+                    re += w * raw[j as usize].0;
+                    im += w * raw[j as usize].1;
+                }
+            }
+            *o = (re, im);
+        }
+        // Specular echoes at the interfaces, placed at their exact depth.
+        let sigma = p.axial_fwhm / 2.355;
+        let mut loss = 0.0;
+        let mut trans = 1.0;
+        for (i, &(z, amp, t)) in interfaces.iter().enumerate() {
+            if i > 0 {
+                let sp = &spans[(i - 1).min(spans.len().saturating_sub(1))];
+                loss += 2.0
+                    * sp.tissue.attenuation_db_cm_mhz()
+                    * p.frequency_mhz
+                    * (sp.z1 - sp.z0).max(0.0)
+                    * 100.0;
+            }
+            let a = SPECULAR_GAIN * amp * trans * 10f64.powf(-loss / 20.0);
+            trans *= (1.0 - amp * amp).max(0.0);
+            if !(0.0..p.depth).contains(&z) || a <= 0.0 {
+                continue;
+            }
+            let phase = k2 * t;
+            let r0 = (z / dz) as i64;
+            for r in (r0 - 4)..=(r0 + 4) {
+                if r >= 0 && (r as usize) < rows {
+                    let zr = (r as f64 + 0.5) * dz;
+                    let w = a * (-(zr - z).powi(2) / (2.0 * sigma * sigma)).exp();
+                    out[r as usize].0 += w * phase.cos();
+                    out[r as usize].1 += w * phase.sin();
+                }
+            }
+        }
+    }
+
+    /// Render a frame for the probe at `patient_from_tcp` into `out` (row-major u8,
+    /// `width_px` x `height_px`).
+    pub fn render(&self, patient_from_tcp: &Isometry3<f64>, out: &mut [u8]) {
+        let p = &self.params;
+        let (w, h) = (p.width_px as usize, p.height_px as usize);
+        let lines = p.lines;
+        let spacing = p.width / lines as f64;
+        // Line i sits under image column (i + 0.5) * w / lines; image +u is TCP -x.
+        let mut rf = vec![(0.0f64, 0.0f64); lines * h];
+        rf.par_chunks_mut(h).enumerate().for_each(|(i, col)| {
+            let x_tcp = p.width / 2.0 - (i as f64 + 0.5) * spacing;
+            self.line(patient_from_tcp, x_tcp, col);
+        });
+        // Lateral PSF, envelope, TGC and log compression, per line.
+        let dz_cm = p.depth / h as f64 * 100.0;
+        let mut img = vec![0.0f32; lines * h];
+        img.par_chunks_mut(h).enumerate().for_each(|(i, col)| {
+            for (r, px) in col.iter_mut().enumerate() {
+                let k = &self.lateral[r];
+                let half = k.len() / 2;
+                let (mut re, mut im) = (0.0, 0.0);
+                for (j, wk) in k.iter().enumerate() {
+                    let l = i as i64 + j as i64 - half as i64;
+                    if l >= 0 && (l as usize) < lines {
+                        let v = rf[l as usize * h + r];
+                        re += wk * v.0;
+                        im += wk * v.1;
+                    }
+                }
+                let env = (re * re + im * im).sqrt();
+                let tgc = TGC_DB_PER_CM_MHZ * p.frequency_mhz * (r as f64 + 0.5) * dz_cm;
+                let db = 20.0 * (env / REFERENCE + 1e-12).log10() + tgc + p.gain_db;
+                *px = (255.0 * (db + p.dynamic_range_db) / p.dynamic_range_db).clamp(0.0, 255.0)
+                    as f32;
+            }
+        });
+        // Scan conversion: lines to columns by linear interpolation.
+        out.par_chunks_mut(w).enumerate().for_each(|(r, row)| {
+            for (u, px) in row.iter_mut().enumerate() {
+                let f = ((u as f64 + 0.5) * lines as f64 / w as f64 - 0.5)
+                    .clamp(0.0, (lines - 1) as f64);
+                let i = f.floor() as usize;
+                let j = (i + 1).min(lines - 1);
+                let t = (f - i as f64) as f32;
+                let v = img[i * h + r] * (1.0 - t) + img[j * h + r] * t;
+                *px = v.round() as u8;
+            }
+        });
+    }
+}

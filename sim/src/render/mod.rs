@@ -1,0 +1,13 @@
+//! Synthetic B-mode: a ray-cast ultrasound renderer over the anatomy's tissue meshes.
+//! The images are synthetic: a physics-flavoured model, not measured data.
+
+mod bmode;
+mod scene;
+mod tissue;
+
+pub use bmode::{RenderParams, Renderer};
+pub use scene::{Hit, Scene, all_hits, first_hit};
+pub use tissue::{Tissue, reflection};
+
+#[cfg(test)]
+mod tests;

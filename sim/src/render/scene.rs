@@ -1,0 +1,95 @@
+//! The tissue meshes the beams are cast into (parry3d), in the patient frame.
+
+use crate::anatomy::Anatomy;
+use crate::mesh::TriMesh as Mesh;
+use parry3d::math::Vector as PVec;
+use parry3d::query::{Ray, RayCast};
+use parry3d::shape::TriMesh;
+
+/// Half-width and margins of the tissue surfaces (m).
+const SURFACE_HALF_WIDTH: f64 = 0.17;
+const SURFACE_MARGIN: (f64, f64) = (0.12, 0.06);
+const SURFACE_STEP: f64 = 0.002;
+
+/// The scene: skin, fat/muscle boundary and bone.
+pub struct Scene {
+    /// The skin surface.
+    pub skin: TriMesh,
+    /// The fat/muscle boundary.
+    pub fat_muscle: TriMesh,
+    /// All vertebrae.
+    pub bone: TriMesh,
+}
+
+/// A hit along a ray: distance and the cosine of the incidence angle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Distance from the ray origin (m).
+    pub t: f64,
+    /// |cos| of the angle between the ray and the surface normal.
+    pub cos: f64,
+}
+
+fn to_parry(m: &Mesh) -> Option<TriMesh> {
+    let v: Vec<PVec> = m
+        .vertices
+        .iter()
+        .map(|p| PVec::new(p.x as f32, p.y as f32, p.z as f32))
+        .collect();
+    TriMesh::new(v, m.triangles.clone()).ok()
+}
+
+impl Scene {
+    /// Build the scene of an anatomy; `None` if a mesh is degenerate.
+    pub fn new(anatomy: &Anatomy) -> Option<Self> {
+        let skin = anatomy
+            .back
+            .skin_mesh(SURFACE_HALF_WIDTH, SURFACE_MARGIN, SURFACE_STEP);
+        let fat = anatomy
+            .back
+            .fat_muscle_mesh(SURFACE_HALF_WIDTH, SURFACE_MARGIN, SURFACE_STEP);
+        Some(Self {
+            skin: to_parry(&skin)?,
+            fat_muscle: to_parry(&fat)?,
+            bone: to_parry(&anatomy.spine_mesh())?,
+        })
+    }
+}
+
+/// The first hit of a ray on a mesh within `max` (m).
+pub fn first_hit(mesh: &TriMesh, origin: [f64; 3], dir: [f64; 3], max: f64) -> Option<Hit> {
+    let ray = Ray::new(
+        PVec::new(origin[0] as f32, origin[1] as f32, origin[2] as f32),
+        PVec::new(dir[0] as f32, dir[1] as f32, dir[2] as f32),
+    );
+    mesh.cast_local_ray_and_get_normal(&ray, max as f32, false)
+        .map(|h| Hit {
+            t: f64::from(h.time_of_impact),
+            cos: f64::from(
+                (h.normal.x * ray.dir.x + h.normal.y * ray.dir.y + h.normal.z * ray.dir.z).abs(),
+            ),
+        })
+}
+
+/// Every hit of a ray on a mesh within `max` (m), nearest first.
+pub fn all_hits(mesh: &TriMesh, origin: [f64; 3], dir: [f64; 3], max: f64, out: &mut Vec<Hit>) {
+    out.clear();
+    let mut t0 = 0.0;
+    while out.len() < 64 {
+        let o = [
+            origin[0] + dir[0] * t0,
+            origin[1] + dir[1] * t0,
+            origin[2] + dir[2] * t0,
+        ];
+        match first_hit(mesh, o, dir, max - t0) {
+            Some(h) => {
+                out.push(Hit {
+                    t: t0 + h.t,
+                    cos: h.cos,
+                });
+                t0 += h.t + 1e-5;
+            }
+            None => break,
+        }
+    }
+}
