@@ -26,6 +26,8 @@ enum Command {
     Bench(commands::bench::BenchArgs),
     /// Tune gains against scenario files (or `tune merge` shard results).
     Tune(commands::tune::TuneArgs),
+    /// Write the example B-mode frames (synthetic images).
+    Frames(commands::frames::FramesArgs),
 }
 
 fn main() -> ExitCode {
@@ -36,6 +38,7 @@ fn main() -> ExitCode {
         Command::Check(a) => commands::check::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Tune(a) => commands::tune::run(a),
+        Command::Frames(a) => commands::frames::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

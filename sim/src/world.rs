@@ -6,6 +6,7 @@ use crate::contact::{self, ContactParams, ContactState, PatientPose};
 use crate::error::SimError;
 use crate::ft300::Ft300;
 use crate::image_truth::frame_truth;
+use crate::render::{RenderParams, Renderer, Scene};
 use crate::robot::{TCP_OFFSET, Ur5};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use spinetwin_core::config::Scenario;
@@ -66,6 +67,7 @@ pub struct SimRig {
     settings: ImagingSettings,
     slab: f64,
     frame_contacts: Vec<FrameContact>,
+    renderer: Option<Renderer>,
 }
 
 /// `base_from_patient` at rest: patient +y up (base +z), patient +z (posterior) toward
@@ -123,6 +125,23 @@ impl SimRig {
             ..ContactParams::default()
         };
         let p = &scenario.probe;
+        let renderer = if sim.render {
+            let scene = Scene::new(&anatomy).ok_or_else(|| SimError::MissingPart {
+                what: "renderable tissue meshes".into(),
+            })?;
+            let params = RenderParams {
+                width: p.width_mm * 1e-3,
+                depth: p.depth_mm * 1e-3,
+                width_px: p.width_px,
+                height_px: p.height_px,
+                frequency_mhz: p.frequency_mhz,
+                seed: sub_seed(scenario.seed, 3),
+                ..RenderParams::default()
+            };
+            Some(Renderer::new(scene, params))
+        } else {
+            None
+        };
         Ok(Self {
             t: 0.0,
             dt: 1.0 / sim.physics_hz,
@@ -145,6 +164,7 @@ impl SimRig {
             },
             slab: sim.oracle.slab_mm * 1e-3,
             frame_contacts: Vec::new(),
+            renderer,
         })
     }
 
@@ -214,8 +234,11 @@ impl SimRig {
             self.slab,
         );
         let (w, h) = (self.geometry.width_px, self.geometry.height_px);
-        // Pixels stay blank until the B-mode renderer lands; the truth is exact.
-        let pixels = vec![0u8; w as usize * h as usize];
+        let mut pixels = vec![0u8; w as usize * h as usize];
+        if let Some(r) = &self.renderer {
+            let patient_from_tcp = patient.base_from_patient.inverse() * pose;
+            r.render(&patient_from_tcp, &mut pixels);
+        }
         if let Ok(frame) = UltrasoundFrame::new(self.t, w, h, pixels, self.settings) {
             self.frames.push(frame.with_truth(truth));
         }

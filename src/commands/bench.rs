@@ -15,12 +15,63 @@ pub struct BenchArgs {
     /// Number of scans to time.
     #[arg(long, default_value_t = 5)]
     pub runs: usize,
+    /// Time the B-mode renderer instead: frames per second at 640x480, 256 lines.
+    #[arg(long)]
+    pub render: bool,
+}
+
+fn bench_render(scenario: &spinetwin_core::config::Scenario, runs: usize) -> Result<()> {
+    use spinetwin_sim::anatomy::Anatomy;
+    use spinetwin_sim::render::{RenderParams, Renderer, Scene, probe_on_skin};
+    let a = Anatomy::generate(&scenario.patient);
+    let build = std::time::Instant::now();
+    let scene = Scene::new(&a).context("building the tissue meshes")?;
+    let renderer = Renderer::new(scene, RenderParams::default());
+    println!(
+        "scene and renderer built in {:.0} ms",
+        build.elapsed().as_secs_f64() * 1e3
+    );
+    // A climb from S1 to T1 along the midline, 100 frames per run.
+    let (y0, y1) = (a.vertebrae[0].sp_tip.y, a.vertebrae[17].sp_tip.y);
+    let poses: Vec<_> = (0..100)
+        .map(|k| {
+            let y = y0 + (y1 - y0) * f64::from(k) / 99.0;
+            probe_on_skin(&a, a.back.midline(y).x, y, 0.003, 0.0)
+        })
+        .collect();
+    let mut img = vec![0u8; 640 * 480];
+    let mut fps = Vec::new();
+    for i in 0..runs {
+        let t = std::time::Instant::now();
+        for p in &poses {
+            renderer.render(p, &mut img);
+        }
+        let f = poses.len() as f64 / t.elapsed().as_secs_f64();
+        println!(
+            "  run {}: {:.0} frames/s ({:.2} ms per frame)",
+            i + 1,
+            f,
+            1e3 / f
+        );
+        fps.push(f);
+    }
+    let single = fps[0];
+    fps.sort_by(f64::total_cmp);
+    println!(
+        "renderer: 640x480, {} lines: single run {single:.0} frames/s, median of {runs} {:.0} frames/s",
+        RenderParams::default().lines,
+        fps[fps.len() / 2]
+    );
+    Ok(())
 }
 
 /// Run the subcommand.
 pub fn run(args: BenchArgs) -> Result<()> {
     let scenario = scenario_arg::load(args.scenario.as_deref())?;
     let runs = args.runs.max(1);
+    if args.render {
+        return bench_render(&scenario, runs);
+    }
     println!(
         "benchmark: {} closed-loop scans of `{}` (simulation, oracle localizer, {} Hz physics), {} CPU threads available",
         runs,

@@ -3,5 +3,6 @@
 pub mod anatomy;
 pub mod bench;
 pub mod check;
+pub mod frames;
 pub mod scan;
 pub mod tune;

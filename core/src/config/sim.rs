@@ -110,6 +110,8 @@ pub struct SimConfig {
     pub oracle: OracleConfig,
     /// Injected sensor faults.
     pub fault: Vec<Fault>,
+    /// Render B-mode pixels into every frame (the oracle localizer does not need them).
+    pub render: bool,
 }
 
 impl Default for SimConfig {
@@ -122,6 +124,7 @@ impl Default for SimConfig {
             ft: FtConfig::default(),
             oracle: OracleConfig::default(),
             fault: Vec::new(),
+            render: false,
         }
     }
 }

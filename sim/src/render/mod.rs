@@ -2,10 +2,12 @@
 //! The images are synthetic: a physics-flavoured model, not measured data.
 
 mod bmode;
+mod examples;
 mod scene;
 mod tissue;
 
 pub use bmode::{RenderParams, Renderer};
+pub use examples::{Example, examples, probe_on_skin};
 pub use scene::{Hit, Scene, all_hits, first_hit};
 pub use tissue::{Tissue, reflection};
 

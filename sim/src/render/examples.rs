@@ -1,0 +1,72 @@
+//! The example frames shown in the README: a probe placed by hand on generated patients.
+
+use super::{RenderParams, Renderer, Scene};
+use crate::anatomy::Anatomy;
+use crate::contact::skin_normal;
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use spinetwin_core::config::Scenario;
+
+/// A probe over (x, y) on the skin, along its normal, pressed `press` (m) and rolled
+/// `roll` (rad) about the along-spine axis.
+pub fn probe_on_skin(a: &Anatomy, x: f64, y: f64, press: f64, roll: f64) -> Isometry3<f64> {
+    let n = skin_normal(&a.back, x, y);
+    let z = -n;
+    let yy = (Vector3::y() - n * n.y).normalize();
+    let xx = yy.cross(&z);
+    let r = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        Matrix3::from_columns(&[xx, yy, z]),
+    ));
+    let origin = Vector3::new(x, y, a.back.skin_z(x, y)) - n * press;
+    Isometry3::from_parts(
+        Translation3::from(origin),
+        r * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), roll),
+    )
+}
+
+/// One example: a file stem, a caption and the frame (640x480 grey).
+pub struct Example {
+    /// File stem.
+    pub name: &'static str,
+    /// What it shows.
+    pub caption: String,
+    /// Pixels.
+    pub pixels: Vec<u8>,
+}
+
+fn frame(a: &Anatomy, pose: &Isometry3<f64>, seed: u64) -> Vec<u8> {
+    let mut img = vec![0u8; 640 * 480];
+    if let Some(scene) = Scene::new(a) {
+        Renderer::new(
+            scene,
+            RenderParams {
+                seed,
+                ..RenderParams::default()
+            },
+        )
+        .render(pose, &mut img);
+    }
+    img
+}
+
+/// The five README examples, from the phantom and moderate scenarios.
+pub fn examples(phantom: &Scenario, moderate: &Scenario) -> Vec<Example> {
+    let p = Anatomy::generate(&phantom.patient);
+    let m = Anatomy::generate(&moderate.patient);
+    let at = |a: &Anatomy, i: usize| a.vertebrae[i].sp_tip;
+    let l3 = at(&m, 3);
+    let t7 = at(&m, 11);
+    let gap_y = (m.vertebrae[2].centre().y + m.vertebrae[3].centre().y) / 2.0 + 0.004;
+    let gap_x = m.back.midline(gap_y).x;
+    let ph = at(&p, 3);
+    vec![
+        Example { name: "phantom", caption: "phantom, L3 spinous process".into(), pixels: frame(&p, &probe_on_skin(&p, ph.x, ph.y, 0.003, 0.0), 1) },
+        Example { name: "lumbar", caption: "moderate patient, L3 spinous process (synthetic)".into(), pixels: frame(&m, &probe_on_skin(&m, l3.x, l3.y, 0.004, 0.0), 2) },
+        Example { name: "thoracic", caption: "moderate patient, T7 spinous process near the apex (synthetic)".into(), pixels: frame(&m, &probe_on_skin(&m, t7.x, t7.y, 0.003, 0.0), 3) },
+        Example { name: "gap", caption: "moderate patient, the L4-L3 intervertebral gap (synthetic)".into(), pixels: frame(&m, &probe_on_skin(&m, gap_x, gap_y, 0.004, 0.0), 4) },
+        Example {
+            name: "lost_contact",
+            caption: "moderate patient, L3 with the probe rolled 15 degrees: one side lifts off (synthetic)".into(),
+            pixels: frame(&m, &probe_on_skin(&m, l3.x, l3.y, 0.001, 15f64.to_radians()), 5),
+        },
+    ]
+}

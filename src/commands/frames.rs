@@ -1,0 +1,33 @@
+//! `spinetwin frames`: write the example B-mode frames (synthetic images).
+
+use anyhow::{Context, Result};
+use clap::Args;
+use spinetwin_core::config::load_scenario;
+use std::path::PathBuf;
+
+/// Arguments of `spinetwin frames`.
+#[derive(Args, Debug)]
+pub struct FramesArgs {
+    /// Output folder.
+    #[arg(long, default_value = "docs/frames")]
+    pub out: PathBuf,
+    /// Folder with the phantom and moderate scenarios.
+    #[arg(long, default_value = "scenarios")]
+    pub scenarios: PathBuf,
+}
+
+/// Run the subcommand.
+pub fn run(args: FramesArgs) -> Result<()> {
+    let phantom = load_scenario(&args.scenarios.join("phantom.toml"))?;
+    let moderate = load_scenario(&args.scenarios.join("moderate.toml"))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    for e in spinetwin_sim::render::examples(&phantom, &moderate) {
+        let path = args.out.join(format!("{}.png", e.name));
+        let img = image::GrayImage::from_raw(640, 480, e.pixels).context("frame size")?;
+        img.save(&path)
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("{}: {}", path.display(), e.caption);
+    }
+    Ok(())
+}
