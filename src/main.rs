@@ -28,6 +28,8 @@ enum Command {
     Tune(commands::tune::TuneArgs),
     /// Write the example B-mode frames (synthetic images).
     Frames(commands::frames::FramesArgs),
+    /// Export synthetic frames and labels for training the localizer.
+    Dataset(commands::dataset::DatasetArgs),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +41,7 @@ fn main() -> ExitCode {
         Command::Bench(a) => commands::bench::run(a),
         Command::Tune(a) => commands::tune::run(a),
         Command::Frames(a) => commands::frames::run(a),
+        Command::Dataset(a) => commands::dataset::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,6 +6,7 @@
 
 pub mod anatomy;
 pub mod contact;
+pub mod dataset;
 pub mod error;
 pub mod ft300;
 pub mod image_truth;

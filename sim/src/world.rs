@@ -5,7 +5,7 @@ use crate::anatomy::Anatomy;
 use crate::contact::{self, ContactParams, ContactState, PatientPose};
 use crate::error::SimError;
 use crate::ft300::Ft300;
-use crate::image_truth::frame_truth;
+use crate::image_truth::{frame_truth, rendered_frame_truth};
 use crate::render::{RenderParams, Renderer, Scene};
 use crate::robot::{TCP_OFFSET, Ur5};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -226,13 +226,23 @@ impl SimRig {
     fn capture_frame(&mut self) {
         let patient = self.patient_pose(self.t);
         let pose = self.arm.tcp_pose();
-        let truth = frame_truth(
-            &self.anatomy,
-            &patient.base_from_patient,
-            &pose,
-            &self.geometry,
-            self.slab,
-        );
+        let truth = match &self.renderer {
+            Some(r) => rendered_frame_truth(
+                &self.anatomy,
+                r,
+                &patient.base_from_patient,
+                &pose,
+                &self.geometry,
+                self.slab,
+            ),
+            None => frame_truth(
+                &self.anatomy,
+                &patient.base_from_patient,
+                &pose,
+                &self.geometry,
+                self.slab,
+            ),
+        };
         let (w, h) = (self.geometry.width_px, self.geometry.height_px);
         let mut pixels = vec![0u8; w as usize * h as usize];
         if let Some(r) = &self.renderer {

@@ -3,6 +3,7 @@
 pub mod anatomy;
 pub mod bench;
 pub mod check;
+pub mod dataset;
 pub mod frames;
 pub mod scan;
 pub mod tune;

@@ -81,6 +81,9 @@ struct Span {
     dt_dz: f64,
 }
 
+/// An interface along a line: image depth (m), echo amplitude, undeformed distance (m).
+type Interface = (f64, f64, f64);
+
 /// A renderer for one anatomy.
 pub struct Renderer {
     params: RenderParams,
@@ -166,7 +169,7 @@ impl Renderer {
         origin: [f64; 3],
         dir: [f64; 3],
         bone_hits: &mut Vec<Hit>,
-    ) -> Option<(Vec<Span>, Vec<(f64, f64, f64)>)> {
+    ) -> Option<(Vec<Span>, Vec<Interface>)> {
         let depth = self.params.depth;
         let max = BACKOFF + depth + 0.02;
         let skin = first_hit(&self.scene.skin, origin, dir, max)?;
@@ -180,13 +183,6 @@ impl Renderer {
         // Soft tissue from the skin to the first bone is compressed into face..bone.
         let bone_t = bone_hits.first().map_or(skin.t + depth + 0.02, |h| h.t);
         let scale = ((bone_t - face) / (bone_t - skin.t)).clamp(0.05, 1.0);
-        let z_of = |t: f64| {
-            if t <= bone_t {
-                (t - skin.t) * scale
-            } else {
-                bone_t - face + (t - bone_t)
-            }
-        };
         // Boundaries in undeformed distance, with the tissue after each.
         let mut bounds: Vec<(f64, Tissue, f64)> = vec![(skin.t, Tissue::Skin, skin.cos)];
         let skin_end = skin.t + SKIN;
@@ -216,24 +212,53 @@ impl Renderer {
         bounds.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut spans = Vec::with_capacity(bounds.len());
         let mut interfaces = Vec::with_capacity(bounds.len());
+        // Image depth as the scanner sees it: echo time at its assumed 1540 m/s, so each
+        // tissue stretches by 1540 / c; soft tissue above the first bone is compressed.
         let mut prev = Tissue::Gel;
+        let mut z = 0.0;
         for (i, &(t, tissue, cos)) in bounds.iter().enumerate() {
             let t_end = bounds.get(i + 1).map_or(max, |b| b.0);
-            let (z0, z1) = (z_of(t), z_of(t_end));
-            if z1 > z0 {
+            let compression = if t < bone_t { scale } else { 1.0 };
+            let z1 =
+                z + (t_end - t).max(0.0) * compression * SPEED_OF_SOUND / tissue.speed_of_sound();
+            if z1 > z {
                 spans.push(Span {
-                    z0,
+                    z0: z,
                     z1,
                     tissue,
                     t0: t,
-                    dt_dz: (t_end - t) / (z1 - z0),
+                    dt_dz: (t_end - t) / (z1 - z),
                 });
             }
             let r = reflection(prev, tissue);
-            interfaces.push((z0, (r.sqrt() * cos * cos), t));
+            interfaces.push((z, (r.sqrt() * cos * cos), t));
             prev = tissue;
+            z = z1;
         }
         Some((spans, interfaces))
+    }
+
+    /// Where a point of the undeformed anatomy appears in the rendered image: its column
+    /// from its lateral position, its row from the echo time along its line (tissue
+    /// compression and each tissue's speed of sound included). `p_tcp` is the point in
+    /// the TCP frame; `None` when its line is not coupled or the point is not on it.
+    pub fn image_point(
+        &self,
+        patient_from_tcp: &Isometry3<f64>,
+        p_tcp: &Point3<f64>,
+    ) -> Option<(f64, f64)> {
+        let p = &self.params;
+        let o = patient_from_tcp * Point3::new(p_tcp.x, 0.0, -BACKOFF);
+        let d: Vector3<f64> = patient_from_tcp.rotation * Vector3::z();
+        let mut hits = Vec::new();
+        let (spans, _) = self.spans([o.x, o.y, o.z], [d.x, d.y, d.z], &mut hits)?;
+        let t = BACKOFF + p_tcp.z;
+        let span = spans
+            .iter()
+            .find(|s| t >= s.t0 && t <= s.t0 + (s.z1 - s.z0) * s.dt_dz + 1e-9)?;
+        let z = span.z0 + (t - span.t0) / span.dt_dz;
+        let u = f64::from(p.width_px) / 2.0 - p_tcp.x / (p.width / f64::from(p.width_px));
+        Some((u, z / (p.depth / f64::from(p.height_px))))
     }
 
     /// Render one line into complex baseband samples (rows of the image).

@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::anatomy::Anatomy;
-use crate::image_truth::frame_truth;
+use crate::image_truth::{frame_truth, rendered_frame_truth};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 use spinetwin_core::config::{Patient, Scenario};
 use spinetwin_core::probe::ProbeGeometry;
@@ -66,15 +66,28 @@ fn bone_is_bright_and_shadows_the_tissue_below() {
     let tip = f.anatomy.vertebrae[3].sp_tip; // L3
     let pose = probe(&f.anatomy, tip.x, tip.y, 0.004, 0.0);
     let img = render(&pose);
-    let truth = frame_truth(
+    let truth = rendered_frame_truth(
         &f.anatomy,
+        &f.renderer,
         &Isometry3::identity(),
         &pose,
         &ProbeGeometry::default(),
         0.001,
     );
     let (u, v) = truth.sp_px.unwrap();
+    let geo = frame_truth(
+        &f.anatomy,
+        &Isometry3::identity(),
+        &pose,
+        &ProbeGeometry::default(),
+        0.001,
+    );
     let (u, v) = (u.round() as usize, v.round() as usize);
+    let brightest = (0..480).max_by_key(|r| img[r * 640 + u]).unwrap();
+    println!(
+        "label v {v}, geometric {:?}, brightest row in the column {brightest}",
+        geo.sp_px
+    );
     // The labelled pixel lies on the bright spinous-process cap.
     let cap = (v.saturating_sub(3)..v + 4)
         .map(|r| img[r * 640 + u])

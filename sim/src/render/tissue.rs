@@ -27,6 +27,17 @@ impl Tissue {
         }
     }
 
+    /// Speed of sound (m/s).
+    pub fn speed_of_sound(self) -> f64 {
+        match self {
+            Self::Gel => 1480.0,
+            Self::Skin => 1730.0,
+            Self::Fat => 1450.0,
+            Self::Muscle => 1580.0,
+            Self::Bone => 3500.0,
+        }
+    }
+
     /// Attenuation (dB/cm/MHz).
     pub fn attenuation_db_cm_mhz(self) -> f64 {
         match self {

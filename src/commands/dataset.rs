@@ -1,0 +1,50 @@
+//! `spinetwin dataset`: synthetic B-mode frames with labels for training the localizer.
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use spinetwin_core::config::load_scenario;
+use std::io::Write;
+use std::path::PathBuf;
+
+/// Arguments of `spinetwin dataset`.
+#[derive(Args, Debug)]
+pub struct DatasetArgs {
+    /// Scenario files (one or more): each gives a straight and a wandering sweep.
+    #[arg(long = "scenario", required = true)]
+    pub scenarios: Vec<PathBuf>,
+    /// Output folder: `frames/*.png` and `labels.jsonl`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Distance between frames along the spine (mm); 0.4 is a 4 mm/s sweep at 10 fps.
+    #[arg(long, default_value_t = 0.4)]
+    pub step_mm: f64,
+}
+
+/// Run the subcommand.
+pub fn run(args: DatasetArgs) -> Result<()> {
+    if !(args.step_mm > 0.0 && args.step_mm <= 100.0) {
+        bail!("--step-mm {} must be above 0 and at most 100", args.step_mm);
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let labels_path = args.out.join("labels.jsonl");
+    let mut labels = std::io::BufWriter::new(
+        std::fs::File::create(&labels_path)
+            .with_context(|| format!("creating {}", labels_path.display()))?,
+    );
+    let mut total = 0;
+    for path in &args.scenarios {
+        let s = load_scenario(path)?;
+        let n = spinetwin_sim::dataset::export_scenario(
+            &s,
+            &args.out,
+            args.step_mm * 1e-3,
+            &mut labels,
+        )?;
+        println!("{}: {n} frames (synthetic images)", s.name);
+        total += n;
+    }
+    labels.flush().context("writing labels.jsonl")?;
+    println!("{total} frames and {} written", labels_path.display());
+    Ok(())
+}
