@@ -30,6 +30,7 @@ pub mod localizer;
 pub mod metrics;
 pub mod probe;
 pub mod procedure;
+pub mod reconstruction;
 pub mod report;
 pub mod scan_loop;
 pub mod tracking;

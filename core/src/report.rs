@@ -14,6 +14,19 @@ pub struct ReportTruth {
     pub spa_deg: Vec<f64>,
 }
 
+/// Curvature measured on the scan's spinous-process path.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Measured {
+    /// Spinous-process angle per truth curve (deg), matched by position; `null` where no
+    /// measured curve overlaps it. Without truth: every measured curve, caudal first.
+    pub spa_deg: Vec<Option<f64>>,
+    /// Every curve found on the path.
+    pub curves: Vec<crate::reconstruction::MeasuredCurve>,
+    /// Largest distance between the smoothed path and a true tip it passes (mm), where
+    /// truth is known.
+    pub path_error_max_mm: Option<f64>,
+}
+
 /// One scan's report. Values the scan could not measure are `null`.
 #[derive(Clone, Debug, Serialize)]
 pub struct ScanReport {
@@ -78,6 +91,10 @@ pub struct ScanReport {
     pub outcome: ScanOutcome,
     /// Ground truth.
     pub truth: Option<ReportTruth>,
+    /// Curvature measured on the scan.
+    pub measured: Option<Measured>,
+    /// Measured minus true SPA per curve (deg).
+    pub spa_error_deg: Option<Vec<Option<f64>>>,
 }
 
 /// What a backend adds to the core's outcome and metrics.
@@ -97,6 +114,8 @@ pub struct ReportContext {
     pub top_level_truth: Option<VertebraLevel>,
     /// Ground truth.
     pub truth: Option<ReportTruth>,
+    /// Curvature measured on the scan.
+    pub measured: Option<Measured>,
 }
 
 impl ScanReport {
@@ -138,7 +157,18 @@ impl ScanReport {
             pck_5mm: metrics.pck_5mm,
             metrics,
             outcome,
+            spa_error_deg: match (&ctx.measured, &ctx.truth) {
+                (Some(m), Some(t)) => Some(
+                    m.spa_deg
+                        .iter()
+                        .zip(&t.spa_deg)
+                        .map(|(m, t)| m.map(|m| m - t))
+                        .collect(),
+                ),
+                _ => None,
+            },
             truth: ctx.truth,
+            measured: ctx.measured,
         }
     }
 }

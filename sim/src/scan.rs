@@ -11,7 +11,8 @@ use spinetwin_core::controller::CycleRecord;
 use spinetwin_core::localizer::Localizer;
 use spinetwin_core::metrics::MetricsCollector;
 use spinetwin_core::probe::ProbeGeometry;
-use spinetwin_core::report::{ReportContext, ReportTruth, ScanReport};
+use spinetwin_core::reconstruction::{PathRecorder, measure_curves, smooth_path};
+use spinetwin_core::report::{Measured, ReportContext, ReportTruth, ScanReport};
 use spinetwin_core::scan_loop::{Devices, Fanout, FrameRecord, ScanObserver, run_scan};
 use std::time::Instant;
 
@@ -68,6 +69,68 @@ impl ScanObserver for Levels {
     }
 }
 
+/// Smoothing of the spinous-process path before the angles are measured (m).
+pub const PATH_SIGMA: f64 = 0.017;
+/// Lighter smoothing for comparing the path with the true tips (m).
+pub const PATH_CHECK_SIGMA: f64 = 0.006;
+/// Smallest tangent-angle swing that counts as a curve (deg).
+pub const MIN_CURVE_DEG: f64 = 3.0;
+
+/// Measure the curvature on the recorded path and compare with the rig's truth.
+fn measure(
+    rig: &SimRig,
+    path: &PathRecorder,
+    curves: &[spinetwin_core::config::Curve],
+) -> Measured {
+    let pts: Vec<(f64, f64)> = path.points.iter().map(|p| (p.init[0], p.init[1])).collect();
+    let smooth = smooth_path(&pts, 0.001, PATH_SIGMA);
+    let found = measure_curves(&smooth, MIN_CURVE_DEG);
+    let Some(init_from_base) = path.init_from_base() else {
+        return Measured {
+            spa_deg: vec![None; curves.len()],
+            curves: found,
+            path_error_max_mm: None,
+        };
+    };
+    // True tips in the init frame (the patient at rest; breathing moves it by millimetres
+    // along the probe axis, which does not change lateral positions).
+    let init_from_patient = init_from_base * rig.base_from_patient_rest();
+    let tips: Vec<nalgebra::Point3<f64>> = rig
+        .anatomy
+        .vertebrae
+        .iter()
+        .map(|v| init_from_patient * v.sp_tip)
+        .collect();
+    let fine = smooth_path(&pts, 0.001, PATH_CHECK_SIGMA);
+    let x_at = |y: f64| {
+        fine.iter()
+            .min_by(|a, b| (a.0 - y).abs().total_cmp(&(b.0 - y).abs()))
+            .filter(|p| (p.0 - y).abs() < 0.002)
+            .map(|p| p.1)
+    };
+    let path_error_max_mm = tips
+        .iter()
+        .filter_map(|t| x_at(t.y).map(|x| (x - t.x).abs() * 1e3))
+        .reduce(f64::max);
+    let spa_deg = curves
+        .iter()
+        .map(|c| {
+            let (lo, hi) = (tips[c.lower.index()].y, tips[c.upper.index()].y);
+            found
+                .iter()
+                .map(|m| (m, (m.y_upper.min(hi) - m.y_lower.max(lo)).max(0.0)))
+                .filter(|(_, overlap)| *overlap > 0.0)
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .map(|(m, _)| m.angle_deg)
+        })
+        .collect();
+    Measured {
+        spa_deg,
+        curves: found,
+        path_error_max_mm,
+    }
+}
+
 /// Run one scan of `scenario` with the oracle localizer; every event also goes to
 /// `observer` (progress, logging).
 pub fn run_sim_scan(
@@ -102,8 +165,10 @@ pub fn run_sim_scan_with(
         scenario.scan.contact_threshold_n,
     );
     let mut levels = Levels::default();
+    let mut path = PathRecorder::new(ProbeGeometry::from(&scenario.probe));
     let outcome = {
-        let observers: &mut [&mut dyn ScanObserver] = &mut [&mut metrics, &mut levels, observer];
+        let observers: &mut [&mut dyn ScanObserver] =
+            &mut [&mut metrics, &mut levels, &mut path, observer];
         let devices = Devices {
             arm: &mut arm,
             force: &mut ft,
@@ -113,6 +178,7 @@ pub fn run_sim_scan_with(
         run_scan(devices, localizer, scenario, &mut Fanout(observers))
     };
     let rig = handles.0.borrow();
+    let measured = measure(&rig, &path, &scenario.patient.curve);
     let ctx = ReportContext {
         scenario: scenario.name.clone(),
         backend: "sim".into(),
@@ -121,6 +187,7 @@ pub fn run_sim_scan_with(
         levels_counted: levels.counted,
         top_level_truth: levels.truth,
         truth: Some(truth),
+        measured: Some(measured),
     };
     Ok(SimScanResult {
         report: ScanReport::new(ctx, outcome, metrics.metrics()),

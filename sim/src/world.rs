@@ -168,6 +168,11 @@ impl SimRig {
         })
     }
 
+    /// `base_from_patient` with the patient at rest (no breathing).
+    pub fn base_from_patient_rest(&self) -> Isometry3<f64> {
+        self.base_from_patient0
+    }
+
     /// Simulated time (s).
     pub fn time(&self) -> f64 {
         self.t
