@@ -25,6 +25,8 @@ pub struct SimScanResult {
     pub arm: ArmDiagnostics,
     /// Contact under the probe per frame.
     pub frame_contacts: Vec<FrameContact>,
+    /// The spinous-process path (accepted detections placed in space).
+    pub path: Vec<spinetwin_core::reconstruction::PathPoint>,
 }
 
 impl SimScanResult {
@@ -193,5 +195,6 @@ pub fn run_sim_scan_with(
         report: ScanReport::new(ctx, outcome, metrics.metrics()),
         arm: rig.arm.diagnostics(),
         frame_contacts: rig.frame_contacts().to_vec(),
+        path: path.points.clone(),
     })
 }

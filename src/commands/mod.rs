@@ -5,5 +5,6 @@ pub mod bench;
 pub mod check;
 pub mod dataset;
 pub mod frames;
+pub mod outputs;
 pub mod scan;
 pub mod tune;

@@ -34,9 +34,13 @@ pub struct ScanArgs {
     /// Gains file (TOML, the `[gains]` tables at top level) replacing the scenario's gains.
     #[arg(long)]
     pub gains: Option<PathBuf>,
-    /// Where to write the JSON report.
+    /// Where to write the JSON report (inside `--out` when that is given).
     #[arg(long, default_value = "out/scan/report.json")]
     pub report: PathBuf,
+    /// Write everything to this folder: report.json, volume.nrrd, coronal.png,
+    /// coronal_measured.png, path.csv. Turns the B-mode renderer on.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -217,19 +221,38 @@ pub fn run(args: ScanArgs) -> Result<()> {
         trace,
         truth_u: None,
     };
-    let result = run_sim_scan(&scenario, &mut progress).context("simulation failed")?;
+    let mut report_path = args.report.clone();
+    let result = if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        scenario.sim.render = true;
+        report_path = dir.join("report.json");
+        let mut volume = crate::commands::outputs::recorder(&scenario);
+        let mut csv = crate::commands::outputs::PathCsv::create(dir)?;
+        let result = {
+            let observers: &mut [&mut dyn ScanObserver] =
+                &mut [&mut progress, &mut volume, &mut csv];
+            run_sim_scan(&scenario, &mut spinetwin_core::scan_loop::Fanout(observers))
+                .context("simulation failed")?
+        };
+        progress.bar.finish_and_clear();
+        csv.finish()?;
+        crate::commands::outputs::write(dir, volume, &result)?;
+        result
+    } else {
+        run_sim_scan(&scenario, &mut progress).context("simulation failed")?
+    };
     progress.bar.finish_and_clear();
     if let Some(mut w) = progress.trace.take() {
         use std::io::Write;
         w.flush().context("writing the trace")?;
     }
     print_summary(&result.report);
-    if let Some(dir) = args.report.parent() {
+    if let Some(dir) = report_path.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let json = serde_json::to_string_pretty(&result.to_json()?)?;
-    std::fs::write(&args.report, json)
-        .with_context(|| format!("writing {}", args.report.display()))?;
-    println!("  report written to {}", args.report.display());
+    std::fs::write(&report_path, json)
+        .with_context(|| format!("writing {}", report_path.display()))?;
+    println!("  report written to {}", report_path.display());
     Ok(())
 }

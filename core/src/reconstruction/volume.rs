@@ -1,0 +1,287 @@
+//! Freehand 3-D compounding: frames inserted into a voxel volume in the init frame by
+//! pixel-nearest-neighbour, with mean and maximum compounding and hole filling, and the
+//! volume written as NRRD.
+
+use crate::hal::UltrasoundFrame;
+use crate::probe::ProbeGeometry;
+#[cfg(test)]
+use nalgebra::Point3;
+use nalgebra::{Isometry3, Vector3};
+use std::io::Write;
+
+/// A voxel volume in the init frame (x lateral, y cranial, z along the probe axis, into
+/// the patient).
+#[derive(Clone, Debug)]
+pub struct Volume {
+    /// Position of voxel (0, 0, 0)'s centre in the init frame (m).
+    pub origin: [f64; 3],
+    /// Voxel size (m).
+    pub spacing: f64,
+    /// Voxels along x, y, z.
+    pub dims: [usize; 3],
+    sum: Vec<u16>,
+    count: Vec<u8>,
+    max: Vec<u8>,
+    /// Frames inserted.
+    pub frames: usize,
+}
+
+/// Compounding of overlapping samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Compounding {
+    /// Mean of the samples.
+    Mean,
+    /// Maximum of the samples.
+    Max,
+}
+
+impl Volume {
+    /// An empty volume spanning `[min, max]` (m, init frame) with voxel size `spacing`.
+    pub fn new(min: [f64; 3], max: [f64; 3], spacing: f64) -> Self {
+        let dims = [0, 1, 2].map(|k| (((max[k] - min[k]) / spacing).ceil() as usize).max(1));
+        let n = dims[0] * dims[1] * dims[2];
+        Self {
+            origin: min,
+            spacing,
+            dims,
+            sum: vec![0; n],
+            count: vec![0; n],
+            max: vec![0; n],
+            frames: 0,
+        }
+    }
+
+    #[cfg(test)]
+    fn index(&self, p: &Point3<f64>) -> Option<usize> {
+        let i = ((p.x - self.origin[0]) / self.spacing).round();
+        let j = ((p.y - self.origin[1]) / self.spacing).round();
+        let k = ((p.z - self.origin[2]) / self.spacing).round();
+        let [nx, ny, nz] = self.dims;
+        (i >= 0.0
+            && j >= 0.0
+            && k >= 0.0
+            && (i as usize) < nx
+            && (j as usize) < ny
+            && (k as usize) < nz)
+            .then(|| (k as usize * ny + j as usize) * nx + i as usize)
+    }
+
+    /// Insert a frame taken at `init_from_tcp` (pixel nearest neighbour: each pixel goes
+    /// to the voxel nearest its position).
+    pub fn insert(
+        &mut self,
+        frame: &UltrasoundFrame,
+        init_from_tcp: &Isometry3<f64>,
+        geometry: &ProbeGeometry,
+    ) {
+        let (w, h) = (frame.width() as usize, frame.height() as usize);
+        let pixels = frame.pixels();
+        // Positions in voxel units, advanced incrementally along each row.
+        let o = Vector3::from(self.origin);
+        let to_vox = |p: Vector3<f64>| p / self.spacing;
+        let origin = to_vox((init_from_tcp * geometry.tcp_from_image(0.0, 0.0)).coords - o);
+        let du = to_vox(
+            init_from_tcp * (geometry.tcp_from_image(1.0, 0.0) - geometry.tcp_from_image(0.0, 0.0)),
+        );
+        let dv = to_vox(
+            init_from_tcp * (geometry.tcp_from_image(0.0, 1.0) - geometry.tcp_from_image(0.0, 0.0)),
+        );
+        let [nx, ny, nz] = self.dims;
+        let (fx, fy, fz) = (nx as f64 - 0.5, ny as f64 - 0.5, nz as f64 - 0.5);
+        for v in 0..h {
+            let mut p = origin + dv * (v as f64 + 0.5) + du * 0.5;
+            let row = &pixels[v * w..(v + 1) * w];
+            for &px in row {
+                if p.x >= -0.5 && p.y >= -0.5 && p.z >= -0.5 && p.x < fx && p.y < fy && p.z < fz {
+                    let (i, j, k) = (
+                        (p.x + 0.5) as usize,
+                        (p.y + 0.5) as usize,
+                        (p.z + 0.5) as usize,
+                    );
+                    let idx = (k * ny + j) * nx + i;
+                    if self.count[idx] < u8::MAX && self.sum[idx] <= u16::MAX - 255 {
+                        self.sum[idx] += u16::from(px);
+                        self.count[idx] += 1;
+                    }
+                    if px > self.max[idx] {
+                        self.max[idx] = px;
+                    }
+                }
+                p += du;
+            }
+        }
+        self.frames += 1;
+    }
+
+    /// Fill empty voxels from filled neighbours within `radius` voxels along y (between
+    /// image planes), averaging them; returns how many were filled.
+    pub fn fill_holes(&mut self, radius: usize) -> usize {
+        let [nx, ny, nz] = self.dims;
+        let mut filled = 0;
+        let (sum, count, max) = (self.sum.clone(), self.count.clone(), self.max.clone());
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let idx = (k * ny + j) * nx + i;
+                    if count[idx] > 0 {
+                        continue;
+                    }
+                    let (mut s, mut c, mut m, mut n) = (0u32, 0u32, 0u8, 0u32);
+                    for dj in 1..=radius {
+                        for jj in [j.checked_sub(dj), (j + dj < ny).then_some(j + dj)]
+                            .into_iter()
+                            .flatten()
+                        {
+                            let o = (k * ny + jj) * nx + i;
+                            if count[o] > 0 {
+                                s += u32::from(sum[o]);
+                                c += u32::from(count[o]);
+                                m = m.max(max[o]);
+                                n += 1;
+                            }
+                        }
+                        if n > 0 {
+                            break;
+                        }
+                    }
+                    if c > 0 {
+                        let mean = (s / c).min(255);
+                        self.sum[idx] = mean as u16;
+                        self.count[idx] = 1;
+                        self.max[idx] = m;
+                        filled += 1;
+                    }
+                }
+            }
+        }
+        filled
+    }
+
+    /// A voxel's compounded value, if any sample reached it.
+    pub fn value(&self, idx: usize, c: Compounding) -> Option<u8> {
+        (self.count[idx] > 0).then(|| match c {
+            Compounding::Mean => {
+                (u32::from(self.sum[idx]) / u32::from(self.count[idx])).min(255) as u8
+            }
+            Compounding::Max => self.max[idx],
+        })
+    }
+
+    /// The voxel index of (i, j, k).
+    pub fn at(&self, i: usize, j: usize, k: usize) -> usize {
+        (k * self.dims[1] + j) * self.dims[0] + i
+    }
+
+    /// Write as NRRD (uint8, raw), in LPS coordinates: the init frame's +x is the
+    /// patient's left, +y superior, +z anterior (into the patient from behind).
+    pub fn write_nrrd(&self, out: &mut impl Write, c: Compounding) -> std::io::Result<()> {
+        let s = self.spacing * 1e3;
+        let o = [
+            self.origin[0] * 1e3,
+            -self.origin[2] * 1e3,
+            self.origin[1] * 1e3,
+        ];
+        writeln!(out, "NRRD0004")?;
+        writeln!(
+            out,
+            "# spinetwin compounded volume ({:?} compounding), millimetres",
+            c
+        )?;
+        writeln!(out, "type: uint8")?;
+        writeln!(out, "dimension: 3")?;
+        writeln!(out, "space: left-posterior-superior")?;
+        writeln!(
+            out,
+            "sizes: {} {} {}",
+            self.dims[0], self.dims[1], self.dims[2]
+        )?;
+        writeln!(out, "space directions: ({s},0,0) (0,0,{s}) (0,{},0)", -s)?;
+        writeln!(out, "kinds: domain domain domain")?;
+        writeln!(out, "endian: little")?;
+        writeln!(out, "encoding: raw")?;
+        writeln!(out, "space origin: ({},{},{})", o[0], o[1], o[2])?;
+        writeln!(out)?;
+        let data: Vec<u8> = (0..self.count.len())
+            .map(|i| self.value(i, c).unwrap_or(0))
+            .collect();
+        out.write_all(&data)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hal::ImagingSettings;
+
+    #[test]
+    fn frames_land_where_their_pixels_are_and_holes_fill() {
+        let g = ProbeGeometry::default();
+        let mut vol = Volume::new([-0.045, -0.01, -0.005], [0.045, 0.01, 0.065], 0.0005);
+        let mut px = vec![10u8; 640 * 480];
+        // One bright pixel row at v = 160 (20 mm deep).
+        for u in 0..640 {
+            px[160 * 640 + u] = 250;
+        }
+        let f = UltrasoundFrame::new(0.0, 640, 480, px, ImagingSettings::default()).unwrap();
+        vol.insert(&f, &Isometry3::translation(0.0, -0.002, 0.0), &g);
+        vol.insert(&f, &Isometry3::translation(0.0, 0.002, 0.0), &g);
+        let (a, b, mid) = (
+            vol.index(&Point3::new(0.0, -0.002, 0.020)).unwrap(),
+            vol.index(&Point3::new(0.0, -0.002, 0.010)).unwrap(),
+            vol.index(&Point3::new(0.0, 0.0, 0.020)).unwrap(),
+        );
+        assert_eq!(vol.value(a, Compounding::Max), Some(250));
+        assert_eq!(vol.value(b, Compounding::Mean), Some(10));
+        assert_eq!(vol.value(mid, Compounding::Max), None, "between the planes");
+        let filled = vol.fill_holes(4);
+        assert!(filled > 0);
+        assert_eq!(vol.value(mid, Compounding::Max), Some(250));
+        let mut buf = Vec::new();
+        vol.write_nrrd(&mut buf, Compounding::Mean).unwrap();
+        let header_end = buf.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
+        let header = String::from_utf8_lossy(&buf[..header_end]);
+        assert!(header.contains("sizes: 180 40 140"), "{header}");
+        assert_eq!(buf.len() - header_end, 180 * 40 * 140);
+    }
+}
+
+/// Inserts every climb frame into a volume as the scan runs (a scan observer).
+#[derive(Clone, Debug)]
+pub struct VolumeRecorder {
+    /// The volume.
+    pub volume: Volume,
+    geometry: ProbeGeometry,
+    init_from_base: Option<Isometry3<f64>>,
+    /// Wall time spent inserting (s), for the benchmark; measured by the caller's clock.
+    pub insert_seconds: f64,
+    clock: fn() -> f64,
+}
+
+impl VolumeRecorder {
+    /// A recorder into `volume`; `clock` measures insertion time (wall seconds) and is
+    /// injected so the core never reads the wall clock itself.
+    pub fn new(volume: Volume, geometry: ProbeGeometry, clock: fn() -> f64) -> Self {
+        Self {
+            volume,
+            geometry,
+            init_from_base: None,
+            insert_seconds: 0.0,
+            clock,
+        }
+    }
+}
+
+impl crate::scan_loop::ScanObserver for VolumeRecorder {
+    fn on_frame(&mut self, f: &crate::scan_loop::FrameRecord<'_>) {
+        let init = *self
+            .init_from_base
+            .get_or_insert_with(|| f.arm.base_from_tcp.inverse());
+        if f.state != crate::procedure::ScanState::Scan {
+            return;
+        }
+        let t0 = (self.clock)();
+        self.volume
+            .insert(f.frame, &(init * f.arm.base_from_tcp), &self.geometry);
+        self.insert_seconds += (self.clock)() - t0;
+    }
+}

@@ -1,0 +1,178 @@
+//! `scan --out DIR`: the reconstruction outputs of a scan (volume, coronal images, path).
+
+use anyhow::{Context, Result};
+use spinetwin_core::anatomy::typical_arc_from_s1;
+use spinetwin_core::config::Scenario;
+use spinetwin_core::reconstruction::{
+    Compounding, Volume, VolumeRecorder, coronal_projection, smooth_path,
+};
+use spinetwin_core::scan_loop::{FrameRecord, ScanObserver};
+use spinetwin_sim::scan::{PATH_SIGMA, SimScanResult};
+use std::io::Write;
+use std::path::Path;
+use std::sync::OnceLock;
+use std::time::Instant;
+
+/// Wall seconds since first use (injected into the core's recorder for its timing).
+fn wall() -> f64 {
+    static START: OnceLock<Instant> = OnceLock::new();
+    START.get_or_init(Instant::now).elapsed().as_secs_f64()
+}
+
+/// The volume the scan fills: around the typical spine of the patient, in the init frame.
+pub fn recorder(s: &Scenario) -> VolumeRecorder {
+    let length = s.scan.length_mm.map_or_else(
+        || typical_arc_from_s1(s.scan.top, s.patient.height_m),
+        |l| l * 1e-3,
+    );
+    let volume = Volume::new([-0.05, -0.03, -0.03], [0.05, length + 0.04, 0.075], 0.0005);
+    VolumeRecorder::new(
+        volume,
+        spinetwin_core::probe::ProbeGeometry::from(&s.probe),
+        wall,
+    )
+}
+
+/// Writes `path.csv` as frames arrive.
+pub struct PathCsv {
+    out: std::io::BufWriter<std::fs::File>,
+    index: usize,
+    /// The first write error, reported at the end.
+    pub error: Option<std::io::Error>,
+}
+
+impl PathCsv {
+    /// Create `path.csv` in `dir`.
+    pub fn create(dir: &Path) -> Result<Self> {
+        let path = dir.join("path.csv");
+        let mut out = std::io::BufWriter::new(
+            std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?,
+        );
+        writeln!(
+            out,
+            "frame,time_s,x_px_estimate,x_px_truth,confidence,region,x_m,y_m,z_m,qx,qy,qz,qw"
+        )?;
+        Ok(Self {
+            out,
+            index: 0,
+            error: None,
+        })
+    }
+
+    /// Flush, returning the first error.
+    pub fn finish(mut self) -> Result<()> {
+        if let Some(e) = self.error.take() {
+            return Err(e).context("writing path.csv");
+        }
+        self.out.flush().context("writing path.csv")
+    }
+}
+
+impl ScanObserver for PathCsv {
+    fn on_frame(&mut self, f: &FrameRecord<'_>) {
+        let truth = f
+            .frame
+            .truth
+            .and_then(|t| t.sp_px)
+            .map_or(String::new(), |p| format!("{:.2}", p.0));
+        let region = f
+            .frame
+            .truth
+            .and_then(|t| t.region)
+            .map_or(String::new(), |r| format!("{r:?}").to_lowercase());
+        let p = f.arm.base_from_tcp.translation.vector;
+        let q = f.arm.base_from_tcp.rotation.coords;
+        let r = writeln!(
+            self.out,
+            "{},{:.4},{:.2},{},{:.3},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
+            self.index,
+            f.frame.t,
+            f.track.estimate_px,
+            truth,
+            f.detection.map_or(0.0, |d| d.confidence),
+            region,
+            p.x,
+            p.y,
+            p.z,
+            q.x,
+            q.y,
+            q.z,
+            q.w
+        );
+        if let Err(e) = r
+            && self.error.is_none()
+        {
+            self.error = Some(e);
+        }
+        self.index += 1;
+    }
+}
+
+/// Fill holes, write `volume.nrrd`, `coronal.png` and `coronal_measured.png`; print the
+/// insertion rate and the time from the last frame to the coronal image.
+pub fn write(dir: &Path, mut rec: VolumeRecorder, result: &SimScanResult) -> Result<()> {
+    let t0 = Instant::now();
+    let filled = rec.volume.fill_holes(4);
+    let vol = &rec.volume;
+    let nrrd = dir.join("volume.nrrd");
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(&nrrd).with_context(|| format!("creating {}", nrrd.display()))?,
+    );
+    vol.write_nrrd(&mut f, Compounding::Mean)?;
+    f.flush()?;
+    // The slab follows the spinous processes' depth along the spine.
+    let depth_pts: Vec<(f64, f64)> = result.path.iter().map(|p| (p.init[2], p.init[1])).collect();
+    let depth = smooth_path(&depth_pts, 0.001, 0.01);
+    let depth_at = |y: f64| {
+        depth
+            .iter()
+            .min_by(|a, b| (a.0 - y).abs().total_cmp(&(b.0 - y).abs()))
+            .map(|p| p.1)
+    };
+    let coronal = coronal_projection(vol, depth_at, 0.002, 0.022);
+    let gray = image::GrayImage::from_raw(
+        coronal.width as u32,
+        coronal.height as u32,
+        coronal.pixels.clone(),
+    )
+    .context("coronal image size")?;
+    gray.save(dir.join("coronal.png"))
+        .context("writing coronal.png")?;
+    // The measured path and the most tilted points of each curve, drawn over a copy.
+    let mut rgb = image::DynamicImage::ImageLuma8(gray).to_rgb8();
+    let xy: Vec<(f64, f64)> = result.path.iter().map(|p| (p.init[0], p.init[1])).collect();
+    let smooth = smooth_path(&xy, 0.001, PATH_SIGMA);
+    for (y, x) in &smooth {
+        if let Some((u, v)) = coronal.pixel_of(vol, *x, *y) {
+            for du in 0..2 {
+                rgb.put_pixel(
+                    (u + du).min(coronal.width - 1) as u32,
+                    v as u32,
+                    image::Rgb([255, 40, 40]),
+                );
+            }
+        }
+    }
+    if let Some(m) = &result.report.measured {
+        for c in &m.curves {
+            for y in [c.y_lower, c.y_upper] {
+                if let Some((_, v)) = coronal.pixel_of(vol, 0.0, y) {
+                    for u in 0..coronal.width {
+                        rgb.put_pixel(u as u32, v as u32, image::Rgb([40, 220, 40]));
+                    }
+                }
+            }
+        }
+    }
+    rgb.save(dir.join("coronal_measured.png"))
+        .context("writing coronal_measured.png")?;
+    let insertion = vol.frames as f64 / rec.insert_seconds.max(1e-9);
+    println!(
+        "  reconstruction: {} frames inserted at {:.0} frames/s, {} holes filled; last frame to coronal image {:.2} s",
+        vol.frames,
+        insertion,
+        filled,
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
