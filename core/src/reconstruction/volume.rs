@@ -144,9 +144,8 @@ impl Volume {
                             break;
                         }
                     }
-                    if c > 0 {
-                        let mean = (s / c).min(255);
-                        self.sum[idx] = mean as u16;
+                    if let Some(mean) = s.checked_div(c) {
+                        self.sum[idx] = mean.min(255) as u16;
                         self.count[idx] = 1;
                         self.max[idx] = m;
                         filled += 1;
