@@ -30,6 +30,8 @@ enum Command {
     Frames(commands::frames::FramesArgs),
     /// Export synthetic frames and labels for training the localizer.
     Dataset(commands::dataset::DatasetArgs),
+    /// Robotic against manual scans per scenario, as in the paper's evaluation.
+    Evaluate(commands::evaluate::EvaluateArgs),
 }
 
 fn main() -> ExitCode {
@@ -42,6 +44,7 @@ fn main() -> ExitCode {
         Command::Tune(a) => commands::tune::run(a),
         Command::Frames(a) => commands::frames::run(a),
         Command::Dataset(a) => commands::dataset::run(a),
+        Command::Evaluate(a) => commands::evaluate::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -10,6 +10,7 @@ pub mod dataset;
 pub mod error;
 pub mod ft300;
 pub mod image_truth;
+pub mod manual;
 pub mod mesh;
 pub mod oracle;
 pub mod render;

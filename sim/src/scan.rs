@@ -79,7 +79,7 @@ pub const PATH_CHECK_SIGMA: f64 = 0.006;
 pub const MIN_CURVE_DEG: f64 = 3.0;
 
 /// Measure the curvature on the recorded path and compare with the rig's truth.
-fn measure(
+pub(crate) fn measure(
     rig: &SimRig,
     path: &PathRecorder,
     curves: &[spinetwin_core::config::Curve],

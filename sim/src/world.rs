@@ -12,7 +12,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaterni
 use spinetwin_core::config::Scenario;
 use spinetwin_core::hal::{
     Arm, ArmState, Clock, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource, ImagingSettings,
-    SpeedCommand, UltrasoundFrame, WrenchSample,
+    SpeedCommand, Twist, UltrasoundFrame, WrenchSample,
 };
 use spinetwin_core::probe::ProbeGeometry;
 use std::cell::RefCell;
@@ -68,6 +68,7 @@ pub struct SimRig {
     slab: f64,
     frame_contacts: Vec<FrameContact>,
     renderer: Option<Renderer>,
+    hand: Option<(Isometry3<f64>, Twist)>,
 }
 
 /// `base_from_patient` at rest: patient +y up (base +z), patient +z (posterior) toward
@@ -165,6 +166,7 @@ impl SimRig {
             slab: sim.oracle.slab_mm * 1e-3,
             frame_contacts: Vec::new(),
             renderer,
+            hand: None,
         })
     }
 
@@ -198,12 +200,36 @@ impl SimRig {
         &self.frame_contacts
     }
 
+    /// Hold the probe by hand instead of by the arm: from now on the probe is at
+    /// `base_from_tcp` moving with `twist` (base frame) until set again (the manual
+    /// operator; the arm stays where it is and takes no load).
+    pub fn set_hand(&mut self, base_from_tcp: Isometry3<f64>, twist: Twist) {
+        self.hand = Some((base_from_tcp, twist));
+    }
+
+    /// The probe's pose: the hand's when held by hand, else the arm's TCP.
+    pub fn probe_pose(&self) -> Isometry3<f64> {
+        self.hand.map_or_else(|| self.arm.tcp_pose(), |h| h.0)
+    }
+
+    /// Take every new force sample (oldest first).
+    pub fn drain_wrenches(&mut self, out: &mut Vec<spinetwin_core::hal::WrenchSample>) {
+        self.ft.drain(out);
+    }
+
+    /// Take every new frame (oldest first).
+    pub fn drain_frames(&mut self, out: &mut Vec<UltrasoundFrame>) {
+        out.append(&mut self.frames);
+    }
+
     /// One physics step.
     pub fn step(&mut self) {
         let t = self.t;
         let patient = self.patient_pose(t);
-        let pose = self.arm.tcp_pose();
-        let twist = self.arm.tcp_twist_base();
+        let (pose, twist) = match self.hand {
+            Some(h) => h,
+            None => (self.arm.tcp_pose(), self.arm.tcp_twist_base()),
+        };
         self.contact = contact::evaluate(
             &self.anatomy.back,
             &patient,
@@ -211,11 +237,13 @@ impl SimRig {
             &twist,
             &self.contact_params,
         );
-        self.arm.set_external_wrench(
-            self.contact.force_on_probe_base,
-            self.contact.torque_on_probe_base,
-        );
-        self.arm.step(t);
+        if self.hand.is_none() {
+            self.arm.set_external_wrench(
+                self.contact.force_on_probe_base,
+                self.contact.torque_on_probe_base,
+            );
+            self.arm.step(t);
+        }
         self.t = t + self.dt;
         let eps = 1e-9;
         while self.ft.next_sample_time() <= self.t + eps {
@@ -230,7 +258,7 @@ impl SimRig {
 
     fn capture_frame(&mut self) {
         let patient = self.patient_pose(self.t);
-        let pose = self.arm.tcp_pose();
+        let pose = self.probe_pose();
         let truth = match &self.renderer {
             Some(r) => rendered_frame_truth(
                 &self.anatomy,

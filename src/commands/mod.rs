@@ -4,6 +4,7 @@ pub mod anatomy;
 pub mod bench;
 pub mod check;
 pub mod dataset;
+pub mod evaluate;
 pub mod frames;
 pub mod outputs;
 pub mod scan;

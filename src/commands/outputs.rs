@@ -19,13 +19,15 @@ fn wall() -> f64 {
     START.get_or_init(Instant::now).elapsed().as_secs_f64()
 }
 
-/// The volume the scan fills: around the typical spine of the patient, in the init frame.
-pub fn recorder(s: &Scenario) -> VolumeRecorder {
+/// The volume the scan fills, allocated before the first frame so frames go in as they
+/// arrive: 100 mm wide, from 30 mm below the start to 40 mm past the typical length of
+/// the patient's spine to the top level, 105 mm deep, in the init frame.
+pub fn recorder(s: &Scenario, voxel: f64) -> VolumeRecorder {
     let length = s.scan.length_mm.map_or_else(
         || typical_arc_from_s1(s.scan.top, s.patient.height_m),
         |l| l * 1e-3,
     );
-    let volume = Volume::new([-0.05, -0.03, -0.03], [0.05, length + 0.04, 0.075], 0.0005);
+    let volume = Volume::new([-0.05, -0.03, -0.03], [0.05, length + 0.04, 0.075], voxel);
     VolumeRecorder::new(
         volume,
         spinetwin_core::probe::ProbeGeometry::from(&s.probe),

@@ -22,6 +22,15 @@ pub enum Backend {
     Hw,
 }
 
+/// Who holds the probe.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Operator {
+    /// The robot, under the control core.
+    Robot,
+    /// A simulated sonographer, by hand (the manual baseline).
+    Manual,
+}
+
 /// Arguments of `spinetwin scan`.
 #[derive(Args, Debug)]
 pub struct ScanArgs {
@@ -31,6 +40,9 @@ pub struct ScanArgs {
     /// Backend.
     #[arg(long, value_enum, default_value_t = Backend::Sim)]
     pub backend: Backend,
+    /// Who holds the probe.
+    #[arg(long, value_enum, default_value_t = Operator::Robot)]
+    pub operator: Operator,
     /// Gains file (TOML, the `[gains]` tables at top level) replacing the scenario's gains.
     #[arg(long)]
     pub gains: Option<PathBuf>,
@@ -41,6 +53,9 @@ pub struct ScanArgs {
     /// coronal_measured.png, path.csv. Turns the B-mode renderer on.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Voxel size of the reconstructed volume (mm), with `--out`.
+    #[arg(long, default_value_t = 0.5)]
+    pub voxel_mm: f64,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -226,7 +241,10 @@ pub fn run(args: ScanArgs) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         scenario.sim.render = true;
         report_path = dir.join("report.json");
-        let mut volume = crate::commands::outputs::recorder(&scenario);
+        if !(args.voxel_mm >= 0.1 && args.voxel_mm <= 5.0) {
+            bail!("--voxel-mm {} must be from 0.1 to 5", args.voxel_mm);
+        }
+        let mut volume = crate::commands::outputs::recorder(&scenario, args.voxel_mm * 1e-3);
         let mut csv = crate::commands::outputs::PathCsv::create(dir)?;
         let result = {
             let observers: &mut [&mut dyn ScanObserver] =
@@ -238,6 +256,9 @@ pub fn run(args: ScanArgs) -> Result<()> {
         csv.finish()?;
         crate::commands::outputs::write(dir, volume, &result)?;
         result
+    } else if args.operator == Operator::Manual {
+        spinetwin_sim::manual::run_manual_scan(&scenario, &Default::default(), &mut progress)
+            .context("simulation failed")?
     } else {
         run_sim_scan(&scenario, &mut progress).context("simulation failed")?
     };
