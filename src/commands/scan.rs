@@ -183,6 +183,17 @@ pub fn print_summary(r: &ScanReport) {
             }),
         ),
         (
+            "SPA measured on the path",
+            r.measured.as_ref().map_or("-".into(), |m| {
+                let v: Vec<String> = m
+                    .spa_deg
+                    .iter()
+                    .map(|a| a.map_or("-".into(), |a| format!("{a:.1}")))
+                    .collect();
+                format!("[{}] deg", v.join(", "))
+            }),
+        ),
+        (
             "time (sim / wall)",
             format!(
                 "{:.1} s / {:.2} s, {:.0}x real time",
