@@ -15,7 +15,7 @@ use crate::procedure::{
     AbortReason, Procedure, ProcedureInput, ProcedureLimits, ScanState, Transition,
 };
 use crate::tracking::{Kalman1d, KalmanStep, LevelCounter, PathHeading};
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Vector3};
 use serde::Serialize;
 
 /// First contact counts as reached within this much of the first-contact force (N),
@@ -396,10 +396,5 @@ impl ScanController {
             record,
             transition,
         }
-    }
-
-    /// A spinous-process column in image pixels, placed in the init frame (m).
-    pub fn image_point_in_init(&self, arm: &ArmState, u_px: f64, v_px: f64) -> Point3<f64> {
-        self.init_from_tcp(arm) * self.geometry.tcp_from_image(u_px, v_px)
     }
 }

@@ -8,7 +8,7 @@
 //! sum acts on the tool and is what the force sensor measures.
 
 use crate::anatomy::BackSurface;
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use spinetwin_core::hal::{Twist, Wrench};
 
 /// Tissue thickness over bone below which the bone stop engages (m).
@@ -89,6 +89,29 @@ pub fn skin_normal(back: &BackSurface, x: f64, y: f64) -> Vector3<f64> {
     Vector3::new(-dzdx, -dzdy, 1.0).normalize()
 }
 
+/// A probe over (x, y) on the skin, along its normal, pressed `press` (m) and rolled
+/// `roll` (rad) about the along-spine axis.
+pub fn probe_on_skin(
+    a: &crate::anatomy::Anatomy,
+    x: f64,
+    y: f64,
+    press: f64,
+    roll: f64,
+) -> Isometry3<f64> {
+    let n = skin_normal(&a.back, x, y);
+    let z = -n;
+    let yy = (Vector3::y() - n * n.y).normalize();
+    let xx = yy.cross(&z);
+    let r = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        Matrix3::from_columns(&[xx, yy, z]),
+    ));
+    let origin = Vector3::new(x, y, a.back.skin_z(x, y)) - n * press;
+    Isometry3::from_parts(
+        Translation3::from(origin),
+        r * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), roll),
+    )
+}
+
 /// Evaluate the contact for a probe at `base_from_tcp` moving with `tcp_twist_base`.
 pub fn evaluate(
     back: &BackSurface,
@@ -112,7 +135,8 @@ pub fn evaluate(
             let p_base = base_from_tcp * Point3::from(r_tcp);
             let p = patient_from_base * p_base;
             let n = skin_normal(back, p.x, p.y);
-            let depth = (back.skin_z(p.x, p.y) - p.z) * n.z;
+            let skin_z = back.skin_z(p.x, p.y);
+            let depth = (skin_z - p.z) * n.z;
             let touching = depth > 0.0;
             if !touching {
                 continue;
@@ -129,7 +153,7 @@ pub fn evaluate(
             let k = m.stiffness / n_samples;
             let mut elastic = k * depth.powf(1.5) / params.reference_indentation.sqrt();
             // Bone stop: the last millimetres of tissue over bone are nearly incompressible.
-            let remaining = back.skin_z(p.x, p.y) - back.bone_z(p.x, p.y) - depth;
+            let remaining = skin_z - back.bone_z(p.x, p.y) - depth;
             if remaining < BONE_MARGIN {
                 elastic += BONE_STIFFNESS / n_samples * (BONE_MARGIN - remaining);
             }

@@ -92,17 +92,7 @@ pub fn start_pose(
     gap: f64,
 ) -> Isometry3<f64> {
     let tip = anatomy.vertebrae[0].sp_tip;
-    let n = contact::skin_normal(&anatomy.back, tip.x, tip.y);
-    let skin = Point3::new(tip.x, tip.y, anatomy.back.skin_z(tip.x, tip.y));
-    let z = -n;
-    let y = (Vector3::y() - n * n.y).normalize();
-    let x = y.cross(&z);
-    let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
-    let patient_from_tcp = Isometry3::from_parts(
-        Translation3::from(skin.coords + n * gap),
-        UnitQuaternion::from_rotation_matrix(&r),
-    );
-    base_from_patient * patient_from_tcp
+    base_from_patient * contact::probe_on_skin(anatomy, tip.x, tip.y, -gap, 0.0)
 }
 
 impl SimRig {

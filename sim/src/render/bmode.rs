@@ -177,8 +177,8 @@ impl Renderer {
         if skin.t > face + COUPLING {
             return None;
         }
-        let fat =
-            first_hit(&self.scene.fat_muscle, origin, dir, max).map_or(f64::INFINITY, |h| h.t);
+        let fat_hit = first_hit(&self.scene.fat_muscle, origin, dir, max);
+        let fat = fat_hit.map_or(f64::INFINITY, |h| h.t);
         all_hits(&self.scene.bone, origin, dir, max, bone_hits);
         // Soft tissue from the skin to the first bone is compressed into face..bone.
         let bone_t = bone_hits.first().map_or(skin.t + depth + 0.02, |h| h.t);
@@ -188,8 +188,7 @@ impl Renderer {
         let skin_end = skin.t + SKIN;
         bounds.push((skin_end.min(fat), Tissue::Fat, 1.0));
         if fat.is_finite() && fat > skin_end {
-            let c = first_hit(&self.scene.fat_muscle, origin, dir, max).map_or(1.0, |h| h.cos);
-            bounds.push((fat, Tissue::Muscle, c));
+            bounds.push((fat, Tissue::Muscle, fat_hit.map_or(1.0, |h| h.cos)));
         }
         let soft_after = |t: f64| {
             if t >= fat {

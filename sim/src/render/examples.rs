@@ -2,26 +2,9 @@
 
 use super::{RenderParams, Renderer, Scene};
 use crate::anatomy::Anatomy;
-use crate::contact::skin_normal;
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use crate::contact::probe_on_skin;
+use nalgebra::Isometry3;
 use spinetwin_core::config::Scenario;
-
-/// A probe over (x, y) on the skin, along its normal, pressed `press` (m) and rolled
-/// `roll` (rad) about the along-spine axis.
-pub fn probe_on_skin(a: &Anatomy, x: f64, y: f64, press: f64, roll: f64) -> Isometry3<f64> {
-    let n = skin_normal(&a.back, x, y);
-    let z = -n;
-    let yy = (Vector3::y() - n * n.y).normalize();
-    let xx = yy.cross(&z);
-    let r = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
-        Matrix3::from_columns(&[xx, yy, z]),
-    ));
-    let origin = Vector3::new(x, y, a.back.skin_z(x, y)) - n * press;
-    Isometry3::from_parts(
-        Translation3::from(origin),
-        r * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), roll),
-    )
-}
 
 /// One example: a file stem, a caption and the frame (640x480 grey).
 pub struct Example {

@@ -6,8 +6,9 @@ mod examples;
 mod scene;
 mod tissue;
 
+pub use crate::contact::probe_on_skin;
 pub use bmode::{RenderParams, Renderer};
-pub use examples::{Example, examples, probe_on_skin};
+pub use examples::{Example, examples};
 pub use scene::{Hit, Scene, all_hits, first_hit};
 pub use tissue::{Tissue, reflection};
 
