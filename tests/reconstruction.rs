@@ -78,5 +78,30 @@ fn scan_out_writes_volume_coronal_images_path_and_report() {
         report["frames"].as_u64().unwrap()
     );
     assert!(report["measured"]["curves"].is_array());
+    // The volume's extent comes from the sweep: as long as the climb, as wide as the probe
+    // (80 mm) plus the lateral travel, as deep as the image (60 mm) plus the back's
+    // sagittal profile over the climb.
+    let climbed = report["scanned_length_mm"].as_f64().unwrap();
+    let (wide, long, deep) = (
+        sizes[0] as f64 * 0.5,
+        sizes[1] as f64 * 0.5,
+        sizes[2] as f64 * 0.5,
+    );
+    assert!((80.0..130.0).contains(&wide), "{sizes:?}");
+    assert!(
+        long > climbed - 5.0 && long < climbed + 25.0,
+        "{sizes:?} vs {climbed} mm"
+    );
+    assert!((59.0..110.0).contains(&deep), "{sizes:?}");
+    // The lamina lines: the pairs found, and an angle (or null where they do not cover a
+    // curve) per true curve.
+    let lamina = &report["measured"]["lamina"];
+    let pairs = lamina["pairs"].as_u64().unwrap();
+    assert_eq!(lamina["angle_deg"].as_array().unwrap().len(), 2);
+    assert_eq!(
+        measured.pixels().any(|p| p.0 == [250, 220, 30]),
+        pairs > 0,
+        "each pair found is drawn"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

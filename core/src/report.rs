@@ -25,6 +25,47 @@ pub struct Measured {
     /// Largest distance between the smoothed path and a true tip it passes (mm), where
     /// truth is known.
     pub path_error_max_mm: Option<f64>,
+    /// Where each true curve lies along the spine, from its lower to its upper end
+    /// vertebra's tip (m, init-frame y); empty without truth.
+    pub truth_curve_y_m: Vec<[f64; 2]>,
+    /// The lamina-line angle on the coronal image, where a coronal image was made.
+    pub lamina: Option<LaminaMeasured>,
+}
+
+/// The angle the lamina lines give on the coronal image.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LaminaMeasured {
+    /// Lamina pairs found (one per visible vertebra).
+    pub pairs: usize,
+    /// Every curve found on the lamina tilts.
+    pub curves: Vec<crate::reconstruction::MeasuredCurve>,
+    /// Angle per truth curve (deg), matched by position; `null` where the laminae did not
+    /// show it. Without truth: every curve, caudal first.
+    pub angle_deg: Vec<Option<f64>>,
+    /// Measured lamina angle minus the true Cobb angle per curve (deg).
+    pub error_vs_cobb_deg: Option<Vec<Option<f64>>>,
+}
+
+/// The angle of the found curve that overlaps each range `[lower, upper]` (m, init y)
+/// most, or `None` where none overlaps; with no ranges, every found curve's angle.
+pub fn match_curves(
+    found: &[crate::reconstruction::MeasuredCurve],
+    ranges: &[[f64; 2]],
+) -> Vec<Option<f64>> {
+    if ranges.is_empty() {
+        return found.iter().map(|c| Some(c.angle_deg)).collect();
+    }
+    ranges
+        .iter()
+        .map(|&[lo, hi]| {
+            found
+                .iter()
+                .map(|m| (m, (m.y_upper.min(hi) - m.y_lower.max(lo)).max(0.0)))
+                .filter(|(_, overlap)| *overlap > 0.0)
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .map(|(m, _)| m.angle_deg)
+        })
+        .collect()
 }
 
 /// One scan's report. Values the scan could not measure are `null`.

@@ -98,6 +98,30 @@ pub fn frame_truth(
     }
 }
 
+/// The truth of a rendered frame: as [`frame_truth`], with the spinous-process pixel
+/// placed where the renderer shows it (compression and speed of sound included).
+pub fn rendered_frame_truth(
+    anatomy: &Anatomy,
+    renderer: &crate::render::Renderer,
+    base_from_patient: &Isometry3<f64>,
+    base_from_tcp: &Isometry3<f64>,
+    geometry: &ProbeGeometry,
+    slab: f64,
+) -> FrameTruth {
+    let mut truth = frame_truth(anatomy, base_from_patient, base_from_tcp, geometry, slab);
+    if let Some((u, v)) = truth.sp_px {
+        let patient_from_tcp = base_from_patient.inverse() * base_from_tcp;
+        let p_tcp = geometry.tcp_from_image(u, v);
+        truth.sp_px = renderer
+            .image_point(&patient_from_tcp, &p_tcp)
+            .filter(|(_, v)| *v < f64::from(geometry.height_px));
+        if truth.sp_px.is_none() {
+            truth.region = Some(RegionClass::Gap);
+        }
+    }
+    truth
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -166,28 +190,4 @@ mod tests {
         let t3 = frame_truth(&a, &shift, &(shift * probe_at(&a, tip.x, tip.y)), &g, 0.001);
         assert!((t3.sp_px.unwrap().1 - v).abs() < 1e-6);
     }
-}
-
-/// The truth of a rendered frame: as [`frame_truth`], with the spinous-process pixel
-/// placed where the renderer shows it (compression and speed of sound included).
-pub fn rendered_frame_truth(
-    anatomy: &Anatomy,
-    renderer: &crate::render::Renderer,
-    base_from_patient: &Isometry3<f64>,
-    base_from_tcp: &Isometry3<f64>,
-    geometry: &ProbeGeometry,
-    slab: f64,
-) -> FrameTruth {
-    let mut truth = frame_truth(anatomy, base_from_patient, base_from_tcp, geometry, slab);
-    if let Some((u, v)) = truth.sp_px {
-        let patient_from_tcp = base_from_patient.inverse() * base_from_tcp;
-        let p_tcp = geometry.tcp_from_image(u, v);
-        truth.sp_px = renderer
-            .image_point(&patient_from_tcp, &p_tcp)
-            .filter(|(_, v)| *v < f64::from(geometry.height_px));
-        if truth.sp_px.is_none() {
-            truth.region = Some(RegionClass::Gap);
-        }
-    }
-    truth
 }

@@ -12,7 +12,7 @@ use spinetwin_core::localizer::Localizer;
 use spinetwin_core::metrics::MetricsCollector;
 use spinetwin_core::probe::ProbeGeometry;
 use spinetwin_core::reconstruction::{PathRecorder, measure_curves, smooth_path};
-use spinetwin_core::report::{Measured, ReportContext, ReportTruth, ScanReport};
+use spinetwin_core::report::{Measured, ReportContext, ReportTruth, ScanReport, match_curves};
 use spinetwin_core::scan_loop::{Devices, Fanout, FrameRecord, ScanObserver, run_scan};
 use std::time::Instant;
 
@@ -92,6 +92,8 @@ pub(crate) fn measure(
             spa_deg: vec![None; curves.len()],
             curves: found,
             path_error_max_mm: None,
+            truth_curve_y_m: Vec::new(),
+            lamina: None,
         };
     };
     // True tips in the init frame (the patient at rest; breathing moves it by millimetres
@@ -114,22 +116,16 @@ pub(crate) fn measure(
         .iter()
         .filter_map(|t| x_at(t.y).map(|x| (x - t.x).abs() * 1e3))
         .reduce(f64::max);
-    let spa_deg = curves
+    let truth_curve_y_m: Vec<[f64; 2]> = curves
         .iter()
-        .map(|c| {
-            let (lo, hi) = (tips[c.lower.index()].y, tips[c.upper.index()].y);
-            found
-                .iter()
-                .map(|m| (m, (m.y_upper.min(hi) - m.y_lower.max(lo)).max(0.0)))
-                .filter(|(_, overlap)| *overlap > 0.0)
-                .max_by(|a, b| a.1.total_cmp(&b.1))
-                .map(|(m, _)| m.angle_deg)
-        })
+        .map(|c| [tips[c.lower.index()].y, tips[c.upper.index()].y])
         .collect();
     Measured {
-        spa_deg,
+        spa_deg: match_curves(&found, &truth_curve_y_m),
         curves: found,
         path_error_max_mm,
+        truth_curve_y_m,
+        lamina: None,
     }
 }
 

@@ -1,11 +1,12 @@
 //! `scan --out DIR`: the reconstruction outputs of a scan (volume, coronal images, path).
 
-use anyhow::{Context, Result};
-use spinetwin_core::anatomy::typical_arc_from_s1;
+use anyhow::{Context, Result, bail};
 use spinetwin_core::config::Scenario;
 use spinetwin_core::reconstruction::{
-    Compounding, Volume, VolumeRecorder, coronal_projection, smooth_path,
+    Compounding, LaminaParams, VolumeRecorder, coronal_projection, lamina_cover, lamina_curves,
+    lamina_pairs, smooth_path,
 };
+use spinetwin_core::report::{LaminaMeasured, match_curves};
 use spinetwin_core::scan_loop::{FrameRecord, ScanObserver};
 use spinetwin_sim::scan::{PATH_SIGMA, SimScanResult};
 use std::io::Write;
@@ -19,21 +20,24 @@ fn wall() -> f64 {
     START.get_or_init(Instant::now).elapsed().as_secs_f64()
 }
 
-/// The volume the scan fills, allocated before the first frame so frames go in as they
-/// arrive: 100 mm wide, from 30 mm below the start to 40 mm past the typical length of
-/// the patient's spine to the top level, 105 mm deep, in the init frame.
+/// The volume the scan fills: its extent comes from the sweep (it grows as frames arrive
+/// and is cropped to them at the end).
 pub fn recorder(s: &Scenario, voxel: f64) -> VolumeRecorder {
-    let length = s.scan.length_mm.map_or_else(
-        || typical_arc_from_s1(s.scan.top, s.patient.height_m),
-        |l| l * 1e-3,
-    );
-    let volume = Volume::new([-0.05, -0.03, -0.03], [0.05, length + 0.04, 0.075], voxel);
     VolumeRecorder::new(
-        volume,
+        voxel,
         spinetwin_core::probe::ProbeGeometry::from(&s.probe),
         wall,
     )
 }
+
+/// Smallest swing of the lamina tilts that counts as a curve (deg): larger than the
+/// path's because each vertebra's tilt is read on its own, without smoothing.
+const LAMINA_MIN_CURVE_DEG: f64 = 6.0;
+/// A lamina tilt this far from both neighbours, the same way, is a misread (deg).
+const LAMINA_SPIKE_DEG: f64 = 12.0;
+/// Longest stretch of a curve without a visible lamina pair for its angle to count (m):
+/// about two vertebrae.
+const LAMINA_MAX_GAP_M: f64 = 0.045;
 
 /// Writes `path.csv` as frames arrive.
 pub struct PathCsv {
@@ -112,10 +116,16 @@ impl ScanObserver for PathCsv {
 
 /// Fill holes, write `volume.nrrd`, `coronal.png` and `coronal_measured.png`; print the
 /// insertion rate and the time from the last frame to the coronal image.
-pub fn write(dir: &Path, mut rec: VolumeRecorder, result: &SimScanResult) -> Result<()> {
+pub fn write(dir: &Path, rec: VolumeRecorder, result: &mut SimScanResult) -> Result<()> {
     let t0 = Instant::now();
-    let filled = rec.volume.fill_holes(4);
-    let vol = &rec.volume;
+    let insert_seconds = rec.insert_seconds;
+    let Some(mut volume) = rec.finish() else {
+        bail!(
+            "no frame reached the volume: the scan never climbed, so there is nothing to reconstruct"
+        );
+    };
+    let filled = volume.fill_holes(4);
+    let vol = &volume;
     let nrrd = dir.join("volume.nrrd");
     let mut f = std::io::BufWriter::new(
         std::fs::File::create(&nrrd).with_context(|| format!("creating {}", nrrd.display()))?,
@@ -155,6 +165,55 @@ pub fn write(dir: &Path, mut rec: VolumeRecorder, result: &SimScanResult) -> Res
             }
         }
     }
+    // The lamina lines, drawn in yellow, and the angle they give.
+    let x_at = |y: f64| {
+        smooth
+            .iter()
+            .min_by(|a, b| (a.0 - y).abs().total_cmp(&(b.0 - y).abs()))
+            .filter(|p| (p.0 - y).abs() < 0.002)
+            .map(|p| p.1)
+    };
+    let pairs = lamina_pairs(&coronal, vol, x_at, &LaminaParams::default());
+    for p in &pairs {
+        for k in 0..=40 {
+            let f = f64::from(k) / 40.0;
+            let (x, y) = (
+                p.left[0] + f * (p.right[0] - p.left[0]),
+                p.left[1] + f * (p.right[1] - p.left[1]),
+            );
+            if let Some((u, v)) = coronal.pixel_of(vol, x, y) {
+                rgb.put_pixel(u as u32, v as u32, image::Rgb([250, 220, 30]));
+            }
+        }
+    }
+    let curves = lamina_curves(&pairs, LAMINA_MIN_CURVE_DEG, LAMINA_SPIKE_DEG);
+    if let Some(m) = result.report.measured.as_mut() {
+        // Where truth is known its curves, else the curves found on the path, are where
+        // an angle is wanted; an angle is given only where the laminae cover the curve.
+        let ranges: Vec<[f64; 2]> = if m.truth_curve_y_m.is_empty() {
+            m.curves.iter().map(|c| [c.y_lower, c.y_upper]).collect()
+        } else {
+            m.truth_curve_y_m.clone()
+        };
+        let angle_deg: Vec<Option<f64>> = match_curves(&curves, &ranges)
+            .into_iter()
+            .zip(&ranges)
+            .map(|(a, r)| a.filter(|_| lamina_cover(&pairs, r[0], r[1], LAMINA_MAX_GAP_M)))
+            .collect();
+        let error_vs_cobb_deg = result.report.truth.as_ref().map(|t| {
+            angle_deg
+                .iter()
+                .zip(&t.cobb_deg)
+                .map(|(a, c)| a.map(|a| a - c))
+                .collect()
+        });
+        m.lamina = Some(LaminaMeasured {
+            pairs: pairs.len(),
+            curves,
+            angle_deg,
+            error_vs_cobb_deg,
+        });
+    }
     if let Some(m) = &result.report.measured {
         for c in &m.curves {
             for y in [c.y_lower, c.y_upper] {
@@ -168,7 +227,7 @@ pub fn write(dir: &Path, mut rec: VolumeRecorder, result: &SimScanResult) -> Res
     }
     rgb.save(dir.join("coronal_measured.png"))
         .context("writing coronal_measured.png")?;
-    let insertion = vol.frames as f64 / rec.insert_seconds.max(1e-9);
+    let insertion = vol.frames as f64 / insert_seconds.max(1e-9);
     println!(
         "  reconstruction: {} frames inserted at {:.0} frames/s, {} holes filled; last frame to coronal image {:.2} s",
         vol.frames,

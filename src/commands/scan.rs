@@ -194,6 +194,20 @@ pub fn print_summary(r: &ScanReport) {
             }),
         ),
         (
+            "lamina-line angle (coronal image)",
+            r.measured.as_ref().and_then(|m| m.lamina.as_ref()).map_or(
+                "- (needs --out)".into(),
+                |l| {
+                    let v: Vec<String> = l
+                        .angle_deg
+                        .iter()
+                        .map(|a| a.map_or("-".into(), |a| format!("{a:.1}")))
+                        .collect();
+                    format!("[{}] deg from {} vertebrae", v.join(", "), l.pairs)
+                },
+            ),
+        ),
+        (
             "time (sim / wall)",
             format!(
                 "{:.1} s / {:.2} s, {:.0}x real time",
@@ -257,7 +271,7 @@ pub fn run(args: ScanArgs) -> Result<()> {
         }
         let mut volume = crate::commands::outputs::recorder(&scenario, args.voxel_mm * 1e-3);
         let mut csv = crate::commands::outputs::PathCsv::create(dir)?;
-        let result = {
+        let mut result = {
             let observers: &mut [&mut dyn ScanObserver] =
                 &mut [&mut progress, &mut volume, &mut csv];
             run_sim_scan(&scenario, &mut spinetwin_core::scan_loop::Fanout(observers))
@@ -265,7 +279,7 @@ pub fn run(args: ScanArgs) -> Result<()> {
         };
         progress.bar.finish_and_clear();
         csv.finish()?;
-        crate::commands::outputs::write(dir, volume, &result)?;
+        crate::commands::outputs::write(dir, volume, &mut result)?;
         result
     } else if args.operator == Operator::Manual {
         spinetwin_sim::manual::run_manual_scan(&scenario, &Default::default(), &mut progress)

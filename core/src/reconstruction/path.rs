@@ -125,9 +125,19 @@ pub fn measure_curves(path: &[(f64, f64)], min_deg: f64) -> Vec<MeasuredCurve> {
             )
         })
         .collect();
+    curves_of_angles(&angle, min_deg)
+}
+
+/// Curves on a series of `(y, angle_deg)`, caudal first: alternating extrema of the angle
+/// (each at least `min_deg` from its neighbours, the most tilted points) bound the curves,
+/// and each curve's angle is the difference between its two bounding extrema.
+pub fn curves_of_angles(angle: &[(f64, f64)], min_deg: f64) -> Vec<MeasuredCurve> {
+    let Some(&first) = angle.first() else {
+        return Vec::new();
+    };
     // Alternating extrema with hysteresis `min_deg` (the most tilted points).
     let mut extrema: Vec<(f64, f64)> = Vec::new();
-    let mut candidate = angle[0];
+    let mut candidate = first;
     let mut rising: Option<bool> = None;
     for &(y, a) in &angle[1..] {
         match rising {

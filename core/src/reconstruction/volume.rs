@@ -51,6 +51,78 @@ impl Volume {
         }
     }
 
+    /// The box the voxel centres span, `(min, max)` (m, init frame).
+    pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
+        let max = [0, 1, 2].map(|k| self.origin[k] + (self.dims[k] as f64 - 1.0) * self.spacing);
+        (self.origin, max)
+    }
+
+    /// Grow the volume (keeping its grid and contents) so that it spans `[min, max]`.
+    pub fn grow_to(&mut self, min: [f64; 3], max: [f64; 3]) {
+        let (lo, hi) = self.bounds();
+        let s = self.spacing;
+        let below = [0, 1, 2].map(|k| ((lo[k] - min[k]) / s).ceil().max(0.0) as usize);
+        let above = [0, 1, 2].map(|k| ((max[k] - hi[k]) / s).ceil().max(0.0) as usize);
+        if below.iter().chain(&above).all(|&n| n == 0) {
+            return;
+        }
+        let old = self.dims;
+        let dims = [0, 1, 2].map(|k| old[k] + below[k] + above[k]);
+        let n = dims[0] * dims[1] * dims[2];
+        let (mut sum, mut count, mut max_v) = (vec![0u16; n], vec![0u8; n], vec![0u8; n]);
+        for k in 0..old[2] {
+            for j in 0..old[1] {
+                let from = (k * old[1] + j) * old[0];
+                let to = ((k + below[2]) * dims[1] + j + below[1]) * dims[0] + below[0];
+                sum[to..to + old[0]].copy_from_slice(&self.sum[from..from + old[0]]);
+                count[to..to + old[0]].copy_from_slice(&self.count[from..from + old[0]]);
+                max_v[to..to + old[0]].copy_from_slice(&self.max[from..from + old[0]]);
+            }
+        }
+        self.origin = [0, 1, 2].map(|k| self.origin[k] - below[k] as f64 * s);
+        self.dims = dims;
+        (self.sum, self.count, self.max) = (sum, count, max_v);
+    }
+
+    /// Crop to the smallest box holding every voxel a sample reached, plus `margin`
+    /// voxels; an empty volume is left as it is.
+    pub fn crop_to_filled(&mut self, margin: usize) {
+        let [nx, ny, nz] = self.dims;
+        let (mut lo, mut hi) = ([usize::MAX; 3], [0usize; 3]);
+        for k in 0..nz {
+            for j in 0..ny {
+                for i in 0..nx {
+                    if self.count[(k * ny + j) * nx + i] > 0 {
+                        for (d, v) in [i, j, k].into_iter().enumerate() {
+                            lo[d] = lo[d].min(v);
+                            hi[d] = hi[d].max(v);
+                        }
+                    }
+                }
+            }
+        }
+        if lo[0] == usize::MAX {
+            return;
+        }
+        let lo = [0, 1, 2].map(|d| lo[d].saturating_sub(margin));
+        let hi = [0, 1, 2].map(|d| (hi[d] + margin).min(self.dims[d] - 1));
+        let dims = [0, 1, 2].map(|d| hi[d] - lo[d] + 1);
+        let n = dims[0] * dims[1] * dims[2];
+        let (mut sum, mut count, mut max_v) = (vec![0u16; n], vec![0u8; n], vec![0u8; n]);
+        for k in 0..dims[2] {
+            for j in 0..dims[1] {
+                let from = ((k + lo[2]) * ny + j + lo[1]) * nx + lo[0];
+                let to = (k * dims[1] + j) * dims[0];
+                sum[to..to + dims[0]].copy_from_slice(&self.sum[from..from + dims[0]]);
+                count[to..to + dims[0]].copy_from_slice(&self.count[from..from + dims[0]]);
+                max_v[to..to + dims[0]].copy_from_slice(&self.max[from..from + dims[0]]);
+            }
+        }
+        self.origin = [0, 1, 2].map(|d| self.origin[d] + lo[d] as f64 * self.spacing);
+        self.dims = dims;
+        (self.sum, self.count, self.max) = (sum, count, max_v);
+    }
+
     #[cfg(test)]
     fn index(&self, p: &Point3<f64>) -> Option<usize> {
         let i = ((p.x - self.origin[0]) / self.spacing).round();
@@ -242,31 +314,129 @@ mod tests {
         assert!(header.contains("sizes: 180 40 140"), "{header}");
         assert_eq!(buf.len() - header_end, 180 * 40 * 140);
     }
+
+    #[test]
+    fn the_recorder_grows_with_the_sweep_and_crops_to_it() {
+        let g = ProbeGeometry::default();
+        let mut rec = VolumeRecorder::new(0.001, g, || 0.0);
+        let f = UltrasoundFrame::new(
+            0.0,
+            640,
+            480,
+            vec![100u8; 640 * 480],
+            ImagingSettings::default(),
+        )
+        .unwrap();
+        // A sweep 300 mm up the spine, drifting 20 mm left, frames 2 mm apart.
+        for n in 0..150 {
+            let y = n as f64 * 0.002;
+            rec.insert(&f, &Isometry3::translation(0.02 * y / 0.3, y, 0.0));
+        }
+        // A value written early survives the growth.
+        let early = rec.volume.clone().unwrap();
+        let v = rec.finish().unwrap();
+        let (lo, hi) = v.bounds();
+        assert!(lo[1] > -0.003 && lo[1] < 0.0, "{lo:?}");
+        assert!(hi[1] > 0.297 && hi[1] < 0.302, "{hi:?}");
+        assert!(lo[0] < -0.039 && hi[0] > 0.059, "{lo:?} {hi:?}");
+        assert!(hi[2] > 0.059 && hi[2] < 0.063, "{hi:?}");
+        assert_eq!(v.frames, 150);
+        let idx = |vol: &Volume, p: [f64; 3]| vol.index(&Point3::from(p)).unwrap();
+        let p = [0.0, 0.0, 0.02];
+        assert_eq!(v.value(idx(&v, p), Compounding::Mean), Some(100));
+        assert_eq!(early.value(idx(&early, p), Compounding::Mean), Some(100));
+        assert_eq!(
+            v.value(idx(&v, [0.055, 0.0, 0.02]), Compounding::Mean),
+            None
+        );
+    }
 }
 
-/// Inserts every climb frame into a volume as the scan runs (a scan observer).
+/// Inserts every climb frame into a volume as the scan runs (a scan observer). The
+/// volume's extent comes from the sweep: it is allocated around the first frame and grows
+/// (by at least [`VolumeRecorder::GROW_M`] or half its length along the spine) as frames
+/// leave it; call
+/// [`VolumeRecorder::finish`] to crop it to what the sweep filled.
 #[derive(Clone, Debug)]
 pub struct VolumeRecorder {
-    /// The volume.
-    pub volume: Volume,
+    /// The volume, once a frame arrived.
+    pub volume: Option<Volume>,
+    spacing: f64,
     geometry: ProbeGeometry,
     init_from_base: Option<Isometry3<f64>>,
-    /// Wall time spent inserting (s), for the benchmark; measured by the caller's clock.
+    /// Wall time spent inserting and growing (s), for the benchmark; measured by the
+    /// caller's clock.
     pub insert_seconds: f64,
     clock: fn() -> f64,
 }
 
 impl VolumeRecorder {
-    /// A recorder into `volume`; `clock` measures insertion time (wall seconds) and is
-    /// injected so the core never reads the wall clock itself.
-    pub fn new(volume: Volume, geometry: ProbeGeometry, clock: fn() -> f64) -> Self {
+    /// Smallest margin added along the spine when the volume grows (m).
+    pub const GROW_M: f64 = 0.05;
+
+    /// A recorder with voxel size `spacing` (m); `clock` measures insertion time (wall
+    /// seconds) and is injected so the core never reads the wall clock itself.
+    pub fn new(spacing: f64, geometry: ProbeGeometry, clock: fn() -> f64) -> Self {
         Self {
-            volume,
+            volume: None,
+            spacing,
             geometry,
             init_from_base: None,
             insert_seconds: 0.0,
             clock,
         }
+    }
+
+    /// Insert one frame taken at `init_from_tcp`, growing the volume to hold it.
+    pub fn insert(&mut self, frame: &UltrasoundFrame, init_from_tcp: &Isometry3<f64>) {
+        let (w, h) = (f64::from(frame.width()), f64::from(frame.height()));
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for (u, v) in [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)] {
+            let p = init_from_tcp * self.geometry.tcp_from_image(u, v);
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        let spacing = self.spacing;
+        let grow = Self::GROW_M;
+        let volume = self.volume.get_or_insert_with(|| {
+            Volume::new(
+                [lo[0] - 0.01, lo[1] - grow, lo[2] - 0.005],
+                [hi[0] + 0.01, hi[1] + grow, hi[2] + 0.005],
+                spacing,
+            )
+        });
+        let (vlo, vhi) = volume.bounds();
+        if (0..3).any(|k| lo[k] < vlo[k] || hi[k] > vhi[k]) {
+            // Geometric growth along the spine keeps the copying linear in the sweep.
+            let pad = [0.01, grow.max(0.5 * (vhi[1] - vlo[1])), 0.005];
+            volume.grow_to(
+                [0, 1, 2].map(|k| {
+                    if lo[k] < vlo[k] {
+                        lo[k] - pad[k]
+                    } else {
+                        vlo[k]
+                    }
+                }),
+                [0, 1, 2].map(|k| {
+                    if hi[k] > vhi[k] {
+                        hi[k] + pad[k]
+                    } else {
+                        vhi[k]
+                    }
+                }),
+            );
+        }
+        volume.insert(frame, init_from_tcp, &self.geometry);
+    }
+
+    /// The volume cropped to the sweep (plus one voxel), if any frame arrived.
+    pub fn finish(self) -> Option<Volume> {
+        self.volume.map(|mut v| {
+            v.crop_to_filled(1);
+            v
+        })
     }
 }
 
@@ -279,8 +449,7 @@ impl crate::scan_loop::ScanObserver for VolumeRecorder {
             return;
         }
         let t0 = (self.clock)();
-        self.volume
-            .insert(f.frame, &(init * f.arm.base_from_tcp), &self.geometry);
+        self.insert(f.frame, &(init * f.arm.base_from_tcp));
         self.insert_seconds += (self.clock)() - t0;
     }
 }
