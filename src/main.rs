@@ -1,6 +1,7 @@
 //! `spinetwin`: the command-line interface of the spinetwin digital twin.
 
 mod commands;
+mod localizer_arg;
 mod scenario_arg;
 
 use clap::{Parser, Subcommand};
@@ -32,6 +33,8 @@ enum Command {
     Dataset(commands::dataset::DatasetArgs),
     /// Robotic against manual scans per scenario, as in the paper's evaluation.
     Evaluate(commands::evaluate::EvaluateArgs),
+    /// Run the ONNX localizer over a labelled dataset: accuracy and latency per frame.
+    Localize(commands::localize::LocalizeArgs),
 }
 
 fn main() -> ExitCode {
@@ -45,6 +48,7 @@ fn main() -> ExitCode {
         Command::Frames(a) => commands::frames::run(a),
         Command::Dataset(a) => commands::dataset::run(a),
         Command::Evaluate(a) => commands::evaluate::run(a),
+        Command::Localize(a) => commands::localize::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

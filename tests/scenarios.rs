@@ -302,6 +302,20 @@ fn broken_files_name_the_file_the_key_and_what_is_allowed() {
             "allowed",
         ),
         (
+            "unknown localizer",
+            format!("{MIN}[localizer]\nkind = \"net\"\n"),
+            Kind::Key,
+            "localizer.kind",
+            "`model`",
+        ),
+        (
+            "misspelt localizer key",
+            format!("{MIN}[localizer]\nmodle = \"m.onnx\"\n"),
+            Kind::Key,
+            "localizer.modle",
+            "`model`",
+        ),
+        (
             "empty name",
             "name = \"  \"\n[patient]\n".into(),
             Kind::Invalid,

@@ -28,6 +28,7 @@ pub mod curvature;
 pub mod hal;
 pub mod localizer;
 pub mod metrics;
+pub mod onnx_localizer;
 pub mod probe;
 pub mod procedure;
 pub mod reconstruction;

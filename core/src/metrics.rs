@@ -82,6 +82,18 @@ pub struct ScanMetrics {
     pub pck_2mm: Option<f64>,
     /// Fraction within 5 mm.
     pub pck_5mm: Option<f64>,
+    /// Of the climb frames the localizer called "spinous process present" (confidence
+    /// above the acceptance threshold), the share that had one.
+    pub detection_precision: Option<f64>,
+    /// Of the climb frames with a spinous process, the share called present.
+    pub detection_recall: Option<f64>,
+    /// Of the climb frames with a region label and a region output, the share whose most
+    /// probable class is the true one.
+    pub region_accuracy: Option<f64>,
+}
+
+fn ratio(a: usize, b: usize) -> Option<f64> {
+    (b > 0).then(|| a as f64 / b as f64)
 }
 
 /// Collects [`ScanMetrics`] as a [`ScanObserver`].
@@ -102,6 +114,12 @@ pub struct MetricsCollector {
     contact_lost_max_s: f64,
     scanned_length: f64,
     last_t: Option<f64>,
+    threshold: f64,
+    true_pos: usize,
+    false_pos: usize,
+    false_neg: usize,
+    region_right: usize,
+    region_total: usize,
 }
 
 impl MetricsCollector {
@@ -123,7 +141,20 @@ impl MetricsCollector {
             contact_lost_max_s: 0.0,
             scanned_length: 0.0,
             last_t: None,
+            threshold: 0.5,
+            true_pos: 0,
+            false_pos: 0,
+            false_neg: 0,
+            region_right: 0,
+            region_total: 0,
         }
+    }
+
+    /// Count a detection as "present" above `threshold` (the Kalman filter's
+    /// acceptance threshold; 0.5 unless set).
+    pub fn with_detection_threshold(mut self, threshold: f64) -> Self {
+        self.threshold = threshold;
+        self
     }
 
     /// The metrics so far.
@@ -151,6 +182,9 @@ impl MetricsCollector {
             localization_error_mm: SignedStats::of(&self.localization_mm),
             pck_2mm: pck(2.0),
             pck_5mm: pck(5.0),
+            detection_precision: ratio(self.true_pos, self.true_pos + self.false_pos),
+            detection_recall: ratio(self.true_pos, self.true_pos + self.false_neg),
+            region_accuracy: ratio(self.region_right, self.region_total),
         }
     }
 }
@@ -163,6 +197,21 @@ impl ScanObserver for MetricsCollector {
         self.frames += 1;
         self.estimate_px
             .push(self.geometry.offset_px(f.track.estimate_px));
+        if let Some(truth) = f.frame.truth {
+            let present = f.detection.is_some_and(|d| d.confidence > self.threshold);
+            match (present, truth.sp_px.is_some()) {
+                (true, true) => self.true_pos += 1,
+                (true, false) => self.false_pos += 1,
+                (false, true) => self.false_neg += 1,
+                (false, false) => {}
+            }
+            if let (Some(class), Some(p)) = (truth.region, f.detection.and_then(|d| d.region)) {
+                self.region_total += 1;
+                if p.argmax().0 == class {
+                    self.region_right += 1;
+                }
+            }
+        }
         let Some((u, v)) = f.frame.truth.and_then(|t| t.sp_px) else {
             return;
         };

@@ -75,6 +75,8 @@ pub struct ScanReport {
     pub scenario: String,
     /// Backend (`sim`, `hw`, ...).
     pub backend: String,
+    /// The localizer: `oracle` or the model file.
+    pub localizer: String,
     /// Whether the scan finished normally.
     pub completed: bool,
     /// Why it aborted.
@@ -126,6 +128,12 @@ pub struct ScanReport {
     pub pck_2mm: Option<f64>,
     /// PCK at 5 mm.
     pub pck_5mm: Option<f64>,
+    /// Detection precision of "spinous process present" against truth.
+    pub detection_precision: Option<f64>,
+    /// Detection recall of "spinous process present" against truth.
+    pub detection_recall: Option<f64>,
+    /// Region classification accuracy against truth.
+    pub region_accuracy: Option<f64>,
     /// The full metrics.
     pub metrics: ScanMetrics,
     /// The procedure's transitions.
@@ -145,6 +153,8 @@ pub struct ReportContext {
     pub scenario: String,
     /// Backend name.
     pub backend: String,
+    /// Localizer name (`oracle` or the model file).
+    pub localizer: String,
     /// Wall time (s).
     pub wall_time_s: f64,
     /// Reached level by the length prior.
@@ -168,6 +178,7 @@ impl ScanReport {
         Self {
             scenario: ctx.scenario,
             backend: ctx.backend,
+            localizer: ctx.localizer,
             completed: outcome.completed(),
             abort_reason: outcome.abort_reason.as_ref().map(|r| r.to_string()),
             sim_time_s,
@@ -196,6 +207,9 @@ impl ScanReport {
             localization_error_mean_mm: metrics.localization_error_mm.map(|s| s.mean),
             pck_2mm: metrics.pck_2mm,
             pck_5mm: metrics.pck_5mm,
+            detection_precision: metrics.detection_precision,
+            detection_recall: metrics.detection_recall,
+            region_accuracy: metrics.region_accuracy,
             metrics,
             outcome,
             spa_error_deg: match (&ctx.measured, &ctx.truth) {

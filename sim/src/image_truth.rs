@@ -98,8 +98,15 @@ pub fn frame_truth(
     }
 }
 
-/// The truth of a rendered frame: as [`frame_truth`], with the spinous-process pixel
-/// placed where the renderer shows it (compression and speed of sound included).
+/// How far the first bone echo on the tip's image line may lie from the tip (m) for
+/// the rendered frame to show the spinous process.
+pub const RENDERED_TIP_TOLERANCE: f64 = 0.003;
+
+/// The truth of a rendered frame: as [`frame_truth`], but only where the image shows the
+/// spinous process: the first bone the tip's image line meets must lie within
+/// [`RENDERED_TIP_TOLERANCE`] of the tip (the image plane is thin; a tip in the truth
+/// slab that the plane misses is not in the picture), and the pixel is that echo's, as
+/// the renderer places it (compression and speed of sound included).
 pub fn rendered_frame_truth(
     anatomy: &Anatomy,
     renderer: &crate::render::Renderer,
@@ -111,9 +118,14 @@ pub fn rendered_frame_truth(
     let mut truth = frame_truth(anatomy, base_from_patient, base_from_tcp, geometry, slab);
     if let Some((u, v)) = truth.sp_px {
         let patient_from_tcp = base_from_patient.inverse() * base_from_tcp;
-        let p_tcp = geometry.tcp_from_image(u, v);
+        let mut p_tcp = geometry.tcp_from_image(u, v);
         truth.sp_px = renderer
-            .image_point(&patient_from_tcp, &p_tcp)
+            .first_bone(&patient_from_tcp, p_tcp.x)
+            .filter(|t| (t - p_tcp.z).abs() <= RENDERED_TIP_TOLERANCE)
+            .and_then(|t| {
+                p_tcp.z = t;
+                renderer.image_point(&patient_from_tcp, &p_tcp)
+            })
             .filter(|(_, v)| *v < f64::from(geometry.height_px));
         if truth.sp_px.is_none() {
             truth.region = Some(RegionClass::Gap);

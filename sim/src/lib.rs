@@ -5,6 +5,7 @@
 //! model and the B-mode renderer build on them.
 
 pub mod anatomy;
+pub mod cohort;
 pub mod contact;
 pub mod dataset;
 pub mod error;

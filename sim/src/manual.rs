@@ -179,6 +179,7 @@ pub fn run_manual_scan(
     let ctx = ReportContext {
         scenario: scenario.name.clone(),
         backend: "sim, manual sonographer".into(),
+        localizer: "none (manual sweep, no image feedback)".into(),
         wall_time_s: wall.elapsed().as_secs_f64(),
         top_level_reached: Some(typical_level_at(y1 - y0, scenario.patient.height_m)),
         levels_counted: None,

@@ -129,14 +129,18 @@ pub(crate) fn measure(
     }
 }
 
+/// The scenario's oracle localizer (ground truth with the noise of `[sim.oracle]`).
+pub fn oracle_for(scenario: &Scenario) -> OracleLocalizer {
+    OracleLocalizer::new(scenario.sim.oracle, sub_seed(scenario.seed, 2))
+}
+
 /// Run one scan of `scenario` with the oracle localizer; every event also goes to
 /// `observer` (progress, logging).
 pub fn run_sim_scan(
     scenario: &Scenario,
     observer: &mut dyn ScanObserver,
 ) -> Result<SimScanResult, SimError> {
-    let mut oracle = OracleLocalizer::new(scenario.sim.oracle, sub_seed(scenario.seed, 2));
-    run_sim_scan_with(scenario, &mut oracle, observer)
+    run_sim_scan_with(scenario, &mut oracle_for(scenario), observer)
 }
 
 /// Run one scan with any localizer.
@@ -161,7 +165,8 @@ pub fn run_sim_scan_with(
     let mut metrics = MetricsCollector::new(
         ProbeGeometry::from(&scenario.probe),
         scenario.scan.contact_threshold_n,
-    );
+    )
+    .with_detection_threshold(scenario.gains.kalman.threshold);
     let mut levels = Levels::default();
     let mut path = PathRecorder::new(ProbeGeometry::from(&scenario.probe));
     let outcome = {
@@ -180,6 +185,7 @@ pub fn run_sim_scan_with(
     let ctx = ReportContext {
         scenario: scenario.name.clone(),
         backend: "sim".into(),
+        localizer: localizer.name().to_owned(),
         wall_time_s: wall.elapsed().as_secs_f64(),
         top_level_reached: Some(typical_level_at(levels.climbed, scenario.patient.height_m)),
         levels_counted: levels.counted,

@@ -9,9 +9,16 @@ use std::path::PathBuf;
 /// Arguments of `spinetwin dataset`.
 #[derive(Args, Debug)]
 pub struct DatasetArgs {
-    /// Scenario files (one or more): each gives a straight and a wandering sweep.
-    #[arg(long = "scenario", required = true)]
+    /// Scenario files: each gives a straight and a wandering sweep.
+    #[arg(long = "scenario", required_unless_present = "cohort")]
     pub scenarios: Vec<PathBuf>,
+    /// Also this many generated patients (straight to severe; their scenario files are
+    /// written to `patients/` in the output folder).
+    #[arg(long)]
+    pub cohort: Option<usize>,
+    /// Seed of the generated cohort (other seeds give other patients).
+    #[arg(long, default_value_t = 1)]
+    pub cohort_seed: u64,
     /// Output folder: `frames/*.png` and `labels.jsonl`.
     #[arg(long)]
     pub out: PathBuf,
@@ -33,10 +40,24 @@ pub fn run(args: DatasetArgs) -> Result<()> {
             .with_context(|| format!("creating {}", labels_path.display()))?,
     );
     let mut total = 0;
+    let mut scenarios = Vec::new();
     for path in &args.scenarios {
-        let s = load_scenario(path)?;
+        scenarios.push(load_scenario(path)?);
+    }
+    if let Some(n) = args.cohort {
+        let dir = args.out.join("patients");
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        for i in 0..n {
+            let s = spinetwin_sim::cohort::cohort_patient(args.cohort_seed, i);
+            let path = dir.join(format!("{}.toml", s.name));
+            std::fs::write(&path, toml::to_string(&s)?)
+                .with_context(|| format!("writing {}", path.display()))?;
+            scenarios.push(s);
+        }
+    }
+    for s in &scenarios {
         let n = spinetwin_sim::dataset::export_scenario(
-            &s,
+            s,
             &args.out,
             args.step_mm * 1e-3,
             &mut labels,

@@ -6,6 +6,7 @@ pub mod check;
 pub mod dataset;
 pub mod evaluate;
 pub mod frames;
+pub mod localize;
 pub mod outputs;
 pub mod scan;
 pub mod tune;

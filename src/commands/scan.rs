@@ -1,6 +1,7 @@
 //! `spinetwin scan`: one closed-loop scan, with a progress bar, a summary table and a
 //! JSON report.
 
+use crate::localizer_arg::{self, LocalizerChoice};
 use crate::scenario_arg;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
@@ -10,7 +11,7 @@ use spinetwin_core::procedure::Transition;
 use spinetwin_core::report::ScanReport;
 use spinetwin_core::scan_loop::ScanObserver;
 use spinetwin_sim::anatomy::Anatomy;
-use spinetwin_sim::scan::run_sim_scan;
+use spinetwin_sim::scan::run_sim_scan_with;
 use std::path::PathBuf;
 
 /// Which backend drives the scan.
@@ -43,6 +44,13 @@ pub struct ScanArgs {
     /// Who holds the probe.
     #[arg(long, value_enum, default_value_t = Operator::Robot)]
     pub operator: Operator,
+    /// Localizer: the learned network on rendered frames, or the simulation's oracle;
+    /// default: the scenario's `[localizer] kind` (the network unless it says otherwise).
+    #[arg(long, value_enum)]
+    pub localizer: Option<LocalizerChoice>,
+    /// ONNX model file for the network (default: the scenario's, else the shipped model).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
     /// Gains file (TOML, the `[gains]` tables at top level) replacing the scenario's gains.
     #[arg(long)]
     pub gains: Option<PathBuf>,
@@ -128,8 +136,8 @@ fn fmt(v: Option<f64>, digits: usize) -> String {
 /// Print the summary table.
 pub fn print_summary(r: &ScanReport) {
     println!(
-        "scan of `{}` on the {} backend (simulated: synthetic patient, oracle localizer)",
-        r.scenario, r.backend
+        "scan of `{}` on the {} backend (simulated: synthetic patient and images; localizer {})",
+        r.scenario, r.backend, r.localizer
     );
     let rows = [
         ("completed", r.completed.to_string()),
@@ -230,6 +238,15 @@ pub fn run(args: ScanArgs) -> Result<()> {
     if args.backend == Backend::Hw {
         bail!("the hardware backend is not implemented yet; nothing was moved");
     }
+    let mut localizer = if args.operator == Operator::Robot {
+        Some(localizer_arg::build(
+            args.localizer,
+            args.model.as_deref(),
+            &mut scenario,
+        )?)
+    } else {
+        None
+    };
     let anatomy = Anatomy::generate(&scenario.patient);
     let top = anatomy.vertebrae[scenario.scan.top.index()].sp_tip.y - anatomy.vertebrae[0].sp_tip.y;
     let length_mm = scenario.scan.length_mm.unwrap_or(top * 1e3).max(1.0);
@@ -274,8 +291,15 @@ pub fn run(args: ScanArgs) -> Result<()> {
         let mut result = {
             let observers: &mut [&mut dyn ScanObserver] =
                 &mut [&mut progress, &mut volume, &mut csv];
-            run_sim_scan(&scenario, &mut spinetwin_core::scan_loop::Fanout(observers))
-                .context("simulation failed")?
+            let localizer = localizer
+                .as_deref_mut()
+                .context("--out needs the robot operator")?;
+            run_sim_scan_with(
+                &scenario,
+                localizer,
+                &mut spinetwin_core::scan_loop::Fanout(observers),
+            )
+            .context("simulation failed")?
         };
         progress.bar.finish_and_clear();
         csv.finish()?;
@@ -285,7 +309,10 @@ pub fn run(args: ScanArgs) -> Result<()> {
         spinetwin_sim::manual::run_manual_scan(&scenario, &Default::default(), &mut progress)
             .context("simulation failed")?
     } else {
-        run_sim_scan(&scenario, &mut progress).context("simulation failed")?
+        let localizer = localizer
+            .as_deref_mut()
+            .context("the robot operator needs a localizer")?;
+        run_sim_scan_with(&scenario, localizer, &mut progress).context("simulation failed")?
     };
     progress.bar.finish_and_clear();
     if let Some(mut w) = progress.trace.take() {

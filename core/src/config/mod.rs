@@ -4,6 +4,7 @@
 
 mod error;
 mod gains;
+mod localizer;
 mod patient;
 mod scan;
 mod sim;
@@ -13,6 +14,7 @@ pub use error::ConfigError;
 pub use gains::{
     ForceGains, Gains, KalmanGains, LateralGains, MomentGains, RegionGains, RegionSetting, YawGains,
 };
+pub use localizer::{LocalizerConfig, LocalizerKind};
 pub use patient::{Breathing, Curve, Patient, RegionPair, Side};
 pub use scan::{Expect, ProbeConfig, ScanConfig, Workspace};
 pub use sim::{Fault, FaultKind, FtConfig, OracleConfig, SimConfig};
@@ -49,6 +51,9 @@ pub struct Scenario {
     /// Simulation backend settings.
     #[serde(default)]
     pub sim: SimConfig,
+    /// Which localizer the scan uses.
+    #[serde(default)]
+    pub localizer: LocalizerConfig,
 }
 
 impl Scenario {
@@ -64,6 +69,7 @@ impl Scenario {
             gains: Gains::default(),
             expect: Expect::default(),
             sim: SimConfig::default(),
+            localizer: LocalizerConfig::default(),
         }
     }
 

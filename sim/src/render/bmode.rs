@@ -260,6 +260,20 @@ impl Renderer {
         Some((u, z / (p.depth / f64::from(p.height_px))))
     }
 
+    /// Distance along the line at `x_tcp` from the probe face to the first bone surface
+    /// it meets in the undeformed anatomy (m), if any within the image depth.
+    pub fn first_bone(&self, patient_from_tcp: &Isometry3<f64>, x_tcp: f64) -> Option<f64> {
+        let o = patient_from_tcp * Point3::new(x_tcp, 0.0, -BACKOFF);
+        let d: Vector3<f64> = patient_from_tcp.rotation * Vector3::z();
+        first_hit(
+            &self.scene.bone,
+            [o.x, o.y, o.z],
+            [d.x, d.y, d.z],
+            BACKOFF + self.params.depth + 0.02,
+        )
+        .map(|h| h.t - BACKOFF)
+    }
+
     /// Render one line into complex baseband samples (rows of the image).
     fn line(&self, patient_from_tcp: &Isometry3<f64>, x_tcp: f64, out: &mut [(f64, f64)]) {
         out.iter_mut().for_each(|v| *v = (0.0, 0.0));

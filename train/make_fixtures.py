@@ -1,0 +1,31 @@
+"""Write the small ONNX files the Rust tests load (untrained, tiny preset):
+``core/tests/fixtures/tiny-localizer.onnx`` keeps the contract,
+``core/tests/fixtures/wrong-heatmap-size.onnx`` says a heatmap size it does not have, and
+``core/tests/fixtures/no-contract.onnx`` has no contract metadata.
+Run: ``python train/make_fixtures.py`` (from the repository root)."""
+
+import os
+
+import onnx
+import torch
+
+from spinetwin_train.export import export
+from spinetwin_train.model import LocalizerNet
+from spinetwin_train.presets import PRESETS
+
+out = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "core", "tests", "fixtures")
+os.makedirs(out, exist_ok=True)
+torch.manual_seed(0)
+p = PRESETS["tiny"]
+net = LocalizerNet(p).eval()
+good = os.path.join(out, "tiny-localizer.onnx")
+export(net, p, good, {"data": "none: an untrained test fixture"})
+m = onnx.load(good)
+for q in m.metadata_props:
+    if q.key == "spinetwin.heatmap_size":
+        q.value = str(p.heatmap_size * 2)
+onnx.save(m, os.path.join(out, "wrong-heatmap-size.onnx"))
+m = onnx.load(good)
+del m.metadata_props[:]
+onnx.save(m, os.path.join(out, "no-contract.onnx"))
+print("fixtures written to", out)

@@ -1,0 +1,129 @@
+"""Evaluate a localizer on a dataset: localization error (px and mm), PCK at 2 and 5 mm,
+detection precision/recall of "spinous process present" and region accuracy with a
+confusion matrix. ``python -m spinetwin_train.evaluate --model M.onnx --data DIR``
+runs the exported ONNX file (onnxruntime) on the frames, as the Rust core would."""
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+from . import MM_PER_PX_AXIAL, MM_PER_PX_LATERAL, REGIONS
+from .targets import heatmap_to_frame, peak
+
+ACCEPT = 0.5
+"""Peak value above which a detection is accepted (the paper's threshold)."""
+
+
+def metrics(pred_xy, conf, region_pred, frames) -> dict:
+    """Perception metrics of predictions against the labels of `frames`.
+
+    Localization error and PCK are over frames with a visible spinous process, using the
+    heatmap peak whatever its value; detection counts a peak above 0.5 as "present"."""
+    vis = frames.visible
+    err_px = pred_xy[vis] - frames.xy_px[vis]
+    err_mm = np.hypot(err_px[:, 0] * MM_PER_PX_LATERAL, err_px[:, 1] * MM_PER_PX_AXIAL)
+    detected = conf > ACCEPT
+    tp = int(np.sum(detected & vis))
+    fp = int(np.sum(detected & ~vis))
+    fn = int(np.sum(~detected & vis))
+    k = len(REGIONS)
+    confusion = np.zeros((k, k), dtype=int)
+    for t, p in zip(frames.region, region_pred):
+        confusion[t, p] += 1
+    out = {
+        "frames": int(len(vis)),
+        "visible_frames": int(vis.sum()),
+        "localization_error_mean_px": float(np.mean(np.hypot(err_px[:, 0], err_px[:, 1]))) if len(err_px) else None,
+        "localization_error_mean_mm": float(np.mean(err_mm)) if len(err_mm) else None,
+        "lateral_error_mean_mm": float(np.mean(np.abs(err_px[:, 0]) * MM_PER_PX_LATERAL)) if len(err_px) else None,
+        "pck_2mm": float(np.mean(err_mm <= 2.0)) if len(err_mm) else None,
+        "pck_5mm": float(np.mean(err_mm <= 5.0)) if len(err_mm) else None,
+        "detection_precision": tp / (tp + fp) if tp + fp else None,
+        "detection_recall": tp / (tp + fn) if tp + fn else None,
+        "region_accuracy": float(np.mean(region_pred == frames.region)),
+        "region_confusion": {"classes": list(REGIONS), "rows_true_cols_predicted": confusion.tolist()},
+    }
+    return out
+
+
+def decode(heat: np.ndarray, logits: np.ndarray):
+    """Heatmaps (N, 1, H, W) and logits (N, 4) -> frame px (N, 2), confidence, region."""
+    n, _, h, _ = heat.shape
+    xy = np.zeros((n, 2))
+    conf = np.zeros(n)
+    for i in range(n):
+        x, y, v = peak(heat[i, 0])
+        xy[i] = heatmap_to_frame(np.array([x, y]), h)
+        conf[i] = v
+    return xy, conf, np.argmax(logits, axis=1)
+
+
+@torch.no_grad()
+def evaluate(net, frames, preset, batch: int = 64) -> dict:
+    """Metrics of a PyTorch network on preprocessed frames."""
+    heats, logits = [], []
+    for s in range(0, len(frames), batch):
+        x = torch.from_numpy(frames.inputs[s : s + batch].astype(np.float32))[:, None]
+        h, lg = net(x)
+        heats.append(h.numpy())
+        logits.append(lg.numpy())
+    xy, conf, reg = decode(np.concatenate(heats), np.concatenate(logits))
+    return metrics(xy, conf, reg, frames)
+
+
+def run_onnx(model_path: str, raw_frames: np.ndarray):
+    """Run the exported model with onnxruntime on uint8 frames (N, 480, 640); returns the
+    heatmaps, logits and the mean latency per frame (s)."""
+    import onnxruntime as ort
+
+    sess = ort.InferenceSession(model_path, providers=["CPUExecutionProvider"])
+    heats, logits, times = [], [], []
+    for f in raw_frames:
+        x = (f.astype(np.float32) / 255.0)[None, None]
+        t = time.perf_counter()
+        h, lg = sess.run(["heatmap", "region_logits"], {"frame": x})
+        times.append(time.perf_counter() - t)
+        heats.append(h)
+        logits.append(lg)
+    return np.concatenate(heats), np.concatenate(logits), float(np.median(times))
+
+
+def main(argv=None):
+    from . import data as ds
+
+    ap = argparse.ArgumentParser(description="evaluate an exported localizer (ONNX)")
+    ap.add_argument("--model", required=True)
+    ap.add_argument("--data", action="append", required=True)
+    ap.add_argument("--limit", type=int, help="at most this many frames per folder")
+    ap.add_argument("--json", help="also write the metrics here")
+    a = ap.parse_args(argv)
+    results = {}
+    for folder in a.data:
+        labels = ds.read_labels(folder)[: a.limit]
+        import os
+
+        raw = np.stack([ds.load_png(os.path.join(folder, r["frame"])) for r in labels])
+        frames = ds.Frames(
+            np.zeros((len(labels), 1, 1), np.float16),
+            np.array([(r["x_px"], r["y_px"]) if r["visible"] else (np.nan, np.nan) for r in labels], float),
+            np.array([bool(r["visible"]) for r in labels]),
+            np.array([REGIONS.index(r["region"]) for r in labels]),
+            [r["scenario"] for r in labels],
+        )
+        heat, logits, latency = run_onnx(a.model, raw)
+        xy, conf, reg = decode(heat, logits)
+        m = metrics(xy, conf, reg, frames)
+        m["onnxruntime_latency_median_ms"] = latency * 1e3
+        m["patients"] = frames.patients()
+        results[folder] = m
+        print(f"{folder} (synthetic images): {json.dumps(m, indent=1)}")
+    if a.json:
+        with open(a.json, "w", encoding="utf-8") as f:
+            json.dump(results, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
