@@ -4,13 +4,28 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+use spinetwin_core::anatomy::SpineRegion;
 use spinetwin_core::config::load_scenario;
+use spinetwin_core::controller::CycleRecord;
 use spinetwin_core::onnx_localizer::OnnxLocalizer;
+use spinetwin_core::scan_loop::ScanObserver;
 use spinetwin_sim::scan::{run_sim_scan, run_sim_scan_with};
 use std::path::PathBuf;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Which region the schedule ran in, cycle by cycle while climbing.
+#[derive(Default)]
+struct Regions(Vec<SpineRegion>);
+
+impl ScanObserver for Regions {
+    fn on_cycle(&mut self, r: &CycleRecord) {
+        if self.0.last() != Some(&r.region) {
+            self.0.push(r.region);
+        }
+    }
 }
 
 fn compare(name: &str) {
@@ -19,7 +34,27 @@ fn compare(name: &str) {
     s.sim.render = true;
     let mut model =
         OnnxLocalizer::load(&root().join("assets/models/spinetwin-localizer.onnx")).unwrap();
-    let learned = run_sim_scan_with(&s, &mut model, &mut ()).unwrap().report;
+    let mut regions = Regions::default();
+    let learned = run_sim_scan_with(&s, &mut model, &mut regions)
+        .unwrap()
+        .report;
+    // The network's region head drives the schedule (force setpoint, pitch gain) through
+    // the hysteresis: from the sacrum through the lumbar spine to the thoracic spine,
+    // without flickering back and forth.
+    assert_eq!(
+        regions.0.first(),
+        Some(&SpineRegion::Sacrum),
+        "{:?}",
+        regions.0
+    );
+    assert_eq!(
+        regions.0.last(),
+        Some(&SpineRegion::Thoracic),
+        "{:?}",
+        regions.0
+    );
+    assert!(regions.0.contains(&SpineRegion::Lumbar), "{:?}", regions.0);
+    assert!(regions.0.len() <= 5, "switches: {:?}", regions.0);
     let (o, l) = (
         oracle.deviation_mean_abs_mm.unwrap(),
         learned.deviation_mean_abs_mm.unwrap(),

@@ -1,6 +1,6 @@
 """The localizer network: a ResNet18-style backbone, three deconvolutions and a 1x1
 convolution to a heatmap (Xiao et al.'s simple baseline, as the paper uses), plus a
-region classification head on the pooled backbone features."""
+region classification head on the pooled backbone features (mean and max, small MLP)."""
 
 import numpy as np
 import torch
@@ -63,12 +63,17 @@ class LocalizerNet(nn.Module):
             cin = p.deconv_filters
         self.deconv = nn.Sequential(*deconv)
         self.final = nn.Conv2d(cin, 1, 1)
-        self.region = nn.Linear(w[-1], len(REGIONS))
+        # Region head: mean- and max-pooled backbone features through a small MLP (the
+        # maximum keeps where the strongest echo is, which tells the regions apart).
+        self.region = nn.Sequential(
+            nn.Linear(2 * w[-1], 64), nn.ReLU(inplace=True), nn.Linear(64, len(REGIONS))
+        )
 
     def forward(self, x):
         f = self.backbone(self.stem(x))
         heat = self.final(self.deconv(f))
-        logits = self.region(f.mean(dim=(2, 3)))
+        pooled = torch.cat([f.mean(dim=(2, 3)), f.amax(dim=(2, 3))], dim=1)
+        logits = self.region(pooled)
         return heat, logits
 
 
@@ -108,3 +113,25 @@ class ExportedLocalizer(nn.Module):
     def forward(self, frame):
         x = torch.matmul(torch.matmul(self.rh, frame), self.rw_t)
         return self.net(x)
+
+
+def imagenet_resnet18_keys(state: dict) -> dict:
+    """Map a torchvision ``resnet18`` state dict (ImageNet weights the user has locally)
+    onto :class:`LocalizerNet` (paper preset) names: the RGB stem is summed to one grey
+    channel, ``fc`` is dropped (the heads train from scratch)."""
+    out = {}
+    for k, v in state.items():
+        if k.startswith("fc."):
+            continue
+        if k == "conv1.weight":
+            out["stem.0.weight"] = v.sum(dim=1, keepdim=True)
+            continue
+        if k.startswith("bn1."):
+            out["stem.1." + k[4:]] = v
+            continue
+        if k.startswith("layer"):
+            layer, block, rest = k[5:].split(".", 2)
+            idx = (int(layer) - 1) * 2 + int(block)
+            rest = rest.replace("downsample.", "down.")
+            out[f"backbone.{idx}.{rest}"] = v
+    return out

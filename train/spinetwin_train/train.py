@@ -18,7 +18,7 @@ from . import data as ds
 from .augment import augment
 from .evaluate import evaluate
 from .export import export
-from .model import LocalizerNet
+from .model import LocalizerNet, imagenet_resnet18_keys
 from .presets import PRESETS
 from .targets import frame_to_input, gaussian_targets, input_to_heatmap
 
@@ -36,9 +36,10 @@ def train(train_frames, val_frames, preset, epochs=None, minutes=None, seed=0, l
     rng = np.random.default_rng(seed)
     net = LocalizerNet(preset)
     if pretrained:
-        state = torch.load(pretrained, map_location="cpu")
-        missing = net.load_state_dict(state, strict=False)
-        log(f"loaded {pretrained}: {missing}")
+        state = imagenet_resnet18_keys(torch.load(pretrained, map_location="cpu"))
+        result = net.load_state_dict(state, strict=False)
+        log(f"loaded ImageNet weights from {pretrained}; trained from scratch: "
+            f"{sorted({k.split('.')[0] for k in result.missing_keys})}")
     opt = torch.optim.Adam(net.parameters(), lr=preset.lr)
     epochs = epochs or preset.epochs
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs)

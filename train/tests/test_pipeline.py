@@ -151,3 +151,31 @@ def test_tiny_train_export_round_trip(tmp_path):
     xy, conf, reg = decode(heat, logits)
     m = metrics(xy, conf, reg, fr.subset(np.arange(16) < 4))
     assert 0.0 <= m["pck_5mm"] <= 1.0 and m["frames"] == 4
+
+
+def test_paper_preset_is_resnet18_with_a_56x56_heatmap_and_takes_imagenet_weights():
+    from spinetwin_train.model import imagenet_resnet18_keys
+
+    p = PRESETS["paper"]
+    net = LocalizerNet(p).eval()
+    with torch.no_grad():
+        heat, logits = net(torch.zeros(1, 1, 224, 224))
+    assert heat.shape == (1, 1, 56, 56) and logits.shape == (1, 4)
+    deconvs = [m for m in net.deconv if isinstance(m, torch.nn.ConvTranspose2d)]
+    assert len(deconvs) == 3
+    assert all(d.out_channels == 256 and d.kernel_size == (4, 4) and d.stride == (2, 2) for d in deconvs)
+    # A torchvision-style ResNet18 state dict (names as torchvision writes them) maps onto
+    # every backbone weight.
+    ours = net.state_dict()
+    tv = {"conv1.weight": torch.ones(64, 3, 7, 7), "fc.weight": torch.zeros(1000, 512)}
+    for k, v in ours.items():
+        if k.startswith("stem.1."):
+            tv["bn1." + k[7:]] = v
+        elif k.startswith("backbone."):
+            i, rest = k[9:].split(".", 1)
+            tv[f"layer{int(i) // 2 + 1}.{int(i) % 2}.{rest.replace('down.', 'downsample.')}"] = v
+    mapped = imagenet_resnet18_keys(tv)
+    backbone = {k for k in ours if k.startswith(("stem.", "backbone."))}
+    assert set(mapped) == backbone
+    assert torch.all(mapped["stem.0.weight"] == 3.0)
+    net.load_state_dict(mapped, strict=False)
