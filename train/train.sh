@@ -14,7 +14,7 @@ $BIN dataset --scenario scenarios/phantom.toml --scenario scenarios/mild.toml \
   --scenario scenarios/lordotic.toml --out "$OUT/data/test" --step-mm 1.5
 cd train
 PYTHONPATH=. "$PY" -m spinetwin_train.train --data "../$OUT/data/train" --val-data "../$OUT/data/val" \
-  --preset cpu --epochs 16 --out "../$OUT/model.onnx"
+  --preset cpu --epochs 20 --out "../$OUT/model.onnx"
 PYTHONPATH=. "$PY" -m spinetwin_train.evaluate --model "../$OUT/model.onnx" --data "../$OUT/data/test" \
   --json "../$OUT/evaluation.json"
 PYTHONPATH=. "$PY" -m spinetwin_train.bench --model "../$OUT/model.onnx" --data "../$OUT/data/test" \
