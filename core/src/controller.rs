@@ -115,6 +115,7 @@ pub struct ScanController {
     last_position_init: Vector3<f64>,
     last_position_base: Option<Vector3<f64>>,
     climbed: f64,
+    last_seen_climbed: f64,
 }
 
 fn pose_is_finite(p: &Isometry3<f64>) -> bool {
@@ -163,6 +164,7 @@ impl ScanController {
             last_position_init: Vector3::zeros(),
             last_position_base: None,
             climbed: 0.0,
+            last_seen_climbed: 0.0,
         }
     }
 
@@ -237,6 +239,7 @@ impl ScanController {
             }
         }
         if step.accepted && self.procedure.state() == ScanState::Scan {
+            self.last_seen_climbed = self.climbed;
             let sp_init = init_from_tcp * self.geometry.tcp_from_image(step.estimate_px, 0.0);
             self.heading.push(sp_init.x, sp_init.y);
         }
@@ -299,6 +302,7 @@ impl ScanController {
             non_finite,
             position_init,
             scanned_length: self.climbed,
+            unseen_length: self.climbed - self.last_seen_climbed,
             level: self.levels.level(),
         };
         let mut transition = self.procedure.step(&input).cloned();

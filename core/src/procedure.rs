@@ -78,6 +78,13 @@ pub enum AbortReason {
         /// The limit (s).
         limit_s: f64,
     },
+    /// The climb went too far without an accepted detection of the spinous process.
+    SpineLost {
+        /// Climb since the last accepted detection (mm).
+        unseen_mm: f64,
+        /// The limit (mm).
+        limit_mm: f64,
+    },
     /// Contact force below threshold for too long during the climb.
     ContactLost {
         /// How long (s).
@@ -130,6 +137,13 @@ impl fmt::Display for AbortReason {
                     "no ultrasound frame for {age_s:.2} s (limit {limit_s:.2} s)"
                 )
             }
+            Self::SpineLost {
+                unseen_mm,
+                limit_mm,
+            } => write!(
+                f,
+                "no spinous process accepted over the last {unseen_mm:.0} mm of climb (limit {limit_mm:.0} mm)"
+            ),
             Self::ContactLost {
                 duration_s,
                 grace_s,
@@ -230,6 +244,9 @@ pub struct ProcedureInput {
     pub position_init: Vector3<f64>,
     /// Length climbed along the probe's +y since the scan phase began (m).
     pub scanned_length: f64,
+    /// Length climbed since the last accepted detection, or since the scan phase began
+    /// when there was none (m).
+    pub unseen_length: f64,
     /// The counted vertebral level.
     pub level: VertebraLevel,
 }
@@ -247,6 +264,8 @@ pub struct ProcedureLimits {
     pub contact_threshold_n: f64,
     /// Contact-loss grace (s).
     pub contact_grace_s: f64,
+    /// Climb without an accepted detection that aborts (m).
+    pub spine_lost: f64,
     /// Force sample timeout (s).
     pub sensor_timeout_s: f64,
     /// Frame timeout (s).
@@ -276,6 +295,7 @@ impl ProcedureLimits {
             f_crit_n: s.gains.force.f_crit_n,
             contact_threshold_n: c.contact_threshold_n,
             contact_grace_s: c.contact_grace_s,
+            spine_lost: c.spine_lost_mm * 1e-3,
             sensor_timeout_s: c.sensor_timeout_s,
             frame_timeout_s: c.frame_timeout_s,
             approach_max: c.approach_max_mm * 1e-3,
@@ -435,6 +455,12 @@ impl Procedure {
                         limit_s: l.frame_timeout_s,
                     });
                 }
+                if i.unseen_length > l.spine_lost {
+                    return Some(AbortReason::SpineLost {
+                        unseen_mm: i.unseen_length * 1e3,
+                        limit_mm: l.spine_lost * 1e3,
+                    });
+                }
                 let in_contact = i.force_n.is_some_and(|f| f >= l.contact_threshold_n);
                 if in_contact {
                     self.contact_lost_since = None;
@@ -533,6 +559,7 @@ mod tests {
             non_finite: None,
             position_init: Vector3::zeros(),
             scanned_length: 0.0,
+            unseen_length: 0.0,
             level: VertebraLevel::S1,
         }
     }
@@ -697,6 +724,24 @@ mod tests {
         i.t = 2.05;
         assert!(
             matches!(aborts(&mut p, i), AbortReason::ContactLost { duration_s, .. } if (duration_s - 0.55).abs() < 1e-9)
+        );
+    }
+
+    #[test]
+    fn climbing_blind_past_the_limit_aborts_with_the_distance() {
+        let mut p = scanning();
+        let mut i = input(1.0);
+        i.unseen_length = 0.059;
+        assert_eq!(p.step(&i), None, "a gap the filter bridges");
+        i.unseen_length = 0.061;
+        let r = aborts(&mut p, i);
+        assert!(
+            matches!(r, AbortReason::SpineLost { unseen_mm, limit_mm } if (unseen_mm - 61.0).abs() < 1e-9 && limit_mm == 60.0),
+            "{r:?}"
+        );
+        assert!(
+            r.to_string()
+                .contains("no spinous process accepted over the last 61 mm")
         );
     }
 

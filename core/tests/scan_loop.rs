@@ -242,6 +242,24 @@ impl Localizer for Oracle {
     }
 }
 
+/// Never finds anything (a broken or untrained network).
+struct Blind;
+
+impl Localizer for Blind {
+    fn name(&self) -> &str {
+        "blind"
+    }
+    fn localize(&mut self, _: &UltrasoundFrame) -> Result<Detection, LocalizeError> {
+        Ok(Detection {
+            u_px: 320.0,
+            v_px: 240.0,
+            confidence: 0.05,
+            region: None,
+            latency_s: None,
+        })
+    }
+}
+
 fn scenario() -> Scenario {
     let mut s = Scenario::new("rig", 1, Patient::default());
     s.scan.length_mm = Some(120.0);
@@ -257,6 +275,18 @@ fn scan(
     MetricsCollector,
     Rc<RefCell<World>>,
 ) {
+    scan_with(faults, s, &mut Oracle)
+}
+
+fn scan_with(
+    faults: Faults,
+    s: &Scenario,
+    localizer: &mut dyn Localizer,
+) -> (
+    spinetwin_core::scan_loop::ScanOutcome,
+    MetricsCollector,
+    Rc<RefCell<World>>,
+) {
     let world = Rc::new(RefCell::new(World::new(faults)));
     let (mut arm, mut ft, mut us) = (Rig(world.clone()), Rig(world.clone()), Rig(world.clone()));
     let mut clock = StepClock(Rig(world.clone()));
@@ -267,12 +297,7 @@ fn scan(
         frames: &mut us,
         clock: &mut clock,
     };
-    let outcome = run_scan(
-        devices,
-        &mut Oracle,
-        s,
-        &mut metrics as &mut dyn ScanObserver,
-    );
+    let outcome = run_scan(devices, localizer, s, &mut metrics as &mut dyn ScanObserver);
     (outcome, metrics, world)
 }
 
@@ -311,6 +336,20 @@ fn a_full_scan_approaches_climbs_retracts_and_rests() {
     );
     let l = m.localization_error_px.unwrap();
     assert!(l.mean_abs < 1e-9, "oracle localizes exactly");
+}
+
+#[test]
+fn a_localizer_that_never_finds_the_spine_aborts_the_climb_and_the_arm_rests() {
+    let (outcome, metrics, _) = scan_with(Faults::default(), &scenario(), &mut Blind);
+    let r = outcome.abort_reason.clone().expect("aborted");
+    assert!(
+        matches!(r, AbortReason::SpineLost { unseen_mm, limit_mm } if unseen_mm > 60.0 && unseen_mm < 62.0 && limit_mm == 60.0),
+        "{r:?}"
+    );
+    assert!(outcome.came_to_rest);
+    let climbed = metrics.metrics().scanned_length_mm;
+    assert!(climbed < 62.0, "stopped at the limit: {climbed} mm");
+    assert_eq!(metrics.metrics().detection_recall, Some(0.0));
 }
 
 #[test]

@@ -45,6 +45,9 @@ pub struct ScanConfig {
     pub contact_threshold_n: f64,
     /// Contact lost for longer than this aborts (s).
     pub contact_grace_s: f64,
+    /// Climbing this far without an accepted detection aborts (mm): the spine is lost
+    /// (intervertebral gaps are 5-20 mm; the Kalman filter bridges those).
+    pub spine_lost_mm: f64,
     /// A force sample older than this aborts (s).
     pub sensor_timeout_s: f64,
     /// No frame for this long pauses the climb (s).
@@ -83,6 +86,7 @@ impl Default for ScanConfig {
             approach_max_mm: 100.0,
             contact_threshold_n: 2.0,
             contact_grace_s: 0.5,
+            spine_lost_mm: 60.0,
             sensor_timeout_s: 0.1,
             frame_hold_s: 0.5,
             frame_timeout_s: 2.0,

@@ -189,6 +189,7 @@ impl Scenario {
             s.first_contact_n,
         )?;
         above("scan.contact_grace_s", s.contact_grace_s, 0.0, 10.0)?;
+        above("scan.spine_lost_mm", s.spine_lost_mm, 0.0, 1000.0)?;
         above("scan.sensor_timeout_s", s.sensor_timeout_s, 0.0, 5.0)?;
         above("scan.frame_hold_s", s.frame_hold_s, 0.0, 10.0)?;
         above(
