@@ -32,6 +32,7 @@ pub mod onnx_localizer;
 pub mod probe;
 pub mod procedure;
 pub mod reconstruction;
+pub mod recording;
 pub mod report;
 pub mod scan_loop;
 pub mod tracking;

@@ -149,6 +149,16 @@ pub fn run_sim_scan_with(
     localizer: &mut dyn Localizer,
     observer: &mut dyn ScanObserver,
 ) -> Result<SimScanResult, SimError> {
+    run_sim_scan_recorded::<std::io::Cursor<Vec<u8>>>(scenario, localizer, observer, None)
+}
+
+/// Run one scan with any localizer, recording the device stream when `recorder` is given.
+pub fn run_sim_scan_recorded<W: std::io::Write + std::io::Seek>(
+    scenario: &Scenario,
+    localizer: &mut dyn Localizer,
+    observer: &mut dyn ScanObserver,
+    recorder: Option<&spinetwin_core::recording::record::Recorder<W>>,
+) -> Result<SimScanResult, SimError> {
     let wall = Instant::now();
     let rig = SimRig::new(scenario)?;
     let truth = ReportTruth {
@@ -178,7 +188,19 @@ pub fn run_sim_scan_with(
             frames: &mut us,
             clock: &mut clock,
         };
-        run_scan(devices, localizer, scenario, &mut Fanout(observers))
+        match recorder {
+            Some(rec) => {
+                let mut recorded =
+                    spinetwin_core::recording::record::RecordingDevices::new(devices, rec);
+                run_scan(
+                    recorded.devices(),
+                    localizer,
+                    scenario,
+                    &mut Fanout(observers),
+                )
+            }
+            None => run_scan(devices, localizer, scenario, &mut Fanout(observers)),
+        }
     };
     let rig = handles.0.borrow();
     let measured = measure(&rig, &path, &scenario.patient.curve);

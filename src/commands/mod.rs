@@ -8,5 +8,6 @@ pub mod evaluate;
 pub mod frames;
 pub mod localize;
 pub mod outputs;
+pub mod replay;
 pub mod scan;
 pub mod tune;

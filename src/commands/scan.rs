@@ -21,6 +21,8 @@ pub enum Backend {
     Sim,
     /// The real UR5, FT300 and probe.
     Hw,
+    /// A recording (`--recording FILE`) played back through the core, no arm.
+    Replay,
 }
 
 /// Who holds the probe.
@@ -70,6 +72,13 @@ pub struct ScanArgs {
     /// Also write every control cycle as CSV here.
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// Record the raw device stream (frames, force samples, arm states, commands, the
+    /// scenario) losslessly to this MCAP file.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// The recording `--backend replay` plays (its scenario is used unless `--scenario`).
+    #[arg(long)]
+    pub recording: Option<PathBuf>,
 }
 
 /// Drives the progress bar from the control loop's records.
@@ -235,6 +244,9 @@ pub fn run(args: ScanArgs) -> Result<()> {
         scenario.gains = spinetwin_core::config::load_gains(path)?;
         scenario.check(&path.display().to_string())?;
     }
+    if args.backend == Backend::Replay {
+        return crate::commands::replay::run(&args);
+    }
     if args.backend == Backend::Hw {
         bail!("the hardware backend is not implemented yet; nothing was moved");
     }
@@ -279,7 +291,28 @@ pub fn run(args: ScanArgs) -> Result<()> {
         truth_u: None,
     };
     let mut report_path = args.report.clone();
-    let result = if let Some(dir) = &args.out {
+    let recorder = match &args.record {
+        Some(path) => {
+            let file = std::fs::File::create(path)
+                .with_context(|| format!("creating {}", path.display()))?;
+            let text = toml::to_string(&scenario).context("the scenario as TOML")?;
+            Some(spinetwin_core::recording::record::Recorder::new(
+                std::io::BufWriter::new(file),
+                &text,
+            )?)
+        }
+        None => None,
+    };
+    if recorder.is_some() && (args.out.is_some() || args.operator == Operator::Manual) {
+        bail!("--record works with a robot scan without --out (for now)");
+    }
+    let result = if let Some(rec) = &recorder {
+        let localizer = localizer
+            .as_deref_mut()
+            .context("the robot operator needs a localizer")?;
+        spinetwin_sim::scan::run_sim_scan_recorded(&scenario, localizer, &mut progress, Some(rec))
+            .context("simulation failed")?
+    } else if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         scenario.sim.render = true;
         report_path = dir.join("report.json");
@@ -318,6 +351,10 @@ pub fn run(args: ScanArgs) -> Result<()> {
     if let Some(mut w) = progress.trace.take() {
         use std::io::Write;
         w.flush().context("writing the trace")?;
+    }
+    if let (Some(rec), Some(path)) = (recorder, &args.record) {
+        let n = rec.finish()?;
+        println!("  recorded {n} messages to {}", path.display());
     }
     print_summary(&result.report);
     if let Some(dir) = report_path.parent() {

@@ -2,7 +2,7 @@ use super::{DeviceError, Twist};
 use nalgebra::Isometry3;
 
 /// Joint positions (rad) and velocities (rad/s) of a 6-axis arm, base to wrist.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct JointState {
     /// Joint angles (rad).
     pub positions: [f64; 6],
@@ -11,7 +11,7 @@ pub struct JointState {
 }
 
 /// What the arm reports each control cycle.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ArmState {
     /// Time of the reading on the injected clock (s).
     pub t: f64,
@@ -27,7 +27,7 @@ pub struct ArmState {
 /// (which takes the base frame; backends rotate it): the arm ramps toward `twist_tcp`
 /// with at most `linear_accel` / `angular_accel`, and ramps down to rest when the
 /// command is not renewed within `hold`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SpeedCommand {
     /// Target TCP velocity, in the TCP frame.
     pub twist_tcp: Twist,

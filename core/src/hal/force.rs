@@ -1,7 +1,7 @@
 use super::{DeviceError, Wrench};
 
 /// One force/torque reading.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct WrenchSample {
     /// When the sample was taken, on the injected clock (s).
     pub t: f64,

@@ -2,7 +2,7 @@ use super::DeviceError;
 use crate::anatomy::{RegionClass, VertebraLevel};
 
 /// Imaging settings that came with a frame.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ImagingSettings {
     /// Imaging depth (mm) spanned by the image rows.
     pub depth_mm: f64,
@@ -23,7 +23,7 @@ impl Default for ImagingSettings {
 }
 
 /// Ground truth a simulated (or labelled) frame carries; `None` on live hardware.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FrameTruth {
     /// The spinous-process tip in image pixels (u, v), when one lies in the image slab.
     pub sp_px: Option<(f64, f64)>,

@@ -1,8 +1,8 @@
 use nalgebra::Vector3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// A Cartesian velocity: linear part in m/s, angular part in rad/s.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Twist {
     /// Linear velocity (m/s).
     pub linear: Vector3<f64>,
@@ -26,7 +26,7 @@ impl Twist {
 }
 
 /// A force (N) and moment (N m) at a point, in some frame.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Wrench {
     /// Force (N).
     pub force: Vector3<f64>,

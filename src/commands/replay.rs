@@ -1,0 +1,56 @@
+//! `spinetwin scan --backend replay --recording FILE`: a recorded scan fed back through
+//! the core (localizer, Kalman filter, procedure, metrics) with no arm.
+
+use crate::commands::scan::{ScanArgs, print_summary};
+use crate::localizer_arg;
+use anyhow::{Context, Result};
+use spinetwin_core::config::Scenario;
+use spinetwin_core::recording::replay::{Recording, replay_scan};
+use spinetwin_core::report::{ReportContext, ScanReport};
+use std::time::Instant;
+
+/// Run the replay.
+pub fn run(args: &ScanArgs) -> Result<()> {
+    let path = args
+        .recording
+        .as_ref()
+        .context("--backend replay needs --recording FILE")?;
+    let shown = path.display().to_string();
+    let bytes = std::fs::read(path).with_context(|| format!("reading {shown}"))?;
+    let recording = Recording::read(&bytes, &shown)?;
+    let mut scenario = match &args.scenario {
+        Some(p) => spinetwin_core::config::load_scenario(p)?,
+        None => Scenario::from_toml_str(&recording.scenario_toml, &format!("{shown} (config)"))?,
+    };
+    if let Some(g) = &args.gains {
+        scenario.gains = spinetwin_core::config::load_gains(g)?;
+        scenario.check(&g.display().to_string())?;
+    }
+    let mut localizer = localizer_arg::build(args.localizer, args.model.as_deref(), &mut scenario)?;
+    let wall = Instant::now();
+    let r = replay_scan(&recording, &scenario, localizer.as_mut(), &mut ());
+    let ctx = ReportContext {
+        scenario: scenario.name.clone(),
+        backend: "replay".into(),
+        localizer: localizer.name().to_owned(),
+        wall_time_s: wall.elapsed().as_secs_f64(),
+        ..ReportContext::default()
+    };
+    let report = ScanReport::new(ctx, r.outcome, r.metrics);
+    println!("replayed {} frames from {shown}", r.frames);
+    if let Some(why) = &r.truncated {
+        println!("  the recording is truncated: {why}; replayed up to the cut");
+    }
+    print_summary(&report);
+    if let Some(dir) = args.report.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let mut json = serde_json::to_value(&report)?;
+    if let Some(o) = json.as_object_mut() {
+        o.insert("recording_truncated".into(), serde_json::json!(r.truncated));
+    }
+    std::fs::write(&args.report, serde_json::to_string_pretty(&json)?)
+        .with_context(|| format!("writing {}", args.report.display()))?;
+    println!("  report written to {}", args.report.display());
+    Ok(())
+}
