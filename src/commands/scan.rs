@@ -11,7 +11,7 @@ use spinetwin_core::procedure::Transition;
 use spinetwin_core::report::ScanReport;
 use spinetwin_core::scan_loop::ScanObserver;
 use spinetwin_sim::anatomy::Anatomy;
-use spinetwin_sim::scan::run_sim_scan_with;
+use spinetwin_sim::scan::run_sim_scan_recorded;
 use std::path::PathBuf;
 
 /// Which backend drives the scan.
@@ -303,16 +303,10 @@ pub fn run(args: ScanArgs) -> Result<()> {
         }
         None => None,
     };
-    if recorder.is_some() && (args.out.is_some() || args.operator == Operator::Manual) {
-        bail!("--record works with a robot scan without --out (for now)");
+    if recorder.is_some() && args.operator == Operator::Manual {
+        bail!("--record records the robot's devices; the manual sweep has none");
     }
-    let result = if let Some(rec) = &recorder {
-        let localizer = localizer
-            .as_deref_mut()
-            .context("the robot operator needs a localizer")?;
-        spinetwin_sim::scan::run_sim_scan_recorded(&scenario, localizer, &mut progress, Some(rec))
-            .context("simulation failed")?
-    } else if let Some(dir) = &args.out {
+    let result = if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         scenario.sim.render = true;
         report_path = dir.join("report.json");
@@ -327,10 +321,11 @@ pub fn run(args: ScanArgs) -> Result<()> {
             let localizer = localizer
                 .as_deref_mut()
                 .context("--out needs the robot operator")?;
-            run_sim_scan_with(
+            run_sim_scan_recorded(
                 &scenario,
                 localizer,
                 &mut spinetwin_core::scan_loop::Fanout(observers),
+                recorder.as_ref(),
             )
             .context("simulation failed")?
         };
@@ -345,7 +340,8 @@ pub fn run(args: ScanArgs) -> Result<()> {
         let localizer = localizer
             .as_deref_mut()
             .context("the robot operator needs a localizer")?;
-        run_sim_scan_with(&scenario, localizer, &mut progress).context("simulation failed")?
+        run_sim_scan_recorded(&scenario, localizer, &mut progress, recorder.as_ref())
+            .context("simulation failed")?
     };
     progress.bar.finish_and_clear();
     if let Some(mut w) = progress.trace.take() {
