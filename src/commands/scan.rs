@@ -144,8 +144,12 @@ fn fmt(v: Option<f64>, digits: usize) -> String {
 
 /// Print the summary table.
 pub fn print_summary(r: &ScanReport) {
+    let what = match r.backend.as_str() {
+        "replay" => "a recorded stream played back",
+        _ => "simulated: synthetic patient and images",
+    };
     println!(
-        "scan of `{}` on the {} backend (simulated: synthetic patient and images; localizer {})",
+        "scan of `{}` on the {} backend ({what}; localizer {})",
         r.scenario, r.backend, r.localizer
     );
     let rows = [
