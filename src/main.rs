@@ -3,6 +3,7 @@
 mod commands;
 mod localizer_arg;
 mod scenario_arg;
+mod viz;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

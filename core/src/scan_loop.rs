@@ -75,6 +75,30 @@ pub trait ScanObserver {
 /// An observer that ignores everything.
 impl ScanObserver for () {}
 
+/// An observer that may be absent (an optional logging layer).
+impl<T: ScanObserver> ScanObserver for Option<T> {
+    fn on_frame(&mut self, f: &FrameRecord<'_>) {
+        if let Some(o) = self {
+            o.on_frame(f);
+        }
+    }
+    fn on_rejected_frame(&mut self, t: f64, r: &FrameRejection) {
+        if let Some(o) = self {
+            o.on_rejected_frame(t, r);
+        }
+    }
+    fn on_cycle(&mut self, r: &CycleRecord) {
+        if let Some(o) = self {
+            o.on_cycle(r);
+        }
+    }
+    fn on_transition(&mut self, t: &Transition) {
+        if let Some(o) = self {
+            o.on_transition(t);
+        }
+    }
+}
+
 /// Several observers as one.
 pub struct Fanout<'a, 'b>(pub &'a mut [&'b mut dyn ScanObserver]);
 

@@ -79,20 +79,33 @@ pub struct ScanArgs {
     /// The recording `--backend replay` plays (its scenario is used unless `--scenario`).
     #[arg(long)]
     pub recording: Option<PathBuf>,
+    /// Stream the scan to Rerun and save it to this .rrd file.
+    #[arg(long, conflicts_with_all = ["spawn", "connect"])]
+    pub rrd: Option<PathBuf>,
+    /// Stream the scan to a Rerun viewer started for it (needs `rerun` installed).
+    #[arg(long, conflicts_with = "connect")]
+    pub spawn: bool,
+    /// Stream the scan to a running Rerun viewer at this gRPC URL
+    /// (e.g. rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long)]
+    pub connect: Option<String>,
 }
 
 /// Drives the progress bar from the control loop's records.
 struct Progress {
     bar: ProgressBar,
+    viz: Option<crate::viz::RerunLogger>,
     trace: Option<std::io::BufWriter<std::fs::File>>,
     truth_u: Option<f64>,
 }
 
 impl ScanObserver for Progress {
     fn on_frame(&mut self, f: &spinetwin_core::scan_loop::FrameRecord<'_>) {
+        self.viz.on_frame(f);
         self.truth_u = f.frame.truth.and_then(|t| t.sp_px).map(|p| p.0);
     }
     fn on_cycle(&mut self, r: &CycleRecord) {
+        self.viz.on_cycle(r);
         if let Some(w) = self.trace.as_mut() {
             use std::io::Write;
             let wr = r.wrench_tcp.unwrap_or_default();
@@ -133,6 +146,7 @@ impl ScanObserver for Progress {
         ));
     }
     fn on_transition(&mut self, t: &Transition) {
+        self.viz.on_transition(t);
         let line = format!("  t={:7.2} s  {} -> {}: {}", t.t, t.from, t.to, t.reason);
         self.bar.suspend(|| println!("{line}"));
     }
@@ -289,8 +303,23 @@ pub fn run(args: ScanArgs) -> Result<()> {
         }
         None => None,
     };
+    let sink = match (&args.rrd, args.spawn, &args.connect) {
+        (Some(p), _, _) => Some(crate::viz::Sink::File(p.clone())),
+        (None, true, _) => Some(crate::viz::Sink::Spawn),
+        (None, false, Some(url)) => Some(crate::viz::Sink::Connect(url.clone())),
+        (None, false, None) => None,
+    };
+    let viz = sink
+        .map(|s| {
+            crate::viz::RerunLogger::new(
+                &s,
+                spinetwin_core::probe::ProbeGeometry::from(&scenario.probe),
+            )
+        })
+        .transpose()?;
     let mut progress = Progress {
         bar,
+        viz,
         trace,
         truth_u: None,
     };
@@ -351,6 +380,9 @@ pub fn run(args: ScanArgs) -> Result<()> {
     if let Some(mut w) = progress.trace.take() {
         use std::io::Write;
         w.flush().context("writing the trace")?;
+    }
+    if let Some(v) = progress.viz.take() {
+        v.finish()?;
     }
     if let (Some(rec), Some(path)) = (recorder, &args.record) {
         let n = rec.finish()?;

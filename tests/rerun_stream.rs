@@ -1,0 +1,77 @@
+//! `scan --rrd`: the scan streamed to Rerun, read back with the Rerun SDK's own decoder.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+#[test]
+fn a_short_scan_writes_an_rrd_with_the_expected_entities_and_rows() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let dir = std::env::temp_dir().join(format!("spinetwin-rrd-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = dir.join("short.toml");
+    let text = std::fs::read_to_string(root.join("scenarios/mild.toml"))
+        .unwrap()
+        .replace("top = \"T1\"", "top = \"T1\"\nlength_mm = 30");
+    std::fs::write(&scenario, text).unwrap();
+    let rrd = dir.join("scan.rrd");
+    let report = dir.join("report.json");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_spinetwin"))
+        .args(["scan", "--quiet", "--localizer", "oracle", "--scenario"])
+        .arg(&scenario)
+        .arg("--rrd")
+        .arg(&rrd)
+        .arg("--report")
+        .arg(&report)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let transitions = r["outcome"]["transitions"].as_array().unwrap().len();
+    // Decode with the SDK and count rows per entity path.
+    let file = std::io::BufReader::new(std::fs::File::open(&rrd).unwrap());
+    let decoder = rerun::external::re_log_encoding::DecoderApp::decode_eager(file).unwrap();
+    let mut rows: BTreeMap<String, usize> = BTreeMap::new();
+    for msg in decoder {
+        if let rerun::log::LogMsg::ArrowMsg(_, arrow) = msg.unwrap() {
+            let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).unwrap();
+            *rows.entry(chunk.entity_path().to_string()).or_default() += chunk.num_rows();
+        }
+    }
+    let n = |k: &str| rows.get(k).copied().unwrap_or(0);
+    for k in [
+        "/us/frame",
+        "/us/detection",
+        "/us/estimate",
+        "/robot/tcp",
+        "/force_n",
+        "/moment_nm",
+        "/command_mm_s",
+        "/tracking/estimate_px",
+        "/procedure",
+        "/spine/path",
+    ] {
+        assert!(n(k) > 0, "{k} missing: {rows:?}");
+    }
+    // A frame row per frame the loop processed; a text row per transition; a force row
+    // per control cycle with a reading (30 Hz).
+    assert_eq!(n("/us/frame"), n("/robot/tcp"), "{rows:?}");
+    assert!(
+        n("/us/frame") >= r["frames"].as_u64().unwrap() as usize,
+        "{rows:?}"
+    );
+    assert_eq!(n("/procedure"), transitions, "{rows:?}");
+    let sim_s = r["sim_time_s"].as_f64().unwrap();
+    let cycles = n("/command_mm_s") as f64;
+    assert!(
+        (cycles - 30.0 * sim_s).abs() < 30.0,
+        "{cycles} cycles in {sim_s} s"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
