@@ -23,7 +23,8 @@ pub enum LocalizerChoice {
     Oracle,
 }
 
-/// Wall seconds since first use, injected into the model for its latency figures.
+/// Wall seconds since first use: the one wall clock the CLI injects into the core (model
+/// latency, volume insertion timing).
 pub fn wall() -> f64 {
     static START: OnceLock<Instant> = OnceLock::new();
     START.get_or_init(Instant::now).elapsed().as_secs_f64()

@@ -11,14 +11,7 @@ use spinetwin_core::scan_loop::{FrameRecord, ScanObserver};
 use spinetwin_sim::scan::{PATH_SIGMA, SimScanResult};
 use std::io::Write;
 use std::path::Path;
-use std::sync::OnceLock;
 use std::time::Instant;
-
-/// Wall seconds since first use (injected into the core's recorder for its timing).
-fn wall() -> f64 {
-    static START: OnceLock<Instant> = OnceLock::new();
-    START.get_or_init(Instant::now).elapsed().as_secs_f64()
-}
 
 /// The volume the scan fills: its extent comes from the sweep (it grows as frames arrive
 /// and is cropped to them at the end).
@@ -26,7 +19,7 @@ pub fn recorder(s: &Scenario, voxel: f64) -> VolumeRecorder {
     VolumeRecorder::new(
         voxel,
         spinetwin_core::probe::ProbeGeometry::from(&s.probe),
-        wall,
+        crate::localizer_arg::wall,
     )
 }
 
