@@ -16,14 +16,16 @@ fn a_short_scan_writes_an_rrd_with_the_expected_entities_and_rows() {
         .replace("top = \"T1\"", "top = \"T1\"\nlength_mm = 30");
     std::fs::write(&scenario, text).unwrap();
     let rrd = dir.join("scan.rrd");
-    let report = dir.join("report.json");
+    let out = dir.join("out");
+    let report = out.join("report.json");
+    // The shipped network on rendered frames, with the reconstruction.
     let run = std::process::Command::new(env!("CARGO_BIN_EXE_spinetwin"))
-        .args(["scan", "--quiet", "--localizer", "oracle", "--scenario"])
+        .args(["scan", "--quiet", "--localizer", "model", "--scenario"])
         .arg(&scenario)
         .arg("--rrd")
         .arg(&rrd)
-        .arg("--report")
-        .arg(&report)
+        .arg("--out")
+        .arg(&out)
         .output()
         .unwrap();
     assert!(
@@ -37,14 +39,37 @@ fn a_short_scan_writes_an_rrd_with_the_expected_entities_and_rows() {
     // Decode with the SDK and count rows per entity path.
     let file = std::io::BufReader::new(std::fs::File::open(&rrd).unwrap());
     let decoder = rerun::external::re_log_encoding::DecoderApp::decode_eager(file).unwrap();
+    // Rows on the timeline per entity; static rows apart.
     let mut rows: BTreeMap<String, usize> = BTreeMap::new();
+    let mut statics: BTreeMap<String, usize> = BTreeMap::new();
     for msg in decoder {
         if let rerun::log::LogMsg::ArrowMsg(_, arrow) = msg.unwrap() {
             let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).unwrap();
-            *rows.entry(chunk.entity_path().to_string()).or_default() += chunk.num_rows();
+            let map = if chunk.is_static() {
+                &mut statics
+            } else {
+                &mut rows
+            };
+            *map.entry(chunk.entity_path().to_string()).or_default() += chunk.num_rows();
         }
     }
     let n = |k: &str| rows.get(k).copied().unwrap_or(0);
+    // What does not move: the UR5's shapes (9 links with shapes), the image plane, the
+    // simulated patient.
+    let shapes = statics
+        .keys()
+        .filter(|k| k.starts_with("/robot/links/") && k.contains("/visual"))
+        .count();
+    assert!(shapes >= 9, "{statics:?}");
+    for k in [
+        "/robot/tcp/image_plane",
+        "/patient",
+        "/patient/skin",
+        "/patient/spine",
+        "/us/heatmap",
+    ] {
+        assert!(statics.contains_key(k), "{k} not logged: {statics:?}");
+    }
     for k in [
         "/us/frame",
         "/us/detection",
@@ -59,9 +84,21 @@ fn a_short_scan_writes_an_rrd_with_the_expected_entities_and_rows() {
     ] {
         assert!(n(k) > 0, "{k} missing: {rows:?}");
     }
-    // A frame row per frame the loop processed; a text row per transition; a force row
-    // per control cycle with a reading (30 Hz).
+    // A frame row per frame the loop processed, with the arm's links moved along; a
+    // heatmap per detection; a text row per transition; a force row per control cycle
+    // with a reading (30 Hz); the coronal image and the angles once at the end.
     assert_eq!(n("/us/frame"), n("/robot/tcp"), "{rows:?}");
+    for link in ["base_link", "shoulder_link", "wrist_3_link", "tcp"] {
+        assert_eq!(
+            n(&format!("/robot/links/{link}")),
+            n("/us/frame"),
+            "{rows:?}"
+        );
+    }
+    assert_eq!(n("/us/heatmap"), n("/us/detection"), "{rows:?}");
+    assert!(n("/us/detection") > n("/us/frame") / 2, "{rows:?}");
+    assert_eq!(n("/reconstruction/coronal"), 1, "{rows:?}");
+    assert_eq!(n("/reconstruction/angles"), 1, "{rows:?}");
     assert!(
         n("/us/frame") >= r["frames"].as_u64().unwrap() as usize,
         "{rows:?}"

@@ -87,10 +87,25 @@ pub enum LocalizeError {
     },
 }
 
+/// A localizer's square confidence map for the last frame (row-major, `size` x `size`,
+/// covering the whole 640x480 frame: cell (i, j) spans 640/size x 480/size pixels).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Heatmap<'a> {
+    /// Cells per side.
+    pub size: usize,
+    /// `size * size` values, row 0 at the top (skin).
+    pub values: &'a [f32],
+}
+
 /// Finds the spinous process in a B-mode frame. One frame at a time (no batching).
 pub trait Localizer {
     /// A short name for reports.
     fn name(&self) -> &str;
     /// Detect the spinous process in `frame`.
     fn localize(&mut self, frame: &UltrasoundFrame) -> Result<Detection, LocalizeError>;
+    /// The heatmap behind the last successful [`Localizer::localize`], for display;
+    /// `None` for localizers without one.
+    fn heatmap(&self) -> Option<Heatmap<'_>> {
+        None
+    }
 }

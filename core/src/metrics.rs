@@ -435,6 +435,7 @@ mod tests {
                 track,
                 state: ScanState::Scan,
                 arm: &arm,
+                heatmap: None,
             });
         }
         let r = m.metrics();

@@ -9,7 +9,7 @@
 
 use crate::anatomy::RegionClass;
 use crate::hal::UltrasoundFrame;
-use crate::localizer::{Detection, LocalizeError, Localizer, RegionProbabilities};
+use crate::localizer::{Detection, Heatmap, LocalizeError, Localizer, RegionProbabilities};
 use std::collections::HashMap;
 use std::path::Path;
 use tract_onnx::prelude::*;
@@ -68,6 +68,7 @@ pub struct OnnxLocalizer {
     info: ModelInfo,
     plan: Plan,
     input: Vec<f32>,
+    heatmap: Vec<f32>,
     clock: Option<fn() -> f64>,
 }
 
@@ -194,6 +195,7 @@ impl OnnxLocalizer {
             },
             plan,
             input: vec![0.0; w * h],
+            heatmap: Vec::new(),
             clock: None,
         })
     }
@@ -227,6 +229,8 @@ impl OnnxLocalizer {
             .map_err(|e| e.to_string())?;
         let n = self.info.heatmap_size;
         let (x, y, value) = heatmap_peak(heat, n).ok_or("heatmap is not finite")?;
+        self.heatmap.clear();
+        self.heatmap.extend_from_slice(heat);
         let region = match (&self.info.region_classes, out.get(1)) {
             (Some(classes), Some(t)) => {
                 let logits = t.as_slice::<f32>().map_err(|e| e.to_string())?;
@@ -317,6 +321,14 @@ impl Localizer for OnnxLocalizer {
             d.latency_s = Some(c() - t0);
         }
         Ok(d)
+    }
+
+    fn heatmap(&self) -> Option<Heatmap<'_>> {
+        let size = self.info.heatmap_size;
+        (self.heatmap.len() == size * size && size > 0).then_some(Heatmap {
+            size,
+            values: &self.heatmap,
+        })
     }
 }
 

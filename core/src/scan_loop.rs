@@ -7,7 +7,7 @@ use crate::hal::{
     Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, UltrasoundFrame,
     WrenchSample,
 };
-use crate::localizer::{Detection, Localizer};
+use crate::localizer::{Detection, Heatmap, Localizer};
 use crate::procedure::{AbortReason, ScanState, Transition};
 use crate::tracking::KalmanStep;
 use serde::Serialize;
@@ -37,6 +37,8 @@ pub struct FrameRecord<'a> {
     pub state: ScanState,
     /// The arm state of the cycle that processed the frame.
     pub arm: &'a ArmState,
+    /// The localizer's heatmap for this frame, where it has one.
+    pub heatmap: Option<Heatmap<'a>>,
 }
 
 /// Why a frame was not used.
@@ -216,12 +218,14 @@ impl Loop<'_, '_> {
                 .controller
                 .observe_frame(frame.t, detection.as_ref(), arm);
             let state = self.controller.procedure().state();
+            let heatmap = detection.and(self.localizer.heatmap());
             self.observer.on_frame(&FrameRecord {
                 frame,
                 detection: detection.as_ref(),
                 track,
                 state,
                 arm,
+                heatmap,
             });
         }
         self.frames = frames;

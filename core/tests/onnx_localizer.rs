@@ -34,6 +34,20 @@ fn a_model_keeping_the_contract_gives_valid_detections() {
     assert_eq!(d.latency_s, Some(0.0));
     // The same frame gives the same answer.
     assert_eq!(m.localize(&frame(640, 480)).unwrap(), d);
+    // The heatmap behind it: 16x16, its peak cell holds the detection.
+    let h = m.heatmap().unwrap();
+    assert_eq!((h.size, h.values.len()), (16, 256));
+    let (i, _) = h
+        .values
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .unwrap();
+    let (cx, cy) = ((i % 16) as f64 * 40.0, (i / 16) as f64 * 30.0);
+    assert!(
+        (cx - 20.0..cx + 60.0).contains(&d.u_px) && (cy - 15.0..cy + 45.0).contains(&d.v_px),
+        "peak cell {i} vs detection {d:?}"
+    );
 }
 
 #[test]

@@ -131,6 +131,7 @@ pub fn run_manual_scan(
                 track,
                 state: ScanState::Scan,
                 arm: &arm,
+                heatmap: None,
             });
         }
         let climbed = y - y0;

@@ -72,8 +72,9 @@ pub struct SimRig {
 }
 
 /// `base_from_patient` at rest: patient +y up (base +z), patient +z (posterior) toward
-/// the robot (base -x), patient +x (right) along base -y.
-fn base_from_patient_rest(anatomy: &Anatomy) -> Isometry3<f64> {
+/// the robot (base -x), patient +x (right) along base -y; the skin over S1 at
+/// [`S1_SKIN_IN_BASE`].
+pub fn base_from_patient_rest(anatomy: &Anatomy) -> Isometry3<f64> {
     let r = Rotation3::from_matrix_unchecked(Matrix3::new(
         0.0, 0.0, -1.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0,
     ));

@@ -108,8 +108,13 @@ impl ScanObserver for PathCsv {
 }
 
 /// Fill holes, write `volume.nrrd`, `coronal.png` and `coronal_measured.png`; print the
-/// insertion rate and the time from the last frame to the coronal image.
-pub fn write(dir: &Path, rec: VolumeRecorder, result: &mut SimScanResult) -> Result<()> {
+/// insertion rate and the time from the last frame to the coronal image. Returns the
+/// annotated coronal image.
+pub fn write(
+    dir: &Path,
+    rec: VolumeRecorder,
+    result: &mut SimScanResult,
+) -> Result<image::RgbImage> {
     let t0 = Instant::now();
     let insert_seconds = rec.insert_seconds;
     let Some(mut volume) = rec.finish() else {
@@ -228,5 +233,5 @@ pub fn write(dir: &Path, rec: VolumeRecorder, result: &mut SimScanResult) -> Res
         filled,
         t0.elapsed().as_secs_f64()
     );
-    Ok(())
+    Ok(rgb)
 }

@@ -27,8 +27,23 @@ pub fn run(args: &ScanArgs) -> Result<()> {
         scenario.check(&g.display().to_string())?;
     }
     let mut localizer = localizer_arg::build(args.localizer, args.model.as_deref(), &mut scenario)?;
+    // The recorded patient is not known (the recording may come from a person): no
+    // patient meshes. The replay clock is not the wall, so the stream is complete.
+    let mut viz = crate::commands::scan::rerun_sink(args)
+        .map(|s| {
+            crate::viz::RerunLogger::new(
+                &s,
+                spinetwin_core::probe::ProbeGeometry::from(&scenario.probe),
+                None,
+                false,
+            )
+        })
+        .transpose()?;
     let wall = Instant::now();
-    let r = replay_scan(&recording, &scenario, localizer.as_mut(), &mut ());
+    let r = replay_scan(&recording, &scenario, localizer.as_mut(), &mut viz);
+    if let Some(v) = viz {
+        v.finish()?;
+    }
     let ctx = ReportContext {
         scenario: scenario.name.clone(),
         backend: "replay".into(),

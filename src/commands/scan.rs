@@ -156,17 +156,41 @@ fn fmt(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".to_owned(), |v| format!("{v:.digits$}"))
 }
 
-/// Print the summary table.
-pub fn print_summary(r: &ScanReport) {
+/// The summary's heading line.
+fn summary_heading(r: &ScanReport) -> String {
     let what = match r.backend.as_str() {
         "replay" => "a recorded stream played back",
         _ => "simulated: synthetic patient and images",
     };
-    println!(
+    format!(
         "scan of `{}` on the {} backend ({what}; localizer {})",
         r.scenario, r.backend, r.localizer
-    );
-    let rows = [
+    )
+}
+
+/// Print the summary table.
+pub fn print_summary(r: &ScanReport) {
+    println!("{}", summary_heading(r));
+    for (k, v) in summary_rows(r) {
+        println!("  {k:<38} {v}");
+    }
+}
+
+/// The angles of the summary, as the viewer shows them beside the coronal image.
+fn angles_text(r: &ScanReport) -> String {
+    let mut s = summary_heading(r);
+    s.push_str("\n\n");
+    for (k, v) in summary_rows(r) {
+        if k.contains("SPA") || k.contains("angle") {
+            s.push_str(&format!("{k}: {v}\n"));
+        }
+    }
+    s
+}
+
+/// The summary table's rows.
+fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
+    vec![
         ("completed", r.completed.to_string()),
         (
             "abort reason",
@@ -249,9 +273,33 @@ pub fn print_summary(r: &ScanReport) {
                 r.sim_time_s, r.wall_time_s, r.realtime_factor
             ),
         ),
-    ];
-    for (k, v) in rows {
-        println!("  {k:<38} {v}");
+    ]
+}
+
+/// Where `--rrd`, `--spawn` or `--connect` send the Rerun stream, if anywhere.
+pub fn rerun_sink(args: &ScanArgs) -> Option<crate::viz::Sink> {
+    match (&args.rrd, args.spawn, &args.connect) {
+        (Some(p), _, _) => Some(crate::viz::Sink::File(p.clone())),
+        (None, true, _) => Some(crate::viz::Sink::Spawn),
+        (None, false, Some(url)) => Some(crate::viz::Sink::Connect(url.clone())),
+        (None, false, None) => None,
+    }
+}
+
+/// The simulated patient for the viewer, at rest.
+fn patient_scene(anatomy: &Anatomy) -> crate::viz::PatientScene {
+    let mesh = |m: &spinetwin_sim::mesh::TriMesh| crate::viz::Mesh {
+        vertices: m
+            .vertices
+            .iter()
+            .map(|v| [v.x as f32, v.y as f32, v.z as f32])
+            .collect(),
+        triangles: m.triangles.clone(),
+    };
+    crate::viz::PatientScene {
+        base_from_patient: spinetwin_sim::world::base_from_patient_rest(anatomy),
+        skin: mesh(&spinetwin_sim::anatomy::skin_display_mesh(anatomy)),
+        spine: mesh(&anatomy.spine_mesh()),
     }
 }
 
@@ -303,17 +351,13 @@ pub fn run(args: ScanArgs) -> Result<()> {
         }
         None => None,
     };
-    let sink = match (&args.rrd, args.spawn, &args.connect) {
-        (Some(p), _, _) => Some(crate::viz::Sink::File(p.clone())),
-        (None, true, _) => Some(crate::viz::Sink::Spawn),
-        (None, false, Some(url)) => Some(crate::viz::Sink::Connect(url.clone())),
-        (None, false, None) => None,
-    };
-    let viz = sink
+    let viz = rerun_sink(&args)
         .map(|s| {
             crate::viz::RerunLogger::new(
                 &s,
                 spinetwin_core::probe::ProbeGeometry::from(&scenario.probe),
+                Some(patient_scene(&anatomy)),
+                false,
             )
         })
         .transpose()?;
@@ -364,7 +408,14 @@ pub fn run(args: ScanArgs) -> Result<()> {
         };
         progress.bar.finish_and_clear();
         csv.finish()?;
-        crate::commands::outputs::write(dir, volume, &mut result)?;
+        let coronal = crate::commands::outputs::write(dir, volume, &mut result)?;
+        if let Some(v) = progress.viz.as_mut() {
+            v.show_result(crate::viz::ResultView {
+                t: result.report.sim_time_s,
+                coronal,
+                text: angles_text(&result.report),
+            });
+        }
         result
     } else if args.operator == Operator::Manual {
         spinetwin_sim::manual::run_manual_scan(&scenario, &Default::default(), &mut progress)

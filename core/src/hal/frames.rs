@@ -1,5 +1,6 @@
 use super::DeviceError;
 use crate::anatomy::{RegionClass, VertebraLevel};
+use std::sync::Arc;
 
 /// Imaging settings that came with a frame.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -40,7 +41,7 @@ pub struct UltrasoundFrame {
     pub t: f64,
     width: u32,
     height: u32,
-    pixels: Vec<u8>,
+    pixels: Arc<Vec<u8>>,
     /// Settings the frame was acquired with.
     pub settings: ImagingSettings,
     /// Ground truth, where known.
@@ -97,7 +98,7 @@ impl UltrasoundFrame {
             t,
             width,
             height,
-            pixels,
+            pixels: Arc::new(pixels),
             settings,
             truth: None,
         })
@@ -122,6 +123,12 @@ impl UltrasoundFrame {
     /// Row-major 8-bit pixels.
     pub fn pixels(&self) -> &[u8] {
         &self.pixels
+    }
+
+    /// The pixel buffer, shared (no copy): for observers that keep a frame past the call
+    /// that showed it to them.
+    pub fn shared_pixels(&self) -> Arc<Vec<u8>> {
+        Arc::clone(&self.pixels)
     }
 
     /// Pixel at column `u`, row `v`, if inside.

@@ -38,6 +38,14 @@ const SKIN_HALF_WIDTH: f64 = 0.17;
 const SKIN_MARGIN: (f64, f64) = (0.12, 0.06);
 const SKIN_STEP: f64 = 0.002;
 
+/// The skin surface over the scanned region for display: the extent of `skin.obj` on a
+/// 4 mm grid (patient frame).
+pub fn skin_display_mesh(anatomy: &Anatomy) -> crate::mesh::TriMesh {
+    anatomy
+        .back
+        .skin_mesh(SKIN_HALF_WIDTH, SKIN_MARGIN, 2.0 * SKIN_STEP)
+}
+
 /// Write `spine.obj` (one object per vertebra), `skin.obj`, `fat_muscle.obj` and
 /// `truth.json` into `dir` (created if missing). Returns the files written.
 pub fn write_anatomy(
