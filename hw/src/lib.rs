@@ -3,9 +3,15 @@
 //! The hardware backend: the UR5 over RTDE, the Robotiq FT300 and live ultrasound
 //! frames, each implementing the device traits of `spinetwin_core::hal`.
 //!
-//! Not implemented yet: this crate holds only the skeleton, so the workspace has its
-//! final shape. Nothing here can move a robot. [`Rig::connect`] reports what is missing
-//! instead of pretending to connect.
+//! What is here: the byte-level protocols, shared by the drivers and the emulators and
+//! tested against any input — RTDE ([`rtde`]), the FT300's Modbus stream and URCap text
+//! ([`ft300`]), OpenIGTLink IMAGE ([`igtl`]). The device drivers are not written yet:
+//! nothing here can move a robot, and [`Rig::connect`] reports what is missing instead
+//! of pretending to connect.
+
+pub mod ft300;
+pub mod igtl;
+pub mod rtde;
 
 /// Why the hardware backend cannot be used.
 #[derive(Debug, thiserror::Error)]
