@@ -9,9 +9,12 @@
 //! nothing here can move a robot, and [`Rig::connect`] reports what is missing instead
 //! of pretending to connect.
 
+pub mod clock;
+pub mod frames;
 pub mod ft300;
 pub mod igtl;
 pub mod rtde;
+pub mod ur;
 
 /// Why the hardware backend cannot be used.
 #[derive(Debug, thiserror::Error)]

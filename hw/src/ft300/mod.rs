@@ -2,5 +2,7 @@
 //! and the URCap's text socket on the controller. Decoders and encoders, shared by the
 //! driver and the emulator.
 
+pub mod driver;
+pub mod mounting;
 pub mod stream;
 pub mod urcap;

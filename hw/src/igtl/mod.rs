@@ -2,6 +2,7 @@
 //! grabbers; default TCP port 18944): the message header ([`header`]) and IMAGE bodies
 //! ([`image`]), shared by the frame driver and the emulator.
 
+pub mod client;
 pub mod header;
 pub mod image;
 
