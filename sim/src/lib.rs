@@ -8,6 +8,7 @@ pub mod anatomy;
 pub mod cohort;
 pub mod contact;
 pub mod dataset;
+pub mod emulate;
 pub mod error;
 pub mod ft300;
 pub mod image_truth;
