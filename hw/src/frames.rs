@@ -42,7 +42,13 @@ impl Shared {
             ));
             return;
         }
-        match UltrasoundFrame::new(wall_now(), width, height, pixels, ImagingSettings::default()) {
+        match UltrasoundFrame::new(
+            wall_now(),
+            width,
+            height,
+            pixels,
+            ImagingSettings::default(),
+        ) {
             Ok(f) => {
                 if self.queue.len() >= MAX_QUEUED {
                     self.queue.pop_front();
@@ -100,7 +106,10 @@ impl LiveFrames {
 
     /// What the reader counted so far.
     pub fn stats(&self) -> FrameStats {
-        self.shared.lock().map(|s| s.stats.clone()).unwrap_or_default()
+        self.shared
+            .lock()
+            .map(|s| s.stats.clone())
+            .unwrap_or_default()
     }
 }
 

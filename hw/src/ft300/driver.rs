@@ -173,36 +173,44 @@ fn reader_loop(
 impl Ft300 {
     /// Open the link (for the serial one, start the stream) and start reading.
     pub fn connect(link: &FtLink, mounting: Mounting) -> Result<Self, DeviceError> {
-        let (reader, stopper, decoder): (Box<dyn Read + Send>, Option<Box<dyn Write + Send>>, Decoder) =
-            match link {
-                FtLink::Serial { path } => {
-                    let mut port = serialport::new(path, 19200)
-                        .data_bits(serialport::DataBits::Eight)
-                        .parity(serialport::Parity::None)
-                        .stop_bits(serialport::StopBits::One)
-                        .timeout(Duration::from_millis(50))
-                        .open()
-                        .map_err(|e| disconnected(format!("opening {path}: {e}")))?;
-                    port.write_all(&start_stream_command())
-                        .map_err(|e| disconnected(format!("starting the FT300 stream on {path}: {e}")))?;
-                    let writer = port
-                        .try_clone()
-                        .map_err(|e| disconnected(format!("{path}: {e}")))?;
-                    (Box::new(port), Some(Box::new(writer)), Decoder::Modbus(StreamDecoder::new()))
-                }
-                FtLink::Urcap { host, port } => {
-                    let addr = (host.as_str(), *port)
-                        .to_socket_addrs()
-                        .ok()
-                        .and_then(|mut a| a.next())
-                        .ok_or_else(|| disconnected(format!("cannot resolve {host}:{port}")))?;
-                    let s = TcpStream::connect_timeout(&addr, Duration::from_secs(3))
-                        .map_err(|e| disconnected(format!("FT300 URCap at {addr}: {e}")))?;
-                    s.set_read_timeout(Some(Duration::from_millis(50)))
-                        .map_err(|e| disconnected(format!("FT300 URCap socket: {e}")))?;
-                    (Box::new(s), None, Decoder::Text(TupleDecoder::new()))
-                }
-            };
+        let (reader, stopper, decoder): (
+            Box<dyn Read + Send>,
+            Option<Box<dyn Write + Send>>,
+            Decoder,
+        ) = match link {
+            FtLink::Serial { path } => {
+                let mut port = serialport::new(path, 19200)
+                    .data_bits(serialport::DataBits::Eight)
+                    .parity(serialport::Parity::None)
+                    .stop_bits(serialport::StopBits::One)
+                    .timeout(Duration::from_millis(50))
+                    .open()
+                    .map_err(|e| disconnected(format!("opening {path}: {e}")))?;
+                port.write_all(&start_stream_command()).map_err(|e| {
+                    disconnected(format!("starting the FT300 stream on {path}: {e}"))
+                })?;
+                let writer = port
+                    .try_clone()
+                    .map_err(|e| disconnected(format!("{path}: {e}")))?;
+                (
+                    Box::new(port),
+                    Some(Box::new(writer)),
+                    Decoder::Modbus(StreamDecoder::new()),
+                )
+            }
+            FtLink::Urcap { host, port } => {
+                let addr = (host.as_str(), *port)
+                    .to_socket_addrs()
+                    .ok()
+                    .and_then(|mut a| a.next())
+                    .ok_or_else(|| disconnected(format!("cannot resolve {host}:{port}")))?;
+                let s = TcpStream::connect_timeout(&addr, Duration::from_secs(3))
+                    .map_err(|e| disconnected(format!("FT300 URCap at {addr}: {e}")))?;
+                s.set_read_timeout(Some(Duration::from_millis(50)))
+                    .map_err(|e| disconnected(format!("FT300 URCap socket: {e}")))?;
+                (Box::new(s), None, Decoder::Text(TupleDecoder::new()))
+            }
+        };
         let shared = Arc::new(Mutex::new(Shared::default()));
         let quit = Arc::new(AtomicBool::new(false));
         let handle = {
@@ -224,9 +232,9 @@ impl Ft300 {
 
     /// What the reader counted so far, and the last reason a frame was thrown away.
     pub fn stats(&self) -> (FtStats, Option<String>) {
-        self.shared
-            .lock()
-            .map_or((FtStats::default(), None), |s| (s.stats, s.last_reject.clone()))
+        self.shared.lock().map_or((FtStats::default(), None), |s| {
+            (s.stats, s.last_reject.clone())
+        })
     }
 
     /// The bias being removed (sensor units: N, N m).

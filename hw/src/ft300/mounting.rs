@@ -62,7 +62,10 @@ mod tests {
             torque: Vector3::zeros(),
         };
         let r = m.reading(&w);
-        assert!((r[2] + 15.0).abs() < 1e-12, "the back pushes the tool back: {r:?}");
+        assert!(
+            (r[2] + 15.0).abs() < 1e-12,
+            "the back pushes the tool back: {r:?}"
+        );
         // A sideways force at the tip becomes a moment at the sensor.
         let side = Wrench {
             force: Vector3::new(2.0, 0.0, 0.0),

@@ -37,7 +37,14 @@ pub fn connect(host: &str, port: u16, expected: (u32, u32)) -> Result<LiveFrames
                     return;
                 }
                 Ok(n) => d.push(&buf[..n]),
-                Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => continue,
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    continue;
+                }
                 Err(e) => {
                     if let Ok(mut sh) = shared.lock() {
                         sh.fail(format!("OpenIGTLink read: {e}"));

@@ -18,7 +18,9 @@ use crate::rtde::message::{Reply, Request};
 use crate::rtde::recipe::{Recipe, Value};
 use crate::rtde::wire::Deframer;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use spinetwin_core::hal::{Arm, ArmState, DeviceError, DeviceKind, JointState, SpeedCommand, Twist};
+use spinetwin_core::hal::{
+    Arm, ArmState, DeviceError, DeviceKind, JointState, SpeedCommand, Twist,
+};
 use status::Status;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
@@ -157,19 +159,19 @@ fn exchange(
     let want = bytes[2];
     let mut buf = [0u8; 4096];
     loop {
-        while let Some(p) = deframer.next_package().map_err(|e| protocol(e.to_string()))? {
+        while let Some(p) = deframer
+            .next_package()
+            .map_err(|e| protocol(e.to_string()))?
+        {
             match Reply::decode(&p).map_err(|e| protocol(e.to_string()))? {
                 Reply::Text(t) => texts.push(t.message),
                 r if p.kind == want => return Ok(r),
                 _ => {} // data from an earlier start: ignored during setup
             }
         }
-        let n = stream.read(&mut buf).map_err(|e| {
-            err(format!(
-                "RTDE: no reply to `{}`: {e}",
-                char::from(want)
-            ))
-        })?;
+        let n = stream
+            .read(&mut buf)
+            .map_err(|e| err(format!("RTDE: no reply to `{}`: {e}", char::from(want))))?;
         if n == 0 {
             return Err(err("RTDE: the controller closed the connection"));
         }
@@ -211,7 +213,11 @@ fn reader_loop(
                                 s.packages += 1;
                             }
                         }
-                        None => return fail("RTDE data package does not match the output recipe".into()),
+                        None => {
+                            return fail(
+                                "RTDE data package does not match the output recipe".into(),
+                            );
+                        }
                     }
                 }
                 Ok(Reply::Text(m)) => {
@@ -226,7 +232,11 @@ fn reader_loop(
         match stream.read(&mut buf) {
             Ok(0) => return fail("the controller closed the RTDE connection".into()),
             Ok(n) => deframer.push(&buf[..n]),
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
             Err(e) => return fail(format!("RTDE read: {e}")),
         }
     }
@@ -246,13 +256,20 @@ impl UrArm {
         let mut deframer = Deframer::new();
         let mut texts = Vec::new();
         let mut ask = |s: &mut TcpStream, r: Request| exchange(s, &mut deframer, &r, &mut texts);
-        match ask(&mut stream, Request::ProtocolVersion(crate::rtde::PROTOCOL_VERSION))? {
+        match ask(
+            &mut stream,
+            Request::ProtocolVersion(crate::rtde::PROTOCOL_VERSION),
+        )? {
             Reply::ProtocolVersion(true) => {}
             _ => return Err(protocol("the controller refuses RTDE protocol version 2")),
         }
         let version = match ask(&mut stream, Request::ControllerVersion)? {
             Reply::ControllerVersion(v) => v,
-            r => return Err(protocol(format!("unexpected reply {r:?} to the version request"))),
+            r => {
+                return Err(protocol(format!(
+                    "unexpected reply {r:?} to the version request"
+                )));
+            }
         };
         let generation = cfg.generation.unwrap_or(Generation::from_major(version[0]));
         let frequency = generation.frequency();
@@ -276,16 +293,23 @@ impl UrArm {
                 names: in_names.clone(),
             },
         )? {
-            Reply::InputRecipe { recipe, types } => {
-                Recipe::from_reply(recipe, &in_names, &types).map_err(|e| protocol(e.to_string()))?
-            }
+            Reply::InputRecipe { recipe, types } => Recipe::from_reply(recipe, &in_names, &types)
+                .map_err(|e| protocol(e.to_string()))?,
             r => return Err(protocol(format!("unexpected reply {r:?} to setup inputs"))),
         };
         let mut arm_stream = stream
             .try_clone()
             .map_err(|e| err(format!("RTDE socket: {e}")))?;
         // Inputs at rest before the program starts reading them.
-        write_inputs(&mut arm_stream, &input, 0, program::MODE_STOP, [0.0; 6], 0.5, 1.0)?;
+        write_inputs(
+            &mut arm_stream,
+            &input,
+            0,
+            program::MODE_STOP,
+            [0.0; 6],
+            0.5,
+            1.0,
+        )?;
         let script_addr = resolve(&cfg.host, cfg.script_port)?;
         let mut script = TcpStream::connect_timeout(&script_addr, timeout)
             .map_err(|e| err(format!("script interface {script_addr}: {e}")))?;
@@ -369,7 +393,9 @@ impl UrArm {
 
     /// Text messages the controller sent.
     pub fn messages(&self) -> Vec<String> {
-        self.shared.lock().map_or_else(|_| Vec::new(), |s| s.texts.clone())
+        self.shared
+            .lock()
+            .map_or_else(|_| Vec::new(), |s| s.texts.clone())
     }
 
     /// The newest status and when it arrived (wall clock), if any.
@@ -377,9 +403,23 @@ impl UrArm {
         self.shared.lock().ok().and_then(|s| s.status)
     }
 
-    fn send(&mut self, mode: i32, twist: [f64; 6], accel: f64, accel_rot: f64) -> Result<(), DeviceError> {
+    fn send(
+        &mut self,
+        mode: i32,
+        twist: [f64; 6],
+        accel: f64,
+        accel_rot: f64,
+    ) -> Result<(), DeviceError> {
         self.counter = self.counter.wrapping_add(1);
-        write_inputs(&mut self.stream, &self.input, self.counter, mode, twist, accel, accel_rot)
+        write_inputs(
+            &mut self.stream,
+            &self.input,
+            self.counter,
+            mode,
+            twist,
+            accel,
+            accel_rot,
+        )
     }
 }
 
@@ -497,7 +537,11 @@ impl Arm for UrArm {
     }
 
     fn stop(&mut self, decel: f64) -> Result<(), DeviceError> {
-        let decel = if decel.is_finite() && decel > 0.0 { decel } else { 1.0 };
+        let decel = if decel.is_finite() && decel > 0.0 {
+            decel
+        } else {
+            1.0
+        };
         self.send(program::MODE_STOP, [0.0; 6], decel, decel * 4.0)
     }
 }

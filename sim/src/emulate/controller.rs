@@ -73,7 +73,8 @@ impl Controller {
             return;
         }
         if self.safety_mode != SAFETY_NORMAL {
-            self.stop_reason = Some("program refused: the robot is not in normal safety mode".into());
+            self.stop_reason =
+                Some("program refused: the robot is not in normal safety mode".into());
             return;
         }
         self.watchdog_hz = watchdog_of(text);
@@ -142,7 +143,11 @@ impl Controller {
                 self.stop_program("speedl with a non-finite or zero argument", arm, t);
             }
         } else {
-            let decel = if accel.is_finite() && accel > 0.0 { accel } else { 1.0 };
+            let decel = if accel.is_finite() && accel > 0.0 {
+                accel
+            } else {
+                1.0
+            };
             arm.stop(decel, t);
         }
     }
@@ -214,8 +219,13 @@ pub fn output(name: &str, s: &Snapshot) -> Option<Value> {
         "timestamp" => Value::Double(s.t),
         "actual_q" | "target_q" => Value::Vector6d(s.q),
         "actual_qd" | "target_qd" => Value::Vector6d(s.qd),
-        "target_qdd" | "target_current" | "target_moment" | "actual_current"
-        | "joint_control_output" | "actual_joint_voltage" | "payload_inertia" => z6,
+        "target_qdd"
+        | "target_current"
+        | "target_moment"
+        | "actual_current"
+        | "joint_control_output"
+        | "actual_joint_voltage"
+        | "payload_inertia" => z6,
         "joint_temperatures" => Value::Vector6d([30.0; 6]),
         "actual_TCP_pose" | "target_TCP_pose" => Value::Vector6d(s.tcp_pose),
         "actual_TCP_speed" | "target_TCP_speed" => Value::Vector6d(s.tcp_speed),
@@ -228,10 +238,12 @@ pub fn output(name: &str, s: &Snapshot) -> Option<Value> {
         "actual_tool_accelerometer" => Value::Vector3d([0.0, 0.0, 9.81]),
         "payload_cog" => Value::Vector3d([0.0, 0.0, 0.1]),
         "speed_scaling" | "target_speed_fraction" => Value::Double(1.0),
-        "actual_momentum" | "standard_analog_input0" | "standard_analog_input1"
-        | "standard_analog_output0" | "standard_analog_output1" | "actual_robot_current" => {
-            Value::Double(0.0)
-        }
+        "actual_momentum"
+        | "standard_analog_input0"
+        | "standard_analog_input1"
+        | "standard_analog_output0"
+        | "standard_analog_output1"
+        | "actual_robot_current" => Value::Double(0.0),
         "actual_main_voltage" | "actual_robot_voltage" => Value::Double(48.0),
         "payload" => Value::Double(1.0),
         "runtime_state" => Value::Uint32(s.runtime_state),
@@ -257,7 +269,10 @@ mod tests {
     #[test]
     fn inputs_and_outputs_are_typed() {
         assert_eq!(input_type("input_int_register_24"), Some(VarType::Int32));
-        assert_eq!(input_type("input_double_register_47"), Some(VarType::Double));
+        assert_eq!(
+            input_type("input_double_register_47"),
+            Some(VarType::Double)
+        );
         assert_eq!(input_type("input_double_register_48"), None);
         let mut c = Controller::default();
         assert!(c.write_input("input_int_register_25", Value::Int32(1)));

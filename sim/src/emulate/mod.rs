@@ -12,6 +12,7 @@ use crate::error::SimError;
 use crate::world::SimRig;
 use controller::{Controller, Snapshot};
 use net::{Conn, accept_all, listen};
+use serialport::SerialPort;
 use spinetwin_core::config::Scenario;
 use spinetwin_hw::ft300::mounting::Mounting;
 use spinetwin_hw::ft300::stream::{encode_frame, start_stream_command};
@@ -19,7 +20,6 @@ use spinetwin_hw::ft300::urcap::format_tuple;
 use spinetwin_hw::igtl::header::Header;
 use spinetwin_hw::igtl::image;
 use spinetwin_hw::ur::Generation;
-use serialport::SerialPort;
 use std::io::{Read, Write};
 use std::net::{IpAddr, Ipv4Addr, TcpListener};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -48,6 +48,8 @@ pub struct EmulatorConfig {
     pub generation: Generation,
     /// Where the FT300 sits relative to the TCP.
     pub mounting: Mounting,
+    /// Render B-mode frames (off: blank frames, for tests that need no images).
+    pub render: bool,
 }
 
 impl Default for EmulatorConfig {
@@ -63,6 +65,7 @@ impl Default for EmulatorConfig {
             mounting: Mounting::on_axis(
                 crate::robot::TCP_OFFSET - crate::ft300::SENSOR_ORIGIN_FROM_FLANGE,
             ),
+            render: true,
         }
     }
 }
@@ -142,7 +145,7 @@ struct Listeners {
 }
 
 impl Emulator {
-    /// Bind the ports and start the twin of `scenario` (rendering on) in real time.
+    /// Bind the ports and start the twin of `scenario` in real time.
     pub fn start(scenario: &Scenario, cfg: &EmulatorConfig) -> Result<Self, SimError> {
         let io = |what: &str, e: std::io::Error| SimError::Emulator {
             detail: format!("{what}: {e}"),
@@ -150,8 +153,10 @@ impl Emulator {
         let (rtde, rtde_port) = listen(cfg.host, cfg.rtde_port).map_err(|e| io("RTDE port", e))?;
         let (script, script_port) =
             listen(cfg.host, cfg.script_port).map_err(|e| io("script port", e))?;
-        let (urcap, urcap_port) = listen(cfg.host, cfg.urcap_port).map_err(|e| io("URCap port", e))?;
-        let (igtl, igtl_port) = listen(cfg.host, cfg.igtl_port).map_err(|e| io("OpenIGTLink port", e))?;
+        let (urcap, urcap_port) =
+            listen(cfg.host, cfg.urcap_port).map_err(|e| io("URCap port", e))?;
+        let (igtl, igtl_port) =
+            listen(cfg.host, cfg.igtl_port).map_err(|e| io("OpenIGTLink port", e))?;
         let (pty, ft_serial) = if cfg.ft_serial {
             let (mut master, slave) =
                 serialport::TTYPort::pair().map_err(|e| SimError::Emulator {
@@ -176,7 +181,7 @@ impl Emulator {
             ft_serial,
         };
         let mut scenario = scenario.clone();
-        scenario.sim.render = true;
+        scenario.sim.render = cfg.render;
         let faults = Arc::new(Mutex::new(FaultState::default()));
         let quit = Arc::new(AtomicBool::new(false));
         let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), SimError>>(1);
@@ -345,7 +350,10 @@ fn run(
         scripts.extend(new_conns.drain(..).map(|c| (c, Vec::new())));
         accept_all(&l.urcap, &mut urcap);
         accept_all(&l.igtl, &mut igtl);
-        let f = faults.lock().map(|mut f| std::mem::take(&mut *f)).unwrap_or_default();
+        let f = faults
+            .lock()
+            .map(|mut f| std::mem::take(&mut *f))
+            .unwrap_or_default();
         let sticky = FaultState {
             silence_ft: f.silence_ft,
             corrupt_ft: f.corrupt_ft,
@@ -393,7 +401,10 @@ fn run(
             if let Ok(n) = m.read(&mut buf) {
                 serial_in.extend_from_slice(&buf[..n]);
                 let start = start_stream_command();
-                if serial_in.windows(start.len()).any(|w| w == start.as_slice()) {
+                if serial_in
+                    .windows(start.len())
+                    .any(|w| w == start.as_slice())
+                {
                     serial_streaming = true;
                     serial_in.clear();
                 } else if serial_in.ends_with(&[0xFF; 8]) {
@@ -458,7 +469,8 @@ fn run(
                 };
                 let body = image::encode(w, h, [0.125, 0.125], fr.pixels());
                 let secs = fr.t.max(0.0);
-                let stamp = ((secs.trunc() as u64) << 32) | ((secs.fract() * 4_294_967_296.0) as u64);
+                let stamp =
+                    ((secs.trunc() as u64) << 32) | ((secs.fract() * 4_294_967_296.0) as u64);
                 let msg = Header::message(1, "IMAGE", "Probe", stamp, &body);
                 for c in &mut igtl {
                     c.send(&msg);

@@ -38,7 +38,9 @@ impl Session {
 
     /// Whether this session holds input `name`.
     pub fn holds(&self, name: &str) -> bool {
-        self.inputs.iter().any(|r| r.names.iter().any(|n| n == name))
+        self.inputs
+            .iter()
+            .any(|r| r.names.iter().any(|n| n == name))
     }
 
     fn reply(&mut self, r: &Reply) {
@@ -97,7 +99,8 @@ impl Session {
                     let types: Vec<String> = names
                         .iter()
                         .map(|n| {
-                            output(n, &snap).map_or("NOT_FOUND".into(), |v| v.var_type().name().into())
+                            output(n, &snap)
+                                .map_or("NOT_FOUND".into(), |v| v.var_type().name().into())
                         })
                         .collect();
                     let id = self.next_recipe;
@@ -173,7 +176,10 @@ impl Session {
             return;
         };
         let id = recipe.id;
-        self.reply(&Reply::Data { recipe: id, values: bytes });
+        self.reply(&Reply::Data {
+            recipe: id,
+            values: bytes,
+        });
     }
 }
 

@@ -1,0 +1,292 @@
+//! Hardware-in-the-loop, device by device: each hardware driver against the twin's
+//! protocol emulator on loopback, in real time.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use nalgebra::Vector3;
+use spinetwin_core::hal::{Arm, DeviceError, ForceTorqueSensor, FrameSource, SpeedCommand, Twist};
+use spinetwin_hw::ft300::driver::{Ft300, FtLink};
+use spinetwin_hw::ft300::mounting::Mounting;
+use spinetwin_hw::ur::{Generation, UrArm, UrConfig};
+use spinetwin_sim::emulate::{Emulator, EmulatorConfig, Fault};
+use std::time::{Duration, Instant};
+
+/// The mild patient with the probe well off the skin (at the default 10 mm the
+/// breathing back already touches the probe's edges), so a reading at rest is the
+/// sensor's bias and noise alone.
+fn scenario() -> spinetwin_core::config::Scenario {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let mut s = spinetwin_core::config::load_scenario(&root.join("scenarios/mild.toml")).unwrap();
+    s.sim.start_gap_mm = 40.0;
+    s
+}
+
+/// One emulator at a time: each runs a real-time simulation, and two cores do not hold
+/// several of them in real time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+fn quiet() -> EmulatorConfig {
+    EmulatorConfig {
+        ft_serial: false,
+        render: false,
+        ..EmulatorConfig::default()
+    }
+}
+
+fn ur_config(emu: &Emulator) -> UrConfig {
+    UrConfig {
+        rtde_port: emu.ports().rtde,
+        script_port: emu.ports().script,
+        ..UrConfig::default()
+    }
+}
+
+fn mounting() -> Mounting {
+    EmulatorConfig::default().mounting
+}
+
+/// Keep commanding `v` (TCP frame) for `secs`, returning the last state.
+fn drive(
+    arm: &mut UrArm,
+    v: Vector3<f64>,
+    secs: f64,
+) -> Result<spinetwin_core::hal::ArmState, DeviceError> {
+    let t0 = Instant::now();
+    let cmd = SpeedCommand {
+        twist_tcp: Twist {
+            linear: v,
+            angular: Vector3::zeros(),
+        },
+        linear_accel: 0.5,
+        angular_accel: 1.0,
+        hold: 0.1,
+    };
+    loop {
+        let s = arm.state()?;
+        arm.speed_tcp(&cmd)?;
+        if t0.elapsed().as_secs_f64() > secs {
+            return Ok(s);
+        }
+        std::thread::sleep(Duration::from_millis(33));
+    }
+}
+
+#[test]
+fn the_ur_driver_negotiates_moves_the_twin_and_stops_with_the_watchdog() {
+    let _one = serial();
+    for generation in [Generation::Cb3, Generation::ESeries] {
+        let emu = Emulator::start(
+            &scenario(),
+            &EmulatorConfig {
+                generation,
+                ..quiet()
+            },
+        )
+        .unwrap();
+        let mut arm = UrArm::connect(&ur_config(&emu)).unwrap();
+        assert_eq!(
+            arm.info.generation, generation,
+            "taken from the controller version"
+        );
+        // Sustained rate: packages over one second (commanding rest meanwhile, or the
+        // watchdog would stop the program).
+        let p0 = arm.packages();
+        drive(&mut arm, Vector3::zeros(), 1.0).unwrap();
+        let rate = (arm.packages() - p0) as f64;
+        let hz = generation.frequency();
+        assert!(
+            (rate - hz).abs() < 0.1 * hz,
+            "{rate} packages/s, expected {hz}"
+        );
+        // 10 mm/s along the TCP's y for a second moves the probe about 10 mm.
+        let s0 = arm.state().unwrap();
+        let s1 = drive(&mut arm, Vector3::new(0.0, 0.01, 0.0), 1.0).unwrap();
+        let moved = s1.base_from_tcp.translation.vector - s0.base_from_tcp.translation.vector;
+        let along = (s0.base_from_tcp.rotation.inverse() * moved).y;
+        assert!(
+            (along - 0.009).abs() < 0.004,
+            "moved {moved:?}, {along} m along TCP y"
+        );
+        // Commands stop: the program's watchdog stops the arm and the driver says so.
+        std::thread::sleep(Duration::from_millis(400));
+        let e = arm.state().unwrap_err();
+        assert!(e.to_string().contains("not running"), "{e}");
+        // And it never moves on its own again: motion is refused.
+        let cmd = SpeedCommand {
+            twist_tcp: Twist::default(),
+            linear_accel: 0.5,
+            angular_accel: 1.0,
+            hold: 0.1,
+        };
+        assert!(matches!(
+            arm.speed_tcp(&cmd),
+            Err(DeviceError::Fault { .. })
+        ));
+        drop(arm);
+        let summary = emu.stop().unwrap();
+        assert!(
+            summary
+                .program_stop
+                .as_deref()
+                .unwrap_or("")
+                .contains("watchdog"),
+            "{summary:?}"
+        );
+    }
+}
+
+#[test]
+fn a_dropped_rtde_link_and_a_protective_stop_are_reported_and_latched() {
+    let _one = serial();
+    let emu = Emulator::start(&scenario(), &quiet()).unwrap();
+    let mut arm = UrArm::connect(&ur_config(&emu)).unwrap();
+    drive(&mut arm, Vector3::zeros(), 0.3).unwrap();
+    emu.inject(Fault::ProtectiveStop);
+    let e = drive(&mut arm, Vector3::zeros(), 1.0).unwrap_err();
+    assert!(e.to_string().contains("protective stop"), "{e}");
+    // Cleared on the pendant: the driver still refuses motion until it reconnects.
+    emu.inject(Fault::Clear);
+    std::thread::sleep(Duration::from_millis(100));
+    assert!(drive(&mut arm, Vector3::zeros(), 0.2).is_err());
+    drop(arm);
+    // A new connection starts the program again, at rest.
+    let mut arm = UrArm::connect(&ur_config(&emu)).unwrap();
+    let s = drive(&mut arm, Vector3::zeros(), 0.3).unwrap();
+    assert!(
+        s.tcp_twist_base.linear.norm() < 1e-3,
+        "{:?}",
+        s.tcp_twist_base
+    );
+    // The link drops: the driver reports it within its timeout.
+    emu.inject(Fault::DropRtde);
+    let t0 = Instant::now();
+    let e = drive(&mut arm, Vector3::zeros(), 2.0).unwrap_err();
+    assert!(matches!(e, DeviceError::Disconnected { .. }), "{e}");
+    assert!(
+        t0.elapsed() < Duration::from_millis(500),
+        "{:?}",
+        t0.elapsed()
+    );
+    // Without inputs the program's watchdog stops the arm.
+    std::thread::sleep(Duration::from_millis(300));
+    let summary = emu.stop().unwrap();
+    assert!(
+        summary
+            .program_stop
+            .as_deref()
+            .unwrap_or("")
+            .contains("watchdog"),
+        "{summary:?}"
+    );
+    drop(arm);
+}
+
+fn samples(ft: &mut Ft300, secs: f64) -> Vec<spinetwin_core::hal::WrenchSample> {
+    let mut out = Vec::new();
+    let t0 = Instant::now();
+    while t0.elapsed().as_secs_f64() < secs {
+        ft.poll(&mut out).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    out
+}
+
+#[test]
+fn the_ft300_streams_over_the_urcap_socket_and_the_serial_line_and_zeroes() {
+    let _one = serial();
+    let emu = Emulator::start(
+        &scenario(),
+        &EmulatorConfig {
+            render: false,
+            ..EmulatorConfig::default()
+        },
+    )
+    .unwrap();
+    let links = [
+        FtLink::Urcap {
+            host: "127.0.0.1".into(),
+            port: emu.ports().urcap,
+        },
+        FtLink::Serial {
+            path: emu.ports().ft_serial.clone().unwrap(),
+        },
+    ];
+    for link in links {
+        let mut ft = Ft300::connect(&link, mounting()).unwrap();
+        let s = samples(&mut ft, 0.6);
+        assert!(
+            s.len() > 40,
+            "{} samples in 0.6 s over {link:?} (100 Hz)",
+            s.len()
+        );
+        ft.zero_bias().unwrap();
+        let z = samples(&mut ft, 0.3);
+        // Out of contact: after zeroing only noise is left.
+        let mean_fz = z.iter().map(|w| w.wrench_tcp.force.z).sum::<f64>() / z.len() as f64;
+        assert!(
+            mean_fz.abs() < 0.2,
+            "{mean_fz} N after zeroing over {link:?}"
+        );
+        let (stats, _) = ft.stats();
+        assert_eq!(stats.rejected, 0, "{stats:?}");
+        // A corrupted stream: frames are thrown away and counted, none passed on.
+        emu.inject(Fault::CorruptFt);
+        std::thread::sleep(Duration::from_millis(100));
+        let _ = samples(&mut ft, 0.05);
+        let bad = samples(&mut ft, 0.3);
+        let (stats, why) = ft.stats();
+        assert!(bad.is_empty(), "{} corrupted samples passed on", bad.len());
+        assert!(stats.rejected > 10, "{stats:?}");
+        assert!(why.is_some());
+        emu.inject(Fault::Clear);
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    emu.stop().unwrap();
+}
+
+#[test]
+fn rendered_frames_arrive_over_openigtlink() {
+    let _one = serial();
+    let emu = Emulator::start(
+        &scenario(),
+        &EmulatorConfig {
+            render: true,
+            ..quiet()
+        },
+    )
+    .unwrap();
+    let mut frames =
+        spinetwin_hw::igtl::client::connect("127.0.0.1", emu.ports().igtl, (640, 480)).unwrap();
+    let mut got = Vec::new();
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_millis(1500) {
+        frames.poll(&mut got).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(got.len() >= 10, "{} frames in 1.5 s (10 fps)", got.len());
+    assert!(
+        got.iter()
+            .all(|f| f.width() == 640 && f.height() == 480 && f.truth.is_none())
+    );
+    // Frames of the wrong size are rejected with a reason, not passed on.
+    drop(frames);
+    let mut small =
+        spinetwin_hw::igtl::client::connect("127.0.0.1", emu.ports().igtl, (320, 240)).unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let mut none = Vec::new();
+    small.poll(&mut none).unwrap();
+    assert!(none.is_empty());
+    let stats = small.stats();
+    assert!(
+        stats
+            .rejected
+            .keys()
+            .any(|k| k.contains("expected 320x240")),
+        "{stats:?}"
+    );
+    emu.stop().unwrap();
+}
