@@ -36,6 +36,9 @@ enum Command {
     Evaluate(commands::evaluate::EvaluateArgs),
     /// Run the ONNX localizer over a labelled dataset: accuracy and latency per frame.
     Localize(commands::localize::LocalizeArgs),
+    /// Serve the twin over the rig's real protocols on loopback (UR RTDE, FT300,
+    /// OpenIGTLink).
+    Emulate(commands::emulate::EmulateArgs),
 }
 
 fn main() -> ExitCode {
@@ -50,6 +53,7 @@ fn main() -> ExitCode {
         Command::Dataset(a) => commands::dataset::run(a),
         Command::Evaluate(a) => commands::evaluate::run(a),
         Command::Localize(a) => commands::localize::run(a),
+        Command::Emulate(a) => commands::emulate::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

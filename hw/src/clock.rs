@@ -33,3 +33,27 @@ impl Clock for WallClock {
         Ok(())
     }
 }
+
+/// The wall clock, stopped by a flag (set by Ctrl-C): once set, `sleep_until` fails, so
+/// the control loop aborts and stops the arm.
+#[derive(Clone, Debug)]
+pub struct StoppableClock {
+    /// Set to stop.
+    pub stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl Clock for StoppableClock {
+    fn now(&self) -> f64 {
+        wall_now()
+    }
+
+    fn sleep_until(&mut self, t: f64) -> Result<(), DeviceError> {
+        if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(DeviceError::Fault {
+                device: spinetwin_core::hal::DeviceKind::Clock,
+                detail: "stopped by the operator (Ctrl-C)".into(),
+            });
+        }
+        WallClock.sleep_until(t)
+    }
+}

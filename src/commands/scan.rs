@@ -76,6 +76,12 @@ pub struct ScanArgs {
     /// scenario) losslessly to this MCAP file.
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// The rig file for `--backend hw` (addresses, mounting, limits).
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Start the hardware scan without asking (after the preflight passed).
+    #[arg(long)]
+    pub yes: bool,
     /// The recording `--backend replay` plays (its scenario is used unless `--scenario`).
     #[arg(long)]
     pub recording: Option<PathBuf>,
@@ -160,6 +166,7 @@ fn fmt(v: Option<f64>, digits: usize) -> String {
 fn summary_heading(r: &ScanReport) -> String {
     let what = match r.backend.as_str() {
         "replay" => "a recorded stream played back",
+        "hw" => "live devices of the rig file",
         _ => "simulated: synthetic patient and images",
     };
     format!(
@@ -314,7 +321,7 @@ pub fn run(args: ScanArgs) -> Result<()> {
         return crate::commands::replay::run(&args);
     }
     if args.backend == Backend::Hw {
-        bail!("the hardware backend is not implemented yet; nothing was moved");
+        return crate::commands::hw_scan::run(&args, scenario);
     }
     let mut localizer = if args.operator == Operator::Robot {
         Some(localizer_arg::build(

@@ -76,10 +76,7 @@ impl TupleDecoder {
     /// thrown away, in order.
     pub fn push(&mut self, bytes: &[u8], out: &mut Vec<Result<[f64; 6], TupleError>>) {
         self.buf.extend_from_slice(bytes);
-        loop {
-            let Some(close) = self.buf.iter().position(|&b| b == b')') else {
-                break;
-            };
+        while let Some(close) = self.buf.iter().position(|&b| b == b')') {
             let chunk: Vec<u8> = self.buf.drain(..=close).collect();
             // The tuple starts at the last '(' before its ')'.
             let start = chunk.iter().rposition(|&b| b == b'(').unwrap_or(0);

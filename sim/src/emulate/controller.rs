@@ -66,8 +66,8 @@ fn watchdog_of(script: &str) -> Option<f64> {
 }
 
 impl Controller {
-    /// A script arrived on the script interface at time `t`.
-    pub fn script(&mut self, text: &str, t: f64) {
+    /// A script arrived on the script interface at wall time `wall` (s).
+    pub fn script(&mut self, text: &str, wall: f64) {
         if !text.contains(program::MARKER) {
             self.foreign_scripts += 1;
             return;
@@ -80,7 +80,7 @@ impl Controller {
         self.watchdog_hz = watchdog_of(text);
         self.runtime_state = RUNTIME_PLAYING;
         self.last_counter = self.int_in[program::REG_COUNTER as usize];
-        self.counter_changed_at = t;
+        self.counter_changed_at = wall;
         self.stop_reason = None;
     }
 
@@ -105,18 +105,20 @@ impl Controller {
         arm.stop(PROTECTIVE_DECEL, t);
     }
 
-    /// One controller period of the program, at time `t`.
-    pub fn period(&mut self, arm: &mut Ur5, t: f64, period_s: f64) {
+    /// One controller period of the program, at simulated time `t`. The watchdog runs
+    /// on the wall clock (`wall`, s), as the inputs arrive by it: a simulation that
+    /// falls behind and catches up does not starve it.
+    pub fn period(&mut self, arm: &mut Ur5, t: f64, period_s: f64, wall: f64) {
         if self.runtime_state != RUNTIME_PLAYING {
             return;
         }
         let counter = self.int_in[program::REG_COUNTER as usize];
         if counter != self.last_counter {
             self.last_counter = counter;
-            self.counter_changed_at = t;
+            self.counter_changed_at = wall;
         }
         if let Some(hz) = self.watchdog_hz {
-            if t - self.counter_changed_at > 1.0 / hz {
+            if wall - self.counter_changed_at > 1.0 / hz {
                 self.stop_program("RTDE watchdog: the inputs stopped changing", arm, t);
                 return;
             }

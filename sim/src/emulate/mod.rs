@@ -127,6 +127,8 @@ pub struct Summary {
     pub program_stop: Option<String>,
     /// Scripts that were not spinetwin's program (not run).
     pub foreign_scripts: u64,
+    /// The TCP speed the controller commanded when the emulator stopped (m/s).
+    pub final_command_speed_m_s: f64,
 }
 
 /// The running emulator.
@@ -392,7 +394,10 @@ fn run(
         }
         for (c, text) in &scripts {
             if !c.open {
-                ctl.script(&String::from_utf8_lossy(text), t);
+                ctl.script(
+                    &String::from_utf8_lossy(text),
+                    wall0.elapsed().as_secs_f64(),
+                );
             }
         }
         scripts.retain(|(c, _)| c.open);
@@ -421,7 +426,7 @@ fn run(
         while rig.time() < target {
             let t = rig.time();
             if t + 1e-9 >= next_period {
-                ctl.period(&mut rig.arm, t, period);
+                ctl.period(&mut rig.arm, t, period, wall0.elapsed().as_secs_f64());
                 next_period += period;
                 let snap = snapshot(&rig, &ctl);
                 for s in &mut sessions {
@@ -487,5 +492,6 @@ fn run(
     summary.seconds = rig.time() - t_rig0;
     summary.program_stop = ctl.stop_reason.clone();
     summary.foreign_scripts = ctl.foreign_scripts;
+    summary.final_command_speed_m_s = rig.arm.commanded_twist().linear.norm();
     Ok(summary)
 }

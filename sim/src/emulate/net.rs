@@ -79,14 +79,9 @@ impl Conn {
 
 /// Accept every pending connection on `l`.
 pub fn accept_all(l: &TcpListener, into: &mut Vec<Conn>) {
-    loop {
-        match l.accept() {
-            Ok((s, _)) => {
-                if let Some(c) = Conn::new(s) {
-                    into.push(c);
-                }
-            }
-            Err(_) => break,
+    while let Ok((s, _)) = l.accept() {
+        if let Some(c) = Conn::new(s) {
+            into.push(c);
         }
     }
 }

@@ -457,6 +457,12 @@ impl Ur5 {
         self.speedl.stop(decel, t);
     }
 
+    /// The TCP twist the motion generator follows now (TCP frame, as commanded): what
+    /// the controller asks of the joints, before the arm's compliance and the contact.
+    pub fn commanded_twist(&self) -> Twist {
+        self.speedl.current()
+    }
+
     /// The external wrench on the tool for the next steps: force (N) and moment about the
     /// TCP (N m), both in the base frame (what the patient does to the probe). It deflects
     /// the joints through [`JOINT_STIFFNESS`].

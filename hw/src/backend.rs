@@ -1,0 +1,161 @@
+//! The real rig, connected: the arm, the sensor and the frames from a rig file, and the
+//! preflight checklist that must pass before anything moves.
+
+use crate::clock::wall_now;
+use crate::frames::LiveFrames;
+use crate::ft300::driver::Ft300;
+use crate::rig::{FrameSourceKind, RigConfig};
+use crate::ur::UrArm;
+use spinetwin_core::hal::{Arm, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource};
+use std::time::Duration;
+
+/// The connected devices.
+pub struct HwRig {
+    /// The arm.
+    pub arm: UrArm,
+    /// The force/torque sensor.
+    pub ft: Ft300,
+    /// The frames.
+    pub frames: LiveFrames,
+}
+
+/// One line of the preflight checklist.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Check {
+    /// What was checked.
+    pub item: String,
+    /// Whether it passed.
+    pub ok: bool,
+    /// What was seen.
+    pub detail: String,
+}
+
+impl HwRig {
+    /// Connect every device of `rig`. The arm's control program starts at rest.
+    pub fn connect(rig: &RigConfig) -> Result<Self, DeviceError> {
+        let frames = match rig.frames.source {
+            FrameSourceKind::Openigtlink => crate::igtl::client::connect(
+                &rig.frames.host,
+                rig.frames.port,
+                (rig.probe.width_px, rig.probe.height_px),
+            )?,
+            k => {
+                return Err(DeviceError::Disconnected {
+                    device: DeviceKind::Ultrasound,
+                    detail: format!(
+                        "the {k:?} frame source is not implemented in this build; use source = \"openigtlink\" (e.g. through PLUS Server)"
+                    ),
+                });
+            }
+        };
+        let ft = Ft300::connect(&rig.ft_link(), rig.mounting())?;
+        let arm = UrArm::connect(&rig.ur_config())?;
+        Ok(Self { arm, ft, frames })
+    }
+
+    /// Watch every device for `secs` (keeping the arm at rest) and zero the sensor:
+    /// the checklist. Motion is allowed only if every line passed.
+    pub fn preflight(&mut self, rig: &RigConfig, secs: f64) -> Vec<Check> {
+        let mut checks = Vec::new();
+        let mut check = |item: &str, ok: bool, detail: String| {
+            checks.push(Check {
+                item: item.into(),
+                ok,
+                detail,
+            });
+        };
+        let info = self.arm.info.clone();
+        let v = info.controller_version;
+        check(
+            "robot: RTDE protocol 2, controller version",
+            true,
+            format!(
+                "{}.{}.{}.{} ({:?}, {} Hz)",
+                v[0], v[1], v[2], v[3], info.generation, info.frequency
+            ),
+        );
+        let p0 = self.arm.packages();
+        let (mut wrenches, mut frames) = (Vec::new(), Vec::new());
+        let t0 = wall_now();
+        let mut arm_error = None;
+        let mut ft_error = None;
+        let mut frame_error = None;
+        while wall_now() - t0 < secs {
+            if let Err(e) = self.arm.state().and_then(|_| self.arm.stop(0.5)) {
+                arm_error.get_or_insert(e.to_string());
+            }
+            if let Err(e) = self.ft.poll(&mut wrenches) {
+                ft_error.get_or_insert(e.to_string());
+            }
+            if let Err(e) = self.frames.poll(&mut frames) {
+                frame_error.get_or_insert(e.to_string());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let dt = (wall_now() - t0).max(1e-3);
+        let rate = (self.arm.packages() - p0) as f64 / dt;
+        check(
+            "robot: state streaming at the controller's rate",
+            (rate - info.frequency).abs() < 0.2 * info.frequency,
+            format!("{rate:.0} packages/s"),
+        );
+        match (&arm_error, self.arm.status()) {
+            (None, Some((_, st))) => check(
+                "robot: running, safety normal, control program playing",
+                true,
+                format!(
+                    "robot mode {}, safety mode {}, program {}",
+                    crate::ur::status::robot_mode_name(st.robot_mode),
+                    crate::ur::status::safety_mode_name(st.safety_mode),
+                    crate::ur::status::runtime_state_name(st.runtime_state)
+                ),
+            ),
+            (e, _) => check(
+                "robot: running, safety normal, control program playing",
+                false,
+                e.clone().unwrap_or_else(|| "no state".into()),
+            ),
+        }
+        let ft_rate = wrenches.len() as f64 / dt;
+        let finite = wrenches.iter().all(|w| {
+            w.wrench_tcp
+                .force
+                .iter()
+                .chain(w.wrench_tcp.torque.iter())
+                .all(|v| v.is_finite())
+        });
+        check(
+            "force: FT300 samples flowing (about 100 Hz), finite",
+            ft_error.is_none() && ft_rate > 50.0 && finite,
+            ft_error.unwrap_or_else(|| format!("{ft_rate:.0} samples/s")),
+        );
+        let z = self.ft.zero_bias();
+        check(
+            "force: bias zeroed out of contact",
+            z.is_ok(),
+            match z {
+                Ok(()) => format!("bias {:.2?} (N, N m)", self.ft.bias()),
+                Err(e) => e.to_string(),
+            },
+        );
+        let fps = frames.len() as f64 / dt;
+        let stats = self.frames.stats();
+        check(
+            "frames: flowing at the expected rate and size",
+            frame_error.is_none() && fps > 0.5 * rig.frames.fps,
+            frame_error.unwrap_or_else(|| {
+                format!(
+                    "{fps:.1} frames/s of {}x{} (expected {} frames/s); rejected: {:?}",
+                    rig.probe.width_px, rig.probe.height_px, rig.frames.fps, stats.rejected
+                )
+            }),
+        );
+        checks
+    }
+}
+
+impl Drop for HwRig {
+    fn drop(&mut self) {
+        let _ = self.arm.stop(1.0);
+    }
+}

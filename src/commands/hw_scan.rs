@@ -1,0 +1,136 @@
+//! `spinetwin scan --backend hw --rig RIG.toml`: the same control core on the real rig.
+//! Connect, run the preflight checklist, move only after the operator confirms (or
+//! `--yes`), stop the arm on Ctrl-C.
+
+use crate::commands::scan::{ScanArgs, print_summary, rerun_sink};
+use crate::localizer_arg::{self, LocalizerChoice};
+use anyhow::{Context, Result, bail};
+use spinetwin_core::config::Scenario;
+use spinetwin_core::metrics::MetricsCollector;
+use spinetwin_core::probe::ProbeGeometry;
+use spinetwin_core::procedure::Transition;
+use spinetwin_core::report::{ReportContext, ScanReport};
+use spinetwin_core::scan_loop::{Devices, Fanout, ScanObserver, run_scan};
+use spinetwin_hw::backend::HwRig;
+use spinetwin_hw::clock::StoppableClock;
+use spinetwin_hw::rig::RigConfig;
+use std::io::BufRead;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+/// Prints each transition as it happens.
+struct Transitions;
+
+impl ScanObserver for Transitions {
+    fn on_transition(&mut self, t: &Transition) {
+        println!("  t={:7.2} s  {} -> {}: {}", t.t, t.from, t.to, t.reason);
+    }
+}
+
+/// Run the scan on the rig.
+pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
+    let rig_path = args
+        .rig
+        .as_ref()
+        .context("--backend hw needs --rig RIG.toml (README: connecting a real rig)")?;
+    let rig = RigConfig::load(rig_path)?;
+    rig.apply(&mut scenario);
+    scenario.check(&rig_path.display().to_string())?;
+    if args.localizer == Some(LocalizerChoice::Oracle) {
+        bail!(
+            "the oracle reads the simulation's truth; real frames have none: use --localizer model"
+        );
+    }
+    let mut localizer = localizer_arg::build(
+        Some(LocalizerChoice::Model),
+        args.model.as_deref(),
+        &mut scenario,
+    )?;
+    println!("connecting to rig `{}` ({})", rig.name, rig_path.display());
+    let mut hw = HwRig::connect(&rig).context("connecting to the rig; nothing was moved")?;
+    println!("preflight:");
+    let checks = hw.preflight(&rig, 1.0);
+    for c in &checks {
+        println!(
+            "  [{}] {}: {}",
+            if c.ok { " ok " } else { "FAIL" },
+            c.item,
+            c.detail
+        );
+    }
+    if checks.iter().any(|c| !c.ok) {
+        bail!("preflight failed; nothing was moved");
+    }
+    if !args.yes {
+        println!(
+            "The arm will approach the patient and scan `{}` (stop force {} N). Type `yes` to start:",
+            scenario.name, scenario.gains.force.f_crit_n
+        );
+        let mut line = String::new();
+        std::io::stdin()
+            .lock()
+            .read_line(&mut line)
+            .context("reading the confirmation")?;
+        if line.trim() != "yes" {
+            bail!("not confirmed; nothing was moved");
+        }
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = Arc::clone(&stop);
+        // A second handler cannot be set in one process; then Ctrl-C ends the process
+        // and the controller's watchdog stops the arm.
+        if let Err(e) =
+            ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed))
+        {
+            eprintln!(
+                "  warning: no Ctrl-C handler ({e}); the watchdog still stops the arm if this process ends"
+            );
+        }
+    }
+    let geometry = ProbeGeometry::from(&scenario.probe);
+    let mut metrics = MetricsCollector::new(geometry, scenario.scan.contact_threshold_n)
+        .with_detection_threshold(scenario.gains.kalman.threshold);
+    let mut viz = rerun_sink(args)
+        .map(|s| crate::viz::RerunLogger::new(&s, geometry, None, true))
+        .transpose()?;
+    let mut clock = StoppableClock { stop };
+    let wall = Instant::now();
+    let outcome = {
+        let observers: &mut [&mut dyn ScanObserver] =
+            &mut [&mut metrics, &mut Transitions, &mut viz];
+        let HwRig { arm, ft, frames } = &mut hw;
+        run_scan(
+            Devices {
+                arm,
+                force: ft,
+                frames,
+                clock: &mut clock,
+            },
+            localizer.as_mut(),
+            &scenario,
+            &mut Fanout(observers),
+        )
+    };
+    drop(hw);
+    if let Some(v) = viz {
+        v.finish()?;
+    }
+    let ctx = ReportContext {
+        scenario: scenario.name.clone(),
+        backend: "hw".into(),
+        localizer: localizer.name().to_owned(),
+        wall_time_s: wall.elapsed().as_secs_f64(),
+        ..ReportContext::default()
+    };
+    let report = ScanReport::new(ctx, outcome, metrics.metrics());
+    print_summary(&report);
+    if let Some(dir) = args.report.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::write(&args.report, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("writing {}", args.report.display()))?;
+    println!("  report written to {}", args.report.display());
+    Ok(())
+}

@@ -1,0 +1,343 @@
+//! Hardware-in-the-loop scans: `scan --backend hw` against the twin's protocol emulators
+//! on loopback, in real time, compared with the pure simulation backend; and faults
+//! injected in the middle of a scan.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use spinetwin_core::controller::CycleRecord;
+use spinetwin_core::hal::DeviceKind;
+use spinetwin_core::procedure::{AbortReason, Transition};
+use spinetwin_core::scan_loop::{Devices, ScanObserver, ScanOutcome, run_scan};
+use spinetwin_hw::backend::HwRig;
+use spinetwin_hw::clock::{StoppableClock, wall_now};
+use spinetwin_hw::rig::RigConfig;
+use spinetwin_sim::emulate::{Emulator, EmulatorConfig, Fault, Summary};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("spinetwin-hil-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The mild patient, a 30 mm climb.
+fn short_scenario(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("scenarios/mild.toml"))
+        .unwrap()
+        .replace("top = \"T1\"", "top = \"T1\"\nlength_mm = 30");
+    let p = dir.join("short.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn report(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Kills the emulator process when the test ends, whatever happens.
+struct Child(std::process::Child);
+
+impl Drop for Child {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn a_hardware_backend_scan_against_the_emulators_agrees_with_the_simulation() {
+    let _one = serial();
+    let dir = temp("scan");
+    let scenario = short_scenario(&dir);
+    let rig = dir.join("rig.toml");
+    let bin = env!("CARGO_BIN_EXE_spinetwin");
+    // The emulators as their own process, as a user would run them.
+    let _emu = Child(
+        Command::new(bin)
+            .args(["emulate", "--any-port", "--duration-s", "120", "--scenario"])
+            .arg(&scenario)
+            .arg("--write-rig")
+            .arg(&rig)
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let t0 = Instant::now();
+    while !rig.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "no rig file from `emulate`"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    let hw_report = dir.join("hw.json");
+    let hw = Command::new(bin)
+        .args(["scan", "--backend", "hw", "--yes", "--rig"])
+        .arg(&rig)
+        .arg("--scenario")
+        .arg(&scenario)
+        .arg("--report")
+        .arg(&hw_report)
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&hw.stdout);
+    assert!(
+        hw.status.success(),
+        "{out}\n{}",
+        String::from_utf8_lossy(&hw.stderr)
+    );
+    // The preflight checklist printed and passed.
+    for item in ["robot: running", "force: bias zeroed", "frames: flowing"] {
+        assert!(out.contains(&format!("[ ok ] {item}")), "{out}");
+    }
+    let sim_report = dir.join("sim.json");
+    let sim = Command::new(bin)
+        .args(["scan", "--quiet", "--scenario"])
+        .arg(&scenario)
+        .arg("--report")
+        .arg(&sim_report)
+        .output()
+        .unwrap();
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let (h, s) = (report(&hw_report), report(&sim_report));
+    assert_eq!(h["backend"], "hw");
+    assert_eq!(h["completed"], true, "{h}");
+    assert_eq!(s["completed"], true);
+    let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+    // Stated tolerances: same climb within 3 mm, force tracking within 0.5 N RMS and
+    // 3 N peak, Kalman path within 0.5 mm of the centre line of the sim's, frames
+    // within 10 %. The hardware run is in real time with its own jitter; the simulation
+    // is deterministic.
+    let close = |k: &str, tol: f64| {
+        let (a, b) = (f(&h, k), f(&s, k));
+        assert!(
+            (a - b).abs() <= tol,
+            "{k}: hw {a}, sim {b} (tolerance {tol})"
+        );
+    };
+    close("scanned_length_mm", 3.0);
+    close("force_rms_error_n", 0.5);
+    close("force_max_n", 3.0);
+    close("estimate_deviation_mean_abs_mm", 0.5);
+    let (fh, fs) = (f(&h, "frames"), f(&s, "frames"));
+    assert!((fh - fs).abs() <= 0.1 * fs, "frames: hw {fh}, sim {fs}");
+    // Real time on hardware.
+    let rt = f(&h, "realtime_factor");
+    assert!((rt - 1.0).abs() < 0.05, "hardware scan at {rt}x real time");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Records transitions and the commanded climb speed.
+#[derive(Default)]
+struct Watch {
+    transitions: Vec<Transition>,
+    climb: Vec<(f64, f64)>,
+}
+
+impl ScanObserver for Watch {
+    fn on_transition(&mut self, t: &Transition) {
+        self.transitions.push(t.clone());
+    }
+    fn on_cycle(&mut self, c: &CycleRecord) {
+        self.climb.push((c.t, c.command_tcp.linear.y));
+    }
+}
+
+/// Run the short scan through the hardware drivers against an in-process emulator,
+/// injecting `fault` 2 s into the climb. Returns the outcome, what was watched, when the
+/// fault went in (wall clock) and the emulator's summary.
+fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
+    let dir = temp(&format!("{fault:?}"));
+    let scenario = spinetwin_core::config::load_scenario(&short_scenario(&dir)).unwrap();
+    let emu = Emulator::start(
+        &scenario,
+        &EmulatorConfig {
+            ft_serial: false,
+            ..EmulatorConfig::default()
+        },
+    )
+    .unwrap();
+    let p = emu.ports().clone();
+    let rig_text = format!(
+        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+        p.rtde, p.script, p.urcap, p.igtl
+    );
+    let rig = RigConfig::from_toml_str(&rig_text, "rig.toml").unwrap();
+    let mut scenario = scenario;
+    rig.apply(&mut scenario);
+    let mut hw = HwRig::connect(&rig).unwrap();
+    let checks = hw.preflight(&rig, 0.5);
+    assert!(checks.iter().all(|c| c.ok), "{checks:?}");
+    let mut localizer = spinetwin_core::onnx_localizer::OnnxLocalizer::load(
+        &root().join("assets/models/spinetwin-localizer.onnx"),
+    )
+    .unwrap();
+    let mut watch = Watch::default();
+    let mut clock = StoppableClock {
+        stop: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
+    };
+    let injected = std::sync::Mutex::new(f64::NAN);
+    let scanning = std::sync::atomic::AtomicBool::new(false);
+    let done = std::sync::atomic::AtomicBool::new(false);
+    let outcome = std::thread::scope(|sc| {
+        let injector = sc.spawn(|| {
+            // Wait for the climb, then two seconds more.
+            let t0 = Instant::now();
+            while !scanning.load(std::sync::atomic::Ordering::Relaxed) {
+                if done.load(std::sync::atomic::Ordering::Relaxed)
+                    || t0.elapsed() > Duration::from_secs(30)
+                {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            std::thread::sleep(Duration::from_secs(2));
+            *injected.lock().unwrap() = wall_now();
+            emu.inject(fault);
+        });
+        struct Flag<'a>(&'a std::sync::atomic::AtomicBool, &'a mut Watch);
+        impl ScanObserver for Flag<'_> {
+            fn on_transition(&mut self, t: &Transition) {
+                if t.to == spinetwin_core::procedure::ScanState::Scan {
+                    self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
+                self.1.on_transition(t);
+            }
+            fn on_cycle(&mut self, c: &CycleRecord) {
+                self.1.on_cycle(c);
+            }
+        }
+        let HwRig { arm, ft, frames } = &mut hw;
+        let outcome = run_scan(
+            Devices {
+                arm,
+                force: ft,
+                frames,
+                clock: &mut clock,
+            },
+            &mut localizer,
+            &scenario,
+            &mut Flag(&scanning, &mut watch),
+        );
+        done.store(true, std::sync::atomic::Ordering::Relaxed);
+        injector.join().unwrap();
+        outcome
+    });
+    drop(hw);
+    // Let the controller's watchdog act on a link that is gone, then stop.
+    std::thread::sleep(Duration::from_millis(300));
+    let summary = emu.stop().unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    let at = *injected.lock().unwrap();
+    (outcome, watch, at, summary)
+}
+
+fn abort_time(w: &Watch) -> f64 {
+    w.transitions
+        .iter()
+        .find(|t| t.to == spinetwin_core::procedure::ScanState::Aborted)
+        .map(|t| t.t)
+        .expect("the scan aborted")
+}
+
+#[test]
+fn a_dropped_rtde_link_stops_the_arm_within_the_watchdog_period_and_aborts() {
+    let _one = serial();
+    let (outcome, watch, at, summary) = scan_with_fault(Fault::DropRtde);
+    match &outcome.abort_reason {
+        Some(AbortReason::Device { device, detail }) => {
+            assert_eq!(*device, DeviceKind::Arm);
+            assert!(
+                detail.contains("disconnected") || detail.contains("closed"),
+                "{detail}"
+            );
+        }
+        r => panic!("expected a device abort, got {r:?}"),
+    }
+    let dt = abort_time(&watch) - at;
+    assert!(
+        (0.0..0.5).contains(&dt),
+        "aborted {dt} s after the link dropped"
+    );
+    // The controller's watchdog stopped the program: the arm is at rest.
+    assert!(
+        summary
+            .program_stop
+            .as_deref()
+            .unwrap_or("")
+            .contains("watchdog"),
+        "{summary:?}"
+    );
+    assert!(summary.final_command_speed_m_s < 1e-9, "{summary:?}");
+}
+
+#[test]
+fn a_silent_force_sensor_aborts_the_scan() {
+    let _one = serial();
+    let (outcome, watch, at, _) = scan_with_fault(Fault::SilenceFt);
+    assert!(
+        matches!(outcome.abort_reason, Some(AbortReason::StaleSensor { .. })),
+        "{:?}",
+        outcome.abort_reason
+    );
+    let dt = abort_time(&watch) - at;
+    assert!(
+        (0.0..1.0).contains(&dt),
+        "aborted {dt} s after the sensor went silent"
+    );
+}
+
+#[test]
+fn a_corrupted_force_stream_aborts_the_scan() {
+    let _one = serial();
+    let (outcome, _, _, _) = scan_with_fault(Fault::CorruptFt);
+    assert!(
+        matches!(outcome.abort_reason, Some(AbortReason::StaleSensor { .. })),
+        "corrupted frames are dropped, so the sensor goes stale: {:?}",
+        outcome.abort_reason
+    );
+}
+
+#[test]
+fn stalled_frames_stop_the_climb_then_abort_after_the_grace_period() {
+    let _one = serial();
+    let (outcome, watch, at, _) = scan_with_fault(Fault::StallFrames);
+    let Some(AbortReason::StaleFrames { age_s, limit_s }) = outcome.abort_reason else {
+        panic!("{:?}", outcome.abort_reason);
+    };
+    assert!(age_s >= limit_s);
+    let end = abort_time(&watch);
+    assert!(
+        end - at >= limit_s - 0.2,
+        "aborted {} s after the stall",
+        end - at
+    );
+    // Before the abort the climb had stopped.
+    let before: Vec<f64> = watch
+        .climb
+        .iter()
+        .filter(|(t, _)| *t > end - 0.3 && *t < end)
+        .map(|(_, v)| *v)
+        .collect();
+    assert!(
+        !before.is_empty() && before.iter().all(|v| v.abs() < 1e-4),
+        "{before:?}"
+    );
+}
