@@ -148,13 +148,14 @@ fn text(kind: u8, b: &[u8]) -> Result<String, MessageError> {
     String::from_utf8(b.to_vec()).map_err(|_| MessageError::NotText { kind })
 }
 
+/// A comma-separated list; empty entries (a trailing comma, as some clients send) are
+/// dropped.
 fn names(kind: u8, b: &[u8]) -> Result<Vec<String>, MessageError> {
     let s = text(kind, b)?;
-    Ok(if s.is_empty() {
-        Vec::new()
-    } else {
-        s.split(',').map(|n| n.trim().to_owned()).collect()
-    })
+    Ok(s.split(',')
+        .map(|n| n.trim().to_owned())
+        .filter(|n| !n.is_empty())
+        .collect())
 }
 
 fn bad(kind: u8, len: usize, expected: &'static str) -> MessageError {
@@ -482,5 +483,12 @@ mod tests {
             Reply::decode(&p(b'O', &[1, 0xff, 0xfe])),
             Err(MessageError::NotText { .. })
         ));
+        // A trailing comma does not make an empty variable.
+        let mut b = 500.0f64.to_be_bytes().to_vec();
+        b.extend_from_slice(b"timestamp,actual_q,");
+        match Request::decode(&p(b'O', &b)).unwrap() {
+            Request::SetupOutputs { names, .. } => assert_eq!(names, ["timestamp", "actual_q"]),
+            r => panic!("{r:?}"),
+        }
     }
 }

@@ -1,0 +1,80 @@
+"""The twin's emulators against the community's reference clients.
+
+SDU's ur_rtde receive interface (Python package ur-rtde) reads the emulated UR
+controller on the standard RTDE port 30004 (it has no port option); pyigtl reads the
+OpenIGTLink IMAGE stream. `SPINETWIN_BIN` names the spinetwin binary. Simulated rig,
+synthetic images.
+"""
+
+import os
+import subprocess
+import tempfile
+import time
+
+import numpy as np
+import pyigtl
+import pytest
+import rtde_receive
+
+BIN = os.environ.get("SPINETWIN_BIN", "target/release/spinetwin")
+
+
+@pytest.fixture(scope="module")
+def emulator():
+    rig = os.path.join(tempfile.mkdtemp(), "rig.toml")
+    p = subprocess.Popen(
+        [BIN, "emulate", "--no-serial", "--duration-s", "60", "--write-rig", rig],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    t0 = time.time()
+    while not os.path.exists(rig):
+        if p.poll() is not None:
+            pytest.fail("spinetwin emulate ended: " + p.stdout.read())
+        if time.time() - t0 > 30:
+            p.kill()
+            pytest.fail("no rig file from spinetwin emulate")
+        time.sleep(0.1)
+    ports = {}
+    for line in open(rig):
+        if "=" in line and line.split("=")[0].strip().endswith("port"):
+            k, v = line.split("=")
+            ports[k.strip()] = int(v)
+    yield ports
+    p.kill()
+    p.wait()
+
+
+def test_ur_rtde_receive_interface_reads_the_emulated_controller(emulator):
+    assert emulator["rtde_port"] == 30004, "ur_rtde only speaks to port 30004"
+    r = rtde_receive.RTDEReceiveInterface("127.0.0.1")
+    try:
+        assert r.isConnected()
+        q = r.getActualQ()
+        pose = r.getActualTCPPose()
+        assert len(q) == 6 and len(pose) == 6
+        assert all(np.isfinite(q)) and all(np.isfinite(pose))
+        # The probe starts in front of the robot, below its base.
+        assert 0.3 < pose[0] < 1.2, pose
+        assert r.getRobotMode() == 7  # running
+        assert r.getSafetyMode() == 1  # normal
+        t0 = r.getTimestamp()
+        time.sleep(0.5)
+        dt = r.getTimestamp() - t0
+        assert 0.3 < dt < 0.7, dt  # the controller clock runs in real time
+    finally:
+        r.disconnect()
+
+
+def test_pyigtl_receives_rendered_frames(emulator):
+    c = pyigtl.OpenIGTLinkClient(host="127.0.0.1", port=emulator["port"])
+    try:
+        m = c.wait_for_message("Probe", timeout=10)
+        assert m is not None, "no IMAGE message in 10 s"
+        img = np.asarray(m.image).squeeze()
+        assert img.shape == (480, 640), img.shape
+        assert img.dtype == np.uint8
+        assert img.std() > 1.0, "a rendered B-mode frame, not a blank one"
+    finally:
+        c.stop()
