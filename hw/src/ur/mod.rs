@@ -106,6 +106,7 @@ struct Shared {
     status: Option<(f64, Status)>,
     link_error: Option<String>,
     packages: u64,
+    max_gap_s: f64,
     texts: Vec<String>,
 }
 
@@ -209,6 +210,9 @@ fn reader_loop(
                     match status {
                         Some(st) => {
                             if let Ok(mut s) = shared.lock() {
+                                if let Some((prev, _)) = s.status {
+                                    s.max_gap_s = s.max_gap_s.max(t - prev);
+                                }
                                 s.status = Some((t, st));
                                 s.packages += 1;
                             }
@@ -389,6 +393,11 @@ impl UrArm {
     /// Data packages received so far.
     pub fn packages(&self) -> u64 {
         self.shared.lock().map_or(0, |s| s.packages)
+    }
+
+    /// The longest time between two data packages so far (s, arrival clock).
+    pub fn max_gap_s(&self) -> f64 {
+        self.shared.lock().map_or(0.0, |s| s.max_gap_s)
     }
 
     /// Text messages the controller sent.
