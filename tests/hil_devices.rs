@@ -290,3 +290,35 @@ fn rendered_frames_arrive_over_openigtlink() {
     );
     emu.stop().unwrap();
 }
+
+#[test]
+fn rendered_frames_arrive_over_the_sonoptek_websocket() {
+    let _one = serial();
+    let emu = Emulator::start(
+        &scenario(),
+        &EmulatorConfig {
+            render: true,
+            ..quiet()
+        },
+    )
+    .unwrap();
+    let mut frames =
+        spinetwin_hw::sonoptek::connect("127.0.0.1", emu.ports().sonoptek, (640, 480), 2).unwrap();
+    let mut got = Vec::new();
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_millis(1500) {
+        frames.poll(&mut got).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(got.len() >= 10, "{} frames in 1.5 s (10 fps)", got.len());
+    let stats = frames.stats();
+    assert_eq!(stats.last_header.as_ref().map(Vec::len), Some(129));
+    assert!(stats.last_header.unwrap().starts_with(b"STWN"));
+    assert_eq!(stats.last_note.as_deref(), Some("ready to stream"));
+    assert!(
+        got.iter()
+            .all(|f| f.width() == 640 && f.height() == 480 && f.truth.is_none())
+    );
+    drop(frames);
+    emu.stop().unwrap();
+}

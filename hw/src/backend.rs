@@ -36,15 +36,19 @@ impl HwRig {
         let frames = match rig.frames.source {
             FrameSourceKind::Openigtlink => crate::igtl::client::connect(
                 &rig.frames.host,
-                rig.frames.port,
+                rig.frames_port(),
                 (rig.probe.width_px, rig.probe.height_px),
             )?,
-            k => {
+            FrameSourceKind::Sonoptek => crate::sonoptek::connect(
+                &rig.frames.host,
+                rig.frames_port(),
+                (rig.probe.width_px, rig.probe.height_px),
+                rig.frames.us_module,
+            )?,
+            FrameSourceKind::V4l2 => {
                 return Err(DeviceError::Disconnected {
                     device: DeviceKind::Ultrasound,
-                    detail: format!(
-                        "the {k:?} frame source is not implemented in this build; use source = \"openigtlink\" (e.g. through PLUS Server)"
-                    ),
+                    detail: "V4L2 capture is not implemented in this build; use source = \"openigtlink\" (e.g. a frame grabber through PLUS Server) or \"sonoptek\"".into(),
                 });
             }
         };

@@ -22,6 +22,10 @@ pub struct FrameStats {
     pub rejected: BTreeMap<String, u64>,
     /// Frames dropped because nobody polled.
     pub overflowed: u64,
+    /// The newest header that came with a frame, where the source sends one.
+    pub last_header: Option<Vec<u8>>,
+    /// The newest text message from the source.
+    pub last_note: Option<String>,
 }
 
 /// State shared between a reader thread and its [`LiveFrames`].
@@ -64,6 +68,16 @@ impl Shared {
     /// A message was thrown away, for this reason.
     pub fn reject(&mut self, why: String) {
         *self.stats.rejected.entry(why).or_default() += 1;
+    }
+
+    /// Keep the header that came with the frame being passed on.
+    pub fn set_header(&mut self, h: &[u8]) {
+        self.stats.last_header = Some(h.to_vec());
+    }
+
+    /// A text message from the source.
+    pub fn note(&mut self, text: &str) {
+        self.stats.last_note = Some(text.chars().take(200).collect());
     }
 
     /// The link failed; the source reports it on the next poll.

@@ -6,10 +6,10 @@
 //! The byte-level protocols, shared by the drivers and the twin's emulators and tested
 //! against any input: RTDE ([`rtde`]), the FT300's Modbus stream and URCap text
 //! ([`ft300`]), OpenIGTLink IMAGE ([`igtl`]). The drivers: the UR arm over RTDE with
-//! its control program ([`ur`]), the FT300 ([`ft300::driver`]), OpenIGTLink frames
-//! ([`igtl::client`]). A rig file ([`rig`]) says where they are; [`backend`] connects
-//! them and runs the preflight checklist. Not implemented: the Sonoptek WebSocket and
-//! V4L2 frame sources (a rig file naming them is refused at connection).
+//! its control program ([`ur`]), the FT300 ([`ft300::driver`]), frames over OpenIGTLink
+//! ([`igtl::client`]) or the Sonoptek WebSocket ([`sonoptek`]). A rig file ([`rig`])
+//! says where they are; [`backend`] connects them and runs the preflight checklist. Not
+//! implemented: V4L2 capture (a rig file naming it is refused at connection).
 
 pub mod backend;
 pub mod clock;
@@ -18,4 +18,5 @@ pub mod ft300;
 pub mod igtl;
 pub mod rig;
 pub mod rtde;
+pub mod sonoptek;
 pub mod ur;

@@ -137,9 +137,12 @@ pub struct FramesConfig {
     /// Server host.
     #[serde(default = "localhost")]
     pub host: String,
-    /// Server port.
-    #[serde(default = "igtl_port")]
-    pub port: u16,
+    /// Server port (default: 18944 for OpenIGTLink, 4100 for Sonoptek).
+    #[serde(default)]
+    pub port: Option<u16>,
+    /// Sonoptek: the scanning software's ultrasound module (1 UVF, 2 PALM, 3 Terason).
+    #[serde(default = "us_module")]
+    pub us_module: u8,
     /// The frame rate expected (Hz).
     #[serde(default = "fps")]
     pub fps: f64,
@@ -148,8 +151,8 @@ pub struct FramesConfig {
 fn localhost() -> String {
     "127.0.0.1".into()
 }
-fn igtl_port() -> u16 {
-    crate::igtl::PORT
+fn us_module() -> u8 {
+    2
 }
 fn fps() -> f64 {
     10.0
@@ -280,6 +283,14 @@ impl RigConfig {
                 "a finite angle",
             ));
         }
+        if !(1..=3).contains(&self.frames.us_module) {
+            return Err(invalid(
+                f,
+                "frames.us_module",
+                self.frames.us_module,
+                "1 (UVF), 2 (PALM) or 3 (Terason)",
+            ));
+        }
         if !(self.frames.fps.is_finite() && (1.0..=200.0).contains(&self.frames.fps)) {
             return Err(invalid(f, "frames.fps", self.frames.fps, "1 to 200"));
         }
@@ -324,6 +335,14 @@ impl RigConfig {
             }
         }
         Ok(())
+    }
+
+    /// The frame server's port.
+    pub fn frames_port(&self) -> u16 {
+        self.frames.port.unwrap_or(match self.frames.source {
+            FrameSourceKind::Sonoptek => crate::sonoptek::PORT,
+            _ => crate::igtl::PORT,
+        })
     }
 
     /// The arm's driver settings.

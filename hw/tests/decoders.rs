@@ -271,3 +271,25 @@ fn openigtlink_decoders_take_any_bytes() {
     }
     assert!(images > CASES / 4, "only {images} images decoded");
 }
+
+#[test]
+fn sonoptek_frames_are_exactly_header_and_pixels() {
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    for _ in 0..CASES {
+        let (w, h) = (rng.random_range(1..64u32), rng.random_range(1..64u32));
+        let exact = 129 + (w * h) as usize;
+        let len = if rng.random() {
+            exact
+        } else {
+            rng.random_range(0..exact * 2)
+        };
+        let msg: Vec<u8> = (0..len).map(|_| rng.random()).collect();
+        match spinetwin_hw::sonoptek::decode_frame(&msg, (w, h)) {
+            Ok((hd, px)) => {
+                assert_eq!(len, exact);
+                assert_eq!((hd.len(), px.len()), (129, (w * h) as usize));
+            }
+            Err(_) => assert_ne!(len, exact),
+        }
+    }
+}

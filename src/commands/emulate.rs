@@ -22,7 +22,8 @@ pub struct EmulateArgs {
     /// Emulate a CB3 controller (125 Hz, version 3) instead of an e-Series (500 Hz).
     #[arg(long)]
     pub cb3: bool,
-    /// Take any free ports instead of the standard ones (30004, 30002, 63351, 18944).
+    /// Take any free ports instead of the standard ones (30004, 30002, 63351, 18944,
+    /// 4100).
     #[arg(long)]
     pub any_port: bool,
     /// No pseudo-terminal for the FT300 Modbus stream.
@@ -67,8 +68,11 @@ link = \"{link}\"
 source = \"openigtlink\"
 host = \"127.0.0.1\"
 port = {}
+# or the Sonoptek-style WebSocket stream:
+# source = \"sonoptek\"
+# port = {}
 ",
-        ports.rtde, ports.script, ports.urcap, ports.igtl
+        ports.rtde, ports.script, ports.urcap, ports.igtl, ports.sonoptek
     )
 }
 
@@ -86,6 +90,7 @@ pub fn run(args: EmulateArgs) -> Result<()> {
         script_port: std_port(spinetwin_hw::ur::program::SCRIPT_PORT),
         urcap_port: std_port(spinetwin_hw::ft300::urcap::PORT),
         igtl_port: std_port(spinetwin_hw::igtl::PORT),
+        sonoptek_port: std_port(spinetwin_hw::sonoptek::PORT),
         ft_serial: !args.no_serial,
         render: !args.no_render,
         generation,
@@ -106,6 +111,10 @@ pub fn run(args: EmulateArgs) -> Result<()> {
         println!("  FT300: Modbus RTU stream on {s} (19200 8N1, slave 9)");
     }
     println!("  OpenIGTLink IMAGE server {}", p.igtl);
+    println!(
+        "  Sonoptek-style WebSocket frames ws://127.0.0.1:{}/",
+        p.sonoptek
+    );
     if let Some(path) = &args.write_rig {
         std::fs::write(path, rig_text(&p, generation))
             .with_context(|| format!("writing {}", path.display()))?;

@@ -7,6 +7,7 @@
 mod controller;
 mod net;
 mod rtde;
+mod sonoptek;
 
 use crate::error::SimError;
 use crate::world::SimRig;
@@ -42,6 +43,8 @@ pub struct EmulatorConfig {
     pub urcap_port: u16,
     /// OpenIGTLink (18944).
     pub igtl_port: u16,
+    /// Sonoptek-style WebSocket frames (4100).
+    pub sonoptek_port: u16,
     /// Also serve the FT300 Modbus stream on a pseudo-terminal.
     pub ft_serial: bool,
     /// The controller generation (sets the RTDE rate and version).
@@ -60,6 +63,7 @@ impl Default for EmulatorConfig {
             script_port: 0,
             urcap_port: 0,
             igtl_port: 0,
+            sonoptek_port: 0,
             ft_serial: true,
             generation: Generation::ESeries,
             mounting: Mounting::on_axis(
@@ -81,6 +85,8 @@ pub struct Ports {
     pub urcap: u16,
     /// OpenIGTLink.
     pub igtl: u16,
+    /// Sonoptek-style WebSocket.
+    pub sonoptek: u16,
     /// The pseudo-terminal carrying the FT300 Modbus stream, if any.
     pub ft_serial: Option<String>,
 }
@@ -144,6 +150,7 @@ struct Listeners {
     script: TcpListener,
     urcap: TcpListener,
     igtl: TcpListener,
+    sonoptek: TcpListener,
 }
 
 impl Emulator {
@@ -159,6 +166,8 @@ impl Emulator {
             listen(cfg.host, cfg.urcap_port).map_err(|e| io("URCap port", e))?;
         let (igtl, igtl_port) =
             listen(cfg.host, cfg.igtl_port).map_err(|e| io("OpenIGTLink port", e))?;
+        let (sonoptek_listener, sonoptek_port) =
+            listen(cfg.host, cfg.sonoptek_port).map_err(|e| io("Sonoptek port", e))?;
         let (pty, ft_serial) = if cfg.ft_serial {
             let (mut master, slave) =
                 serialport::TTYPort::pair().map_err(|e| SimError::Emulator {
@@ -180,6 +189,7 @@ impl Emulator {
             script: script_port,
             urcap: urcap_port,
             igtl: igtl_port,
+            sonoptek: sonoptek_port,
             ft_serial,
         };
         let mut scenario = scenario.clone();
@@ -194,6 +204,7 @@ impl Emulator {
                 script,
                 urcap,
                 igtl,
+                sonoptek: sonoptek_listener,
             };
             std::thread::Builder::new()
                 .name("twin-emulator".into())
@@ -328,6 +339,8 @@ fn run(
     let mut scripts: Vec<(Conn, Vec<u8>)> = Vec::new();
     let mut urcap: Vec<Conn> = Vec::new();
     let mut igtl: Vec<Conn> = Vec::new();
+    let mut sono: Vec<sonoptek::Client> = Vec::new();
+    let mut frame_index = 0u32;
     // The pty master: the emulator's end of the serial line. The slave end stays open
     // here so the line exists while no driver holds it.
     let (mut serial, _slave) = match pty {
@@ -352,6 +365,9 @@ fn run(
         scripts.extend(new_conns.drain(..).map(|c| (c, Vec::new())));
         accept_all(&l.urcap, &mut urcap);
         accept_all(&l.igtl, &mut igtl);
+        while let Ok((s, _)) = l.sonoptek.accept() {
+            sono.extend(sonoptek::accept(s));
+        }
         let f = faults
             .lock()
             .map(|mut f| std::mem::take(&mut *f))
@@ -480,10 +496,18 @@ fn run(
                 for c in &mut igtl {
                     c.send(&msg);
                 }
+                if !sono.is_empty() {
+                    let m = Arc::new(sonoptek::message(frame_index, fr.t, w, h, fr.pixels()));
+                    for c in &mut sono {
+                        c.send(&m);
+                    }
+                }
+                frame_index = frame_index.wrapping_add(1);
                 summary.frames += 1;
             }
         }
         igtl.retain(|c| c.open);
+        sono.retain(|c| c.open);
         for s in &mut sessions {
             s.conn.flush();
         }
