@@ -39,6 +39,8 @@ enum Command {
     /// Serve the twin over the rig's real protocols on loopback (UR RTDE, FT300,
     /// OpenIGTLink).
     Emulate(commands::emulate::EmulateArgs),
+    /// Connect a rig's devices and print the preflight checklist, without moving.
+    Preflight(commands::preflight::PreflightArgs),
 }
 
 fn main() -> ExitCode {
@@ -54,6 +56,7 @@ fn main() -> ExitCode {
         Command::Evaluate(a) => commands::evaluate::run(a),
         Command::Localize(a) => commands::localize::run(a),
         Command::Emulate(a) => commands::emulate::run(a),
+        Command::Preflight(a) => commands::preflight::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -176,7 +176,7 @@ fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
     .unwrap();
     let p = emu.ports().clone();
     let rig_text = format!(
-        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\nlink_timeout_s = 0.25\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
         p.rtde, p.script, p.urcap, p.igtl
     );
     let rig = RigConfig::from_toml_str(&rig_text, "rig.toml").unwrap();
@@ -340,4 +340,105 @@ fn stalled_frames_stop_the_climb_then_abort_after_the_grace_period() {
         !before.is_empty() && before.iter().all(|v| v.abs() < 1e-4),
         "{before:?}"
     );
+}
+
+#[test]
+fn a_protective_or_emergency_stop_mid_scan_aborts_and_is_reported() {
+    let _one = serial();
+    for (fault, words) in [
+        (Fault::ProtectiveStop, "protective stop"),
+        (Fault::EmergencyStop, "emergency stop"),
+    ] {
+        let (outcome, watch, at, summary) = scan_with_fault(fault);
+        match &outcome.abort_reason {
+            Some(AbortReason::Device { device, detail }) => {
+                assert_eq!(*device, DeviceKind::Arm);
+                assert!(detail.contains(words), "{detail}");
+            }
+            r => panic!("expected a device abort, got {r:?}"),
+        }
+        let dt = abort_time(&watch) - at;
+        assert!((0.0..0.3).contains(&dt), "aborted {dt} s after the {words}");
+        assert!(summary.final_command_speed_m_s < 1e-9, "{summary:?}");
+    }
+}
+
+#[test]
+fn ctrl_c_during_a_hardware_scan_stops_the_arm() {
+    let _one = serial();
+    use std::io::BufRead;
+    let dir = temp("ctrlc");
+    let scenario = short_scenario(&dir);
+    let emu = Emulator::start(
+        &spinetwin_core::config::load_scenario(&scenario).unwrap(),
+        &EmulatorConfig {
+            ft_serial: false,
+            ..EmulatorConfig::default()
+        },
+    )
+    .unwrap();
+    let p = emu.ports().clone();
+    let rig = dir.join("rig.toml");
+    std::fs::write(
+        &rig,
+        format!(
+            "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\nlink_timeout_s = 0.25\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+            p.rtde, p.script, p.urcap, p.igtl
+        ),
+    )
+    .unwrap();
+    let report = dir.join("r.json");
+    let mut child = Child(
+        Command::new(env!("CARGO_BIN_EXE_spinetwin"))
+            .args(["scan", "--backend", "hw", "--yes", "--rig"])
+            .arg(&rig)
+            .arg("--scenario")
+            .arg(&scenario)
+            .arg("--report")
+            .arg(&report)
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let stdout = child.0.stdout.take().unwrap();
+    let mut lines = std::io::BufReader::new(stdout).lines();
+    // Wait for the climb.
+    let mut seen = Vec::new();
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        seen.push(line.clone());
+        if line.contains("-> scan") {
+            break;
+        }
+    }
+    assert!(seen.iter().any(|l| l.contains("-> scan")), "{seen:?}");
+    std::thread::sleep(Duration::from_millis(500));
+    let pid = child.0.id().to_string();
+    assert!(
+        Command::new("kill")
+            .args(["-INT", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let status = child.0.wait().unwrap();
+    let all = format!("{seen:?}\n{rest:?}");
+    assert!(status.success(), "{all}");
+    assert!(
+        rest.iter().any(|l| l.contains("stopped by the operator")),
+        "{all}"
+    );
+    let r = report(&report);
+    assert_eq!(r["completed"], false);
+    assert!(
+        r["abort_reason"]
+            .to_string()
+            .contains("stopped by the operator"),
+        "{r}"
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let summary = emu.stop().unwrap();
+    assert!(summary.final_command_speed_m_s < 1e-9, "{summary:?}");
+    std::fs::remove_dir_all(&dir).ok();
 }

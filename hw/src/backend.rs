@@ -30,28 +30,58 @@ pub struct Check {
     pub detail: String,
 }
 
-impl HwRig {
-    /// Connect every device of `rig`. The arm's control program starts at rest.
-    pub fn connect(rig: &RigConfig) -> Result<Self, DeviceError> {
-        let frames = match rig.frames.source {
-            FrameSourceKind::Openigtlink => crate::igtl::client::connect(
-                &rig.frames.host,
-                rig.frames_port(),
-                (rig.probe.width_px, rig.probe.height_px),
-            )?,
-            FrameSourceKind::Sonoptek => crate::sonoptek::connect(
-                &rig.frames.host,
-                rig.frames_port(),
-                (rig.probe.width_px, rig.probe.height_px),
-                rig.frames.us_module,
-            )?,
-            FrameSourceKind::V4l2 => {
-                return Err(DeviceError::Disconnected {
+/// Connect the rig's frame source alone.
+pub fn connect_frames(rig: &RigConfig) -> Result<LiveFrames, DeviceError> {
+    Ok(match rig.frames.source {
+        FrameSourceKind::Openigtlink => crate::igtl::client::connect(
+            &rig.frames.host,
+            rig.frames_port(),
+            (rig.probe.width_px, rig.probe.height_px),
+        )?,
+        FrameSourceKind::Sonoptek => crate::sonoptek::connect(
+            &rig.frames.host,
+            rig.frames_port(),
+            (rig.probe.width_px, rig.probe.height_px),
+            rig.frames.us_module,
+        )?,
+        FrameSourceKind::V4l2 => {
+            return Err(DeviceError::Disconnected {
                     device: DeviceKind::Ultrasound,
                     detail: "V4L2 capture is not implemented in this build; use source = \"openigtlink\" (e.g. a frame grabber through PLUS Server) or \"sonoptek\"".into(),
                 });
-            }
-        };
+        }
+    })
+}
+
+/// Watch a frame source for `secs`: the checklist line for frames.
+pub fn check_frames(frames: &mut LiveFrames, rig: &RigConfig, secs: f64) -> Check {
+    let t0 = wall_now();
+    let mut got = Vec::new();
+    let mut error = None;
+    while wall_now() - t0 < secs {
+        if let Err(e) = frames.poll(&mut got) {
+            error.get_or_insert(e.to_string());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let fps = got.len() as f64 / (wall_now() - t0).max(1e-3);
+    let stats = frames.stats();
+    Check {
+        item: "frames: flowing at the expected rate and size".into(),
+        ok: error.is_none() && fps > 0.5 * rig.frames.fps,
+        detail: error.unwrap_or_else(|| {
+            format!(
+                "{fps:.1} frames/s of {}x{} (expected {} frames/s); rejected: {:?}",
+                rig.probe.width_px, rig.probe.height_px, rig.frames.fps, stats.rejected
+            )
+        }),
+    }
+}
+
+impl HwRig {
+    /// Connect every device of `rig`. The arm's control program starts at rest.
+    pub fn connect(rig: &RigConfig) -> Result<Self, DeviceError> {
+        let frames = connect_frames(rig)?;
         let ft = Ft300::connect(&rig.ft_link(), rig.mounting())?;
         let arm = UrArm::connect(&rig.ur_config())?;
         Ok(Self { arm, ft, frames })
@@ -79,20 +109,16 @@ impl HwRig {
             ),
         );
         let p0 = self.arm.packages();
-        let (mut wrenches, mut frames) = (Vec::new(), Vec::new());
+        let mut wrenches = Vec::new();
         let t0 = wall_now();
         let mut arm_error = None;
         let mut ft_error = None;
-        let mut frame_error = None;
         while wall_now() - t0 < secs {
             if let Err(e) = self.arm.state().and_then(|_| self.arm.stop(0.5)) {
                 arm_error.get_or_insert(e.to_string());
             }
             if let Err(e) = self.ft.poll(&mut wrenches) {
                 ft_error.get_or_insert(e.to_string());
-            }
-            if let Err(e) = self.frames.poll(&mut frames) {
-                frame_error.get_or_insert(e.to_string());
             }
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -142,18 +168,9 @@ impl HwRig {
                 Err(e) => e.to_string(),
             },
         );
-        let fps = frames.len() as f64 / dt;
-        let stats = self.frames.stats();
-        check(
-            "frames: flowing at the expected rate and size",
-            frame_error.is_none() && fps > 0.5 * rig.frames.fps,
-            frame_error.unwrap_or_else(|| {
-                format!(
-                    "{fps:.1} frames/s of {}x{} (expected {} frames/s); rejected: {:?}",
-                    rig.probe.width_px, rig.probe.height_px, rig.frames.fps, stats.rejected
-                )
-            }),
-        );
+        // Frames from now on (the queue holds those of the wait above).
+        let _ = self.frames.poll(&mut Vec::new());
+        checks.push(check_frames(&mut self.frames, rig, 0.5));
         checks
     }
 }

@@ -59,6 +59,9 @@ host = \"127.0.0.1\"
 generation = \"{g}\"
 rtde_port = {}
 script_port = {}
+# The emulated controller shares this computer's cores with the simulation and its
+# renderer; allow it more than a real controller's 0.1 s between state packages.
+link_timeout_s = 0.25
 
 [force]
 link = \"{link}\"

@@ -10,6 +10,7 @@ pub mod frames;
 pub mod hw_scan;
 pub mod localize;
 pub mod outputs;
+pub mod preflight;
 pub mod replay;
 pub mod scan;
 pub mod tune;

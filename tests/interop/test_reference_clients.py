@@ -78,3 +78,36 @@ def test_pyigtl_receives_rendered_frames(emulator):
         assert img.std() > 1.0, "a rendered B-mode frame, not a blank one"
     finally:
         c.stop()
+
+
+def test_the_openigtlink_driver_reads_a_pyigtl_server(tmp_path):
+    """The other direction: spinetwin's frame driver against pyigtl's server."""
+    port = 18950
+    server = pyigtl.OpenIGTLinkServer(port=port)
+    rig = tmp_path / "rig.toml"
+    rig.write_text(
+        '[robot]\nhost = "127.0.0.1"\n[force]\nlink = "urcap"\n'
+        f'[frames]\nsource = "openigtlink"\nport = {port}\nfps = 10\n'
+    )
+    p = subprocess.Popen(
+        [BIN, "preflight", "--rig", str(rig), "--frames-only", "--seconds", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        t0 = time.time()
+        rng = np.random.default_rng(1)
+        # Frames at about 20 Hz while the preflight watches: (k, j, i) = (1, 480, 640).
+        while p.poll() is None and time.time() - t0 < 20:
+            if server.is_connected():
+                img = rng.integers(0, 255, size=(1, 480, 640), dtype=np.uint8)
+                server.send_message(pyigtl.ImageMessage(img, device_name="Probe"), wait=True)
+            time.sleep(0.05)
+        out = p.communicate(timeout=10)[0]
+    finally:
+        if p.poll() is None:
+            p.kill()
+        server.stop()
+    assert p.returncode == 0, out
+    assert "[ ok ] frames" in out, out

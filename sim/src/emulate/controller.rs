@@ -12,6 +12,7 @@ use spinetwin_hw::rtde::recipe::{Value, VarType};
 use spinetwin_hw::ur::program;
 use spinetwin_hw::ur::status::{
     RUNTIME_PLAYING, RUNTIME_STOPPED, SAFETY_NORMAL, SAFETY_PROTECTIVE_STOP,
+    SAFETY_ROBOT_EMERGENCY_STOP,
 };
 
 /// Registers per kind (0-47; 24-47 are the ones external RTDE clients use).
@@ -89,6 +90,12 @@ impl Controller {
     pub fn protective_stop(&mut self, arm: &mut Ur5, t: f64) {
         self.safety_mode = SAFETY_PROTECTIVE_STOP;
         self.stop_program("protective stop", arm, t);
+    }
+
+    /// The robot's emergency stop: as a protective stop, with its own safety mode.
+    pub fn emergency_stop(&mut self, arm: &mut Ur5, t: f64) {
+        self.safety_mode = SAFETY_ROBOT_EMERGENCY_STOP;
+        self.stop_program("emergency stop", arm, t);
     }
 
     /// Clear a protective stop (as an operator would on the pendant); the program stays

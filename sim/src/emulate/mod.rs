@@ -104,6 +104,8 @@ pub enum Fault {
     StallFrames,
     /// A protective stop.
     ProtectiveStop,
+    /// The robot's emergency stop pressed.
+    EmergencyStop,
     /// Undo the silence, corruption and stall; clear a protective stop.
     Clear,
 }
@@ -115,6 +117,7 @@ struct FaultState {
     corrupt_ft: bool,
     stall_frames: bool,
     protective_stop: bool,
+    emergency_stop: bool,
     clear_stop: bool,
 }
 
@@ -254,6 +257,7 @@ impl Emulator {
                 Fault::CorruptFt => s.corrupt_ft = true,
                 Fault::StallFrames => s.stall_frames = true,
                 Fault::ProtectiveStop => s.protective_stop = true,
+                Fault::EmergencyStop => s.emergency_stop = true,
                 Fault::Clear => {
                     *s = FaultState {
                         clear_stop: true,
@@ -391,6 +395,9 @@ fn run(
         }
         if f.protective_stop {
             ctl.protective_stop(&mut rig.arm, t);
+        }
+        if f.emergency_stop {
+            ctl.emergency_stop(&mut rig.arm, t);
         }
         if f.clear_stop {
             ctl.clear_stop();
