@@ -387,7 +387,7 @@ fn ctrl_c_during_a_hardware_scan_stops_the_arm() {
         ),
     )
     .unwrap();
-    let report = dir.join("r.json");
+    let report_path = dir.join("r.json");
     let mut child = Child(
         Command::new(env!("CARGO_BIN_EXE_spinetwin"))
             .args(["scan", "--backend", "hw", "--yes", "--rig"])
@@ -395,7 +395,7 @@ fn ctrl_c_during_a_hardware_scan_stops_the_arm() {
             .arg("--scenario")
             .arg(&scenario)
             .arg("--report")
-            .arg(&report)
+            .arg(&report_path)
             .stdout(Stdio::piped())
             .spawn()
             .unwrap(),
@@ -429,7 +429,7 @@ fn ctrl_c_during_a_hardware_scan_stops_the_arm() {
         rest.iter().any(|l| l.contains("stopped by the operator")),
         "{all}"
     );
-    let r = report(&report);
+    let r = report(&report_path);
     assert_eq!(r["completed"], false);
     assert!(
         r["abort_reason"]
