@@ -83,6 +83,11 @@ fn main() {
         Err(e) => return eprintln!("{e}"),
     };
     rig.apply(&mut scenario);
+    let model = root.join("assets/models/spinetwin-localizer.onnx");
+    let mut localizer = match spinetwin_core::onnx_localizer::OnnxLocalizer::load(&model) {
+        Ok(l) => l,
+        Err(e) => return eprintln!("{e}"),
+    };
     let mut hw = match HwRig::connect(&rig) {
         Ok(h) => h,
         Err(e) => return eprintln!("{e}"),
@@ -91,11 +96,6 @@ fn main() {
     if let Some(c) = checks.iter().find(|c| !c.ok) {
         return eprintln!("preflight: {} failed: {}", c.item, c.detail);
     }
-    let model = root.join("assets/models/spinetwin-localizer.onnx");
-    let mut localizer = match spinetwin_core::onnx_localizer::OnnxLocalizer::load(&model) {
-        Ok(l) => l,
-        Err(e) => return eprintln!("{e}"),
-    };
     let pending: Pending = Rc::default();
     let mut clock = StoppableClock {
         stop: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),

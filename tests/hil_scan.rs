@@ -182,13 +182,13 @@ fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
     let rig = RigConfig::from_toml_str(&rig_text, "rig.toml").unwrap();
     let mut scenario = scenario;
     rig.apply(&mut scenario);
-    let mut hw = HwRig::connect(&rig).unwrap();
-    let checks = hw.preflight(&rig, 0.5);
-    assert!(checks.iter().all(|c| c.ok), "{checks:?}");
     let mut localizer = spinetwin_core::onnx_localizer::OnnxLocalizer::load(
         &root().join("assets/models/spinetwin-localizer.onnx"),
     )
     .unwrap();
+    let mut hw = HwRig::connect(&rig).unwrap();
+    let checks = hw.preflight(&rig, 0.5);
+    assert!(checks.iter().all(|c| c.ok), "{checks:?}");
     let mut watch = Watch::default();
     let mut clock = StoppableClock {
         stop: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
@@ -363,8 +363,10 @@ fn a_protective_or_emergency_stop_mid_scan_aborts_and_is_reported() {
     }
 }
 
+/// The operator confirms a second after the preflight (the arm is held meanwhile, so
+/// the controller's watchdog does not stop the program), the scan climbs, Ctrl-C.
 #[test]
-fn ctrl_c_during_a_hardware_scan_stops_the_arm() {
+fn the_operator_confirms_then_ctrl_c_during_a_hardware_scan_stops_the_arm() {
     let _one = serial();
     use std::io::BufRead;
     let dir = temp("ctrlc");
@@ -390,24 +392,31 @@ fn ctrl_c_during_a_hardware_scan_stops_the_arm() {
     let report_path = dir.join("r.json");
     let mut child = Child(
         Command::new(env!("CARGO_BIN_EXE_spinetwin"))
-            .args(["scan", "--backend", "hw", "--yes", "--rig"])
+            .args(["scan", "--backend", "hw", "--rig"])
             .arg(&rig)
             .arg("--scenario")
             .arg(&scenario)
             .arg("--report")
             .arg(&report_path)
+            .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .spawn()
             .unwrap(),
     );
     let stdout = child.0.stdout.take().unwrap();
+    let mut stdin = child.0.stdin.take().unwrap();
     let mut lines = std::io::BufReader::new(stdout).lines();
-    // Wait for the climb.
+    // Wait for the question, answer a second later, wait for the climb.
     let mut seen = Vec::new();
     for line in lines.by_ref() {
         let line = line.unwrap();
         seen.push(line.clone());
-        if line.contains("-> scan") {
+        if line.contains("Type `yes` to start") {
+            std::thread::sleep(Duration::from_secs(1));
+            use std::io::Write;
+            stdin.write_all(b"yes\n").unwrap();
+        }
+        if line.contains("-> scan") || line.contains("aborted") {
             break;
         }
     }

@@ -53,8 +53,14 @@ pub fn connect_frames(rig: &RigConfig) -> Result<LiveFrames, DeviceError> {
     })
 }
 
-/// Watch a frame source for `secs`: the checklist line for frames.
-pub fn check_frames(frames: &mut LiveFrames, rig: &RigConfig, secs: f64) -> Check {
+/// Watch a frame source for `secs`: the checklist line for frames. `tick` runs every
+/// 20 ms meanwhile (to keep an arm's watchdog fed).
+pub fn check_frames(
+    frames: &mut LiveFrames,
+    rig: &RigConfig,
+    secs: f64,
+    mut tick: impl FnMut(),
+) -> Check {
     let t0 = wall_now();
     let mut got = Vec::new();
     let mut error = None;
@@ -62,6 +68,7 @@ pub fn check_frames(frames: &mut LiveFrames, rig: &RigConfig, secs: f64) -> Chec
         if let Err(e) = frames.poll(&mut got) {
             error.get_or_insert(e.to_string());
         }
+        tick();
         std::thread::sleep(Duration::from_millis(20));
     }
     let fps = got.len() as f64 / (wall_now() - t0).max(1e-3);
@@ -168,10 +175,31 @@ impl HwRig {
                 Err(e) => e.to_string(),
             },
         );
-        // Frames from now on (the queue holds those of the wait above).
+        // Frames from now on (the queue holds those of the wait above), the arm held.
         let _ = self.frames.poll(&mut Vec::new());
-        checks.push(check_frames(&mut self.frames, rig, 0.5));
+        let arm = &mut self.arm;
+        checks.push(check_frames(&mut self.frames, rig, 0.5, || {
+            let _ = arm.stop(0.5);
+        }));
         checks
+    }
+}
+
+impl HwRig {
+    /// Hold the arm at rest (keeping the controller's watchdog fed) and drain the
+    /// sensor and the frames until `done()` says so: while the operator decides.
+    pub fn hold(&mut self, mut done: impl FnMut() -> bool) -> Result<(), DeviceError> {
+        let (mut w, mut f) = (Vec::new(), Vec::new());
+        while !done() {
+            self.arm.state()?;
+            self.arm.stop(0.5)?;
+            self.ft.poll(&mut w)?;
+            self.frames.poll(&mut f)?;
+            w.clear();
+            f.clear();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Ok(())
     }
 }
 

@@ -67,10 +67,24 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
             "The arm will approach the patient and scan `{}` (stop force {} N). Type `yes` to start:",
             scenario.name, scenario.gains.force.f_crit_n
         );
-        let mut line = String::new();
-        std::io::stdin()
-            .lock()
-            .read_line(&mut line)
+        // The answer is read on its own thread while the arm is held at rest (the
+        // controller's watchdog needs commands meanwhile).
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut line = String::new();
+            let r = std::io::stdin().lock().read_line(&mut line).map(|_| line);
+            let _ = tx.send(r);
+        });
+        let mut answer = None;
+        hw.hold(|| {
+            if answer.is_none() {
+                answer = rx.try_recv().ok();
+            }
+            answer.is_some()
+        })
+        .context("holding the arm while waiting for the confirmation; nothing was moved")?;
+        let line = answer
+            .context("no confirmation")?
             .context("reading the confirmation")?;
         if line.trim() != "yes" {
             bail!("not confirmed; nothing was moved");

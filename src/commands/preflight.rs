@@ -47,7 +47,7 @@ pub fn run(args: PreflightArgs) -> Result<()> {
     println!("preflight of rig `{}` ({}):", rig.name, args.rig.display());
     let checks = if args.frames_only {
         let mut frames = connect_frames(&rig).context("connecting the frame source")?;
-        vec![check_frames(&mut frames, &rig, args.seconds)]
+        vec![check_frames(&mut frames, &rig, args.seconds, || {})]
     } else {
         let mut hw = HwRig::connect(&rig).context("connecting to the rig; nothing was moved")?;
         hw.preflight(&rig, args.seconds)
