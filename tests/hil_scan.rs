@@ -84,6 +84,7 @@ fn a_hardware_backend_scan_against_the_emulators_agrees_with_the_simulation() {
     }
     std::thread::sleep(Duration::from_millis(200));
     let hw_report = dir.join("hw.json");
+    let (mcap, rrd) = (dir.join("hw.mcap"), dir.join("hw.rrd"));
     let hw = Command::new(bin)
         .args(["scan", "--backend", "hw", "--yes", "--rig"])
         .arg(&rig)
@@ -91,6 +92,10 @@ fn a_hardware_backend_scan_against_the_emulators_agrees_with_the_simulation() {
         .arg(&scenario)
         .arg("--report")
         .arg(&hw_report)
+        .arg("--record")
+        .arg(&mcap)
+        .arg("--rrd")
+        .arg(&rrd)
         .output()
         .unwrap();
     let out = String::from_utf8_lossy(&hw.stdout);
@@ -141,6 +146,29 @@ fn a_hardware_backend_scan_against_the_emulators_agrees_with_the_simulation() {
     // Real time on hardware.
     let rt = f(&h, "realtime_factor");
     assert!((rt - 1.0).abs() < 0.05, "hardware scan at {rt}x real time");
+    // The hardware scan was recorded and streamed like any other: the recording replays
+    // to the same perception, the .rrd is there.
+    assert!(std::fs::metadata(&rrd).unwrap().len() > 1_000_000);
+    let replay_report = dir.join("replay.json");
+    let replay = Command::new(bin)
+        .args(["scan", "--backend", "replay", "--recording"])
+        .arg(&mcap)
+        .arg("--report")
+        .arg(&replay_report)
+        .output()
+        .unwrap();
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    let r = report(&replay_report);
+    assert_eq!(r["frames"], h["frames"], "{r}");
+    let (a, b) = (
+        f(&r, "estimate_deviation_mean_abs_mm"),
+        f(&h, "estimate_deviation_mean_abs_mm"),
+    );
+    assert!((a - b).abs() < 0.05, "replay {a} mm, live {b} mm");
     std::fs::remove_dir_all(&dir).ok();
 }
 

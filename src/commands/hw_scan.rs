@@ -109,27 +109,56 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
     let mut viz = rerun_sink(args)
         .map(|s| crate::viz::RerunLogger::new(&s, geometry, None, true))
         .transpose()?;
+    let recorder = match &args.record {
+        Some(path) => {
+            let file = std::fs::File::create(path)
+                .with_context(|| format!("creating {}", path.display()))?;
+            let text = toml::to_string(&scenario).context("the scenario as TOML")?;
+            Some(spinetwin_core::recording::record::Recorder::new(
+                std::io::BufWriter::new(file),
+                &text,
+            )?)
+        }
+        None => None,
+    };
     let mut clock = StoppableClock { stop };
     let wall = Instant::now();
     let outcome = {
         let observers: &mut [&mut dyn ScanObserver] =
             &mut [&mut metrics, &mut Transitions, &mut viz];
         let HwRig { arm, ft, frames } = &mut hw;
-        run_scan(
-            Devices {
-                arm,
-                force: ft,
-                frames,
-                clock: &mut clock,
-            },
-            localizer.as_mut(),
-            &scenario,
-            &mut Fanout(observers),
-        )
+        let devices = Devices {
+            arm,
+            force: ft,
+            frames,
+            clock: &mut clock,
+        };
+        match &recorder {
+            Some(rec) => {
+                let mut recorded =
+                    spinetwin_core::recording::record::RecordingDevices::new(devices, rec);
+                run_scan(
+                    recorded.devices(),
+                    localizer.as_mut(),
+                    &scenario,
+                    &mut Fanout(observers),
+                )
+            }
+            None => run_scan(
+                devices,
+                localizer.as_mut(),
+                &scenario,
+                &mut Fanout(observers),
+            ),
+        }
     };
     drop(hw);
     if let Some(v) = viz {
         v.finish()?;
+    }
+    if let (Some(rec), Some(path)) = (recorder, &args.record) {
+        let n = rec.finish()?;
+        println!("  recorded {n} messages to {}", path.display());
     }
     let ctx = ReportContext {
         scenario: scenario.name.clone(),
