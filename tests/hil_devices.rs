@@ -248,6 +248,20 @@ fn the_ft300_streams_over_the_urcap_socket_and_the_serial_line_and_zeroes() {
     emu.stop().unwrap();
 }
 
+/// Every frame a source delivers in `secs`.
+fn frames_for(
+    frames: &mut spinetwin_hw::frames::LiveFrames,
+    secs: f64,
+) -> Vec<spinetwin_core::hal::UltrasoundFrame> {
+    let mut got = Vec::new();
+    let t0 = Instant::now();
+    while t0.elapsed().as_secs_f64() < secs {
+        frames.poll(&mut got).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    got
+}
+
 #[test]
 fn rendered_frames_arrive_over_openigtlink() {
     let _one = serial();
@@ -261,12 +275,7 @@ fn rendered_frames_arrive_over_openigtlink() {
     .unwrap();
     let mut frames =
         spinetwin_hw::igtl::client::connect("127.0.0.1", emu.ports().igtl, (640, 480)).unwrap();
-    let mut got = Vec::new();
-    let t0 = Instant::now();
-    while t0.elapsed() < Duration::from_millis(1500) {
-        frames.poll(&mut got).unwrap();
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let got = frames_for(&mut frames, 1.5);
     assert!(got.len() >= 10, "{} frames in 1.5 s (10 fps)", got.len());
     assert!(
         got.iter()
@@ -304,12 +313,7 @@ fn rendered_frames_arrive_over_the_sonoptek_websocket() {
     .unwrap();
     let mut frames =
         spinetwin_hw::sonoptek::connect("127.0.0.1", emu.ports().sonoptek, (640, 480), 2).unwrap();
-    let mut got = Vec::new();
-    let t0 = Instant::now();
-    while t0.elapsed() < Duration::from_millis(1500) {
-        frames.poll(&mut got).unwrap();
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let got = frames_for(&mut frames, 1.5);
     assert!(got.len() >= 10, "{} frames in 1.5 s (10 fps)", got.len());
     let stats = frames.stats();
     assert_eq!(stats.last_header.as_ref().map(Vec::len), Some(129));

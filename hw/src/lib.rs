@@ -16,6 +16,7 @@ pub mod clock;
 pub mod frames;
 pub mod ft300;
 pub mod igtl;
+pub mod net;
 pub mod rig;
 pub mod rtde;
 pub mod sonoptek;

@@ -7,7 +7,6 @@
 
 use crate::frames::LiveFrames;
 use spinetwin_core::hal::{DeviceError, DeviceKind};
-use std::net::{TcpStream, ToSocketAddrs};
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 use tungstenite::Message;
@@ -76,17 +75,16 @@ pub fn connect(
         device: DeviceKind::Ultrasound,
         detail,
     };
-    let addr = (host, port)
-        .to_socket_addrs()
-        .ok()
-        .and_then(|mut a| a.next())
-        .ok_or_else(|| fail(format!("cannot resolve {host}:{port}")))?;
-    let s = TcpStream::connect_timeout(&addr, Duration::from_secs(3))
-        .map_err(|e| fail(format!("Sonoptek stream at {addr}: {e}")))?;
-    s.set_read_timeout(Some(Duration::from_secs(3)))
-        .map_err(|e| fail(format!("Sonoptek socket: {e}")))?;
+    let s = crate::net::connect(
+        host,
+        port,
+        DeviceKind::Ultrasound,
+        "Sonoptek stream",
+        Duration::from_secs(3),
+        Duration::from_secs(3),
+    )?;
     let (mut ws, _) = tungstenite::client(format!("ws://{host}:{port}/"), s)
-        .map_err(|e| fail(format!("WebSocket handshake with {addr}: {e}")))?;
+        .map_err(|e| fail(format!("WebSocket handshake with {host}:{port}: {e}")))?;
     ws.send(Message::text(config_command(us_module)))
         .map_err(|e| fail(format!("sending the configuration: {e}")))?;
     ws.get_mut()

@@ -50,18 +50,7 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
     println!("connecting to rig `{}` ({})", rig.name, rig_path.display());
     let mut hw = HwRig::connect(&rig).context("connecting to the rig; nothing was moved")?;
     println!("preflight:");
-    let checks = hw.preflight(&rig, 1.0);
-    for c in &checks {
-        println!(
-            "  [{}] {}: {}",
-            if c.ok { " ok " } else { "FAIL" },
-            c.item,
-            c.detail
-        );
-    }
-    if checks.iter().any(|c| !c.ok) {
-        bail!("preflight failed; nothing was moved");
-    }
+    crate::commands::preflight::print(&hw.preflight(&rig, 1.0)).context("nothing was moved")?;
     if !args.yes {
         println!(
             "The arm will approach the patient and scan `{}` (stop force {} N). Type `yes` to start:",
@@ -109,18 +98,7 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
     let mut viz = rerun_sink(args)
         .map(|s| crate::viz::RerunLogger::new(&s, geometry, None, true))
         .transpose()?;
-    let recorder = match &args.record {
-        Some(path) => {
-            let file = std::fs::File::create(path)
-                .with_context(|| format!("creating {}", path.display()))?;
-            let text = toml::to_string(&scenario).context("the scenario as TOML")?;
-            Some(spinetwin_core::recording::record::Recorder::new(
-                std::io::BufWriter::new(file),
-                &text,
-            )?)
-        }
-        None => None,
-    };
+    let recorder = crate::commands::scan::open_recorder(args, &scenario)?;
     let mut clock = StoppableClock { stop };
     let wall = Instant::now();
     let outcome = {

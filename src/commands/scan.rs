@@ -283,6 +283,24 @@ fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
     ]
 }
 
+/// The MCAP recorder `--record FILE` asks for, with the scenario stored in it.
+pub fn open_recorder(
+    args: &ScanArgs,
+    scenario: &spinetwin_core::config::Scenario,
+) -> Result<Option<spinetwin_core::recording::record::Recorder<std::io::BufWriter<std::fs::File>>>>
+{
+    let Some(path) = &args.record else {
+        return Ok(None);
+    };
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let text = toml::to_string(scenario).context("the scenario as TOML")?;
+    Ok(Some(spinetwin_core::recording::record::Recorder::new(
+        std::io::BufWriter::new(file),
+        &text,
+    )?))
+}
+
 /// Where `--rrd`, `--spawn` or `--connect` send the Rerun stream, if anywhere.
 pub fn rerun_sink(args: &ScanArgs) -> Option<crate::viz::Sink> {
     match (&args.rrd, args.spawn, &args.connect) {
@@ -375,18 +393,7 @@ pub fn run(args: ScanArgs) -> Result<()> {
         truth_u: None,
     };
     let mut report_path = args.report.clone();
-    let recorder = match &args.record {
-        Some(path) => {
-            let file = std::fs::File::create(path)
-                .with_context(|| format!("creating {}", path.display()))?;
-            let text = toml::to_string(&scenario).context("the scenario as TOML")?;
-            Some(spinetwin_core::recording::record::Recorder::new(
-                std::io::BufWriter::new(file),
-                &text,
-            )?)
-        }
-        None => None,
-    };
+    let recorder = open_recorder(&args, &scenario)?;
     if recorder.is_some() && args.operator == Operator::Manual {
         bail!("--record records the robot's devices; the manual sweep has none");
     }

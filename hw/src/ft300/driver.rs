@@ -10,7 +10,6 @@ use crate::clock::wall_now;
 use spinetwin_core::hal::{DeviceError, DeviceKind, ForceTorqueSensor, WrenchSample};
 use std::collections::VecDeque;
 use std::io::{Read, Write};
-use std::net::{TcpStream, ToSocketAddrs};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -199,15 +198,14 @@ impl Ft300 {
                 )
             }
             FtLink::Urcap { host, port } => {
-                let addr = (host.as_str(), *port)
-                    .to_socket_addrs()
-                    .ok()
-                    .and_then(|mut a| a.next())
-                    .ok_or_else(|| disconnected(format!("cannot resolve {host}:{port}")))?;
-                let s = TcpStream::connect_timeout(&addr, Duration::from_secs(3))
-                    .map_err(|e| disconnected(format!("FT300 URCap at {addr}: {e}")))?;
-                s.set_read_timeout(Some(Duration::from_millis(50)))
-                    .map_err(|e| disconnected(format!("FT300 URCap socket: {e}")))?;
+                let s = crate::net::connect(
+                    host,
+                    *port,
+                    DeviceKind::ForceSensor,
+                    "FT300 URCap",
+                    Duration::from_secs(3),
+                    Duration::from_millis(50),
+                )?;
                 (Box::new(s), None, Decoder::Text(TupleDecoder::new()))
             }
         };

@@ -6,25 +6,19 @@ use super::image;
 use crate::frames::LiveFrames;
 use spinetwin_core::hal::{DeviceError, DeviceKind};
 use std::io::Read;
-use std::net::{TcpStream, ToSocketAddrs};
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 /// Connect to `host:port` and read IMAGE messages; frames must be `expected` pixels.
 pub fn connect(host: &str, port: u16, expected: (u32, u32)) -> Result<LiveFrames, DeviceError> {
-    let fail = |detail: String| DeviceError::Disconnected {
-        device: DeviceKind::Ultrasound,
-        detail,
-    };
-    let addr = (host, port)
-        .to_socket_addrs()
-        .ok()
-        .and_then(|mut a| a.next())
-        .ok_or_else(|| fail(format!("cannot resolve {host}:{port}")))?;
-    let mut s = TcpStream::connect_timeout(&addr, Duration::from_secs(3))
-        .map_err(|e| fail(format!("OpenIGTLink server at {addr}: {e}")))?;
-    s.set_read_timeout(Some(Duration::from_millis(50)))
-        .map_err(|e| fail(format!("OpenIGTLink socket: {e}")))?;
+    let mut s = crate::net::connect(
+        host,
+        port,
+        DeviceKind::Ultrasound,
+        "OpenIGTLink server",
+        Duration::from_secs(3),
+        Duration::from_millis(50),
+    )?;
     LiveFrames::spawn("igtl-reader", move |shared, quit| {
         let mut d = Deframer::new();
         let mut buf = vec![0u8; 1 << 16];

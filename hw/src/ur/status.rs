@@ -79,8 +79,8 @@ pub fn runtime_state_name(s: u32) -> &'static str {
     }
 }
 
-/// One data package read.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// One data package read (and, in the emulator, what it sends).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Status {
     /// Controller time (s since its start).
     pub timestamp: f64,

@@ -195,28 +195,9 @@ pub fn input_type(name: &str) -> Option<VarType> {
     }
 }
 
-/// What the arm and the contact look like this instant, for the outputs.
-#[derive(Clone, Copy, Debug)]
-pub struct Snapshot {
-    /// Controller time (s).
-    pub t: f64,
-    /// Joint angles, speeds.
-    pub q: [f64; 6],
-    /// Joint speeds.
-    pub qd: [f64; 6],
-    /// TCP pose (position, rotation vector), base frame.
-    pub tcp_pose: [f64; 6],
-    /// TCP speed, base frame.
-    pub tcp_speed: [f64; 6],
-    /// Load of the environment on the TCP, base frame.
-    pub tcp_force: [f64; 6],
-    /// Modes.
-    pub robot_mode: i32,
-    /// Safety mode.
-    pub safety_mode: i32,
-    /// Runtime state.
-    pub runtime_state: u32,
-}
+/// What the arm and the contact look like this instant, for the outputs: the status
+/// the driver reads.
+pub type Snapshot = spinetwin_hw::ur::status::Status;
 
 /// The type and value of an output variable; `None` for a name the emulator does not
 /// know (the reply says `NOT_FOUND`). Besides what spinetwin reads, the names a UR
@@ -225,7 +206,7 @@ pub struct Snapshot {
 pub fn output(name: &str, s: &Snapshot) -> Option<Value> {
     let z6 = Value::Vector6d([0.0; 6]);
     Some(match name {
-        "timestamp" => Value::Double(s.t),
+        "timestamp" => Value::Double(s.timestamp),
         "actual_q" | "target_q" => Value::Vector6d(s.q),
         "actual_qd" | "target_qd" => Value::Vector6d(s.qd),
         "target_qdd"

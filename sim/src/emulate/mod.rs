@@ -304,7 +304,7 @@ fn snapshot(rig: &SimRig, ctl: &Controller) -> Snapshot {
     let f = c.force_on_probe_base;
     let m = c.torque_on_probe_base;
     Snapshot {
-        t: rig.time(),
+        timestamp: rig.time(),
         q: js.positions,
         qd: js.velocities,
         tcp_pose: ur_pose(&rig.arm.tcp_pose()),

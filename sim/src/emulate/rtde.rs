@@ -95,7 +95,7 @@ impl Session {
                 }
                 Request::ControllerVersion => self.reply(&Reply::ControllerVersion(version)),
                 Request::SetupOutputs { frequency, names } => {
-                    let snap = Snapshot::zero();
+                    let snap = Snapshot::default();
                     let types: Vec<String> = names
                         .iter()
                         .map(|n| {
@@ -183,24 +183,7 @@ impl Session {
     }
 }
 
-impl Snapshot {
-    /// All zeros (for type lookups).
-    pub fn zero() -> Self {
-        Self {
-            t: 0.0,
-            q: [0.0; 6],
-            qd: [0.0; 6],
-            tcp_pose: [0.0; 6],
-            tcp_speed: [0.0; 6],
-            tcp_force: [0.0; 6],
-            robot_mode: 0,
-            safety_mode: 0,
-            runtime_state: 0,
-        }
-    }
-}
-
 /// Every output type the emulator can send (for the tests).
 pub fn output_type(name: &str) -> Option<VarType> {
-    output(name, &Snapshot::zero()).map(|v| v.var_type())
+    output(name, &Snapshot::default()).map(|v| v.var_type())
 }
