@@ -163,7 +163,12 @@ fn a_hardware_backend_scan_against_the_emulators_agrees_with_the_simulation() {
         String::from_utf8_lossy(&replay.stderr)
     );
     let r = report(&replay_report);
-    assert_eq!(r["frames"], h["frames"], "{r}");
+    // Replay hands a frame to the first cycle at or after its arrival stamp; live, a
+    // frame stamped while a cycle was already polling went to that cycle. So on the
+    // wall clock a frame can land one cycle later in replay, and one more or less can
+    // fall inside the climb.
+    let (fr, fh) = (f(&r, "frames"), f(&h, "frames"));
+    assert!((fr - fh).abs() <= 1.0, "replay {fr} frames, live {fh}");
     let (a, b) = (
         f(&r, "estimate_deviation_mean_abs_mm"),
         f(&h, "estimate_deviation_mean_abs_mm"),
