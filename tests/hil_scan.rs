@@ -32,11 +32,16 @@ fn temp(name: &str) -> PathBuf {
     d
 }
 
-/// The mild patient, a 30 mm climb.
+/// The mild patient, a 30 mm climb. The emulators share this machine's two cores with
+/// the control loop and the network, so the sensor may go 0.3 s without a sample here
+/// before the scan counts it as stale (0.1 s on a rig).
 fn short_scenario(dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string(root().join("scenarios/mild.toml"))
         .unwrap()
-        .replace("top = \"T1\"", "top = \"T1\"\nlength_mm = 30");
+        .replace(
+            "top = \"T1\"",
+            "top = \"T1\"\nlength_mm = 30\nsensor_timeout_s = 0.3",
+        );
     let p = dir.join("short.toml");
     std::fs::write(&p, text).unwrap();
     p
@@ -209,7 +214,7 @@ fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
     .unwrap();
     let p = emu.ports().clone();
     let rig_text = format!(
-        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\nlink_timeout_s = 0.25\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\nlink_timeout_s = 0.25\nwatchdog_hz = 5\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
         p.rtde, p.script, p.urcap, p.igtl
     );
     let rig = RigConfig::from_toml_str(&rig_text, "rig.toml").unwrap();
@@ -417,7 +422,7 @@ fn the_operator_confirms_then_ctrl_c_during_a_hardware_scan_stops_the_arm() {
     std::fs::write(
         &rig,
         format!(
-            "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\nlink_timeout_s = 0.25\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+            "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\nlink_timeout_s = 0.25\nwatchdog_hz = 5\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
             p.rtde, p.script, p.urcap, p.igtl
         ),
     )

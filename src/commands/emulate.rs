@@ -60,8 +60,10 @@ generation = \"{g}\"
 rtde_port = {}
 script_port = {}
 # The emulated controller shares this computer's cores with the simulation and its
-# renderer; allow it more than a real controller's 0.1 s between state packages.
+# renderer, and the control loop shares them too: allow more than a real rig's 0.1 s
+# between state packages and between commands.
 link_timeout_s = 0.25
+watchdog_hz = 5
 
 [force]
 link = \"{link}\"

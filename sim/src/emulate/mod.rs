@@ -222,7 +222,12 @@ impl Emulator {
                             return Ok(Summary::default());
                         }
                     };
-                    run(rig, listeners, pty, &cfg, &faults, &quit)
+                    // Render on one thread: the other cores are for the clients (on
+                    // this computer, the control loop and its network).
+                    match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
+                        Ok(pool) => pool.install(|| run(rig, listeners, pty, &cfg, &faults, &quit)),
+                        Err(_) => run(rig, listeners, pty, &cfg, &faults, &quit),
+                    }
                 })
                 .map_err(|e| io("starting the emulator thread", e))?
         };
