@@ -448,6 +448,15 @@ workspace = { x_mm = [-50, 50], y_mm = [-10, 400], z_mm = [-30, 60] }
     }
 
     #[test]
+    fn the_example_rig_file_reads() {
+        let text = include_str!("../../assets/rigs/example.toml");
+        let r = RigConfig::from_toml_str(text, "assets/rigs/example.toml").unwrap();
+        assert_eq!(r.robot.generation, Some(Generation::ESeries));
+        assert_eq!(r.frames_port(), 18944);
+        assert_eq!(r.limits.f_crit_n, 30.0);
+    }
+
+    #[test]
     fn bad_rig_files_name_the_file_and_key() {
         let e =
             RigConfig::from_toml_str(&RIG.replace("f_crit_n = 25", "f_crit_n = 80"), "rig.toml")
