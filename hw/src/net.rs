@@ -27,3 +27,14 @@ pub fn connect(
         .map_err(|e| fail(format!("{what} socket: {e}")))?;
     Ok(s)
 }
+
+/// Whether a read error only means "nothing yet" (a read timeout, an interrupted
+/// call): the reader tries again.
+pub fn is_retry(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::WouldBlock
+            | std::io::ErrorKind::TimedOut
+            | std::io::ErrorKind::Interrupted
+    )
+}

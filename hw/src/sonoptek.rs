@@ -94,12 +94,7 @@ pub fn connect(
         while !quit.load(Ordering::Relaxed) {
             let msg = match ws.read() {
                 Ok(m) => m,
-                Err(tungstenite::Error::Io(e))
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) =>
-                {
+                Err(tungstenite::Error::Io(e)) if crate::net::is_retry(&e) => {
                     continue;
                 }
                 Err(e) => {

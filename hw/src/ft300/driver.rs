@@ -102,14 +102,7 @@ fn reader_loop(
                 return;
             }
             Ok(n) => n,
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock
-                        | std::io::ErrorKind::TimedOut
-                        | std::io::ErrorKind::Interrupted
-                ) =>
-            {
+            Err(e) if crate::net::is_retry(&e) => {
                 continue;
             }
             Err(e) => {

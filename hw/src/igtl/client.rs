@@ -31,12 +31,7 @@ pub fn connect(host: &str, port: u16, expected: (u32, u32)) -> Result<LiveFrames
                     return;
                 }
                 Ok(n) => d.push(&buf[..n]),
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) =>
-                {
+                Err(e) if crate::net::is_retry(&e) => {
                     continue;
                 }
                 Err(e) => {

@@ -236,11 +236,7 @@ fn reader_loop(
         match stream.read(&mut buf) {
             Ok(0) => return fail("the controller closed the RTDE connection".into()),
             Ok(n) => deframer.push(&buf[..n]),
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) => {}
+            Err(e) if crate::net::is_retry(&e) => {}
             Err(e) => return fail(format!("RTDE read: {e}")),
         }
     }

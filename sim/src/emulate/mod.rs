@@ -110,7 +110,7 @@ pub enum Fault {
     Clear,
 }
 
-#[derive(Debug, Default)]
+#[derive(Clone, Copy, Debug, Default)]
 struct FaultState {
     drop_rtde: bool,
     silence_ft: bool,
@@ -377,21 +377,19 @@ fn run(
         while let Ok((s, _)) = l.sonoptek.accept() {
             sono.extend(sonoptek::accept(s));
         }
+        // This iteration's faults: the one-shot events are consumed, the silence,
+        // corruption and stall stay until cleared.
         let f = faults
             .lock()
-            .map(|mut f| std::mem::take(&mut *f))
+            .map(|mut g| {
+                let now = *g;
+                g.drop_rtde = false;
+                g.protective_stop = false;
+                g.emergency_stop = false;
+                g.clear_stop = false;
+                now
+            })
             .unwrap_or_default();
-        let sticky = FaultState {
-            silence_ft: f.silence_ft,
-            corrupt_ft: f.corrupt_ft,
-            stall_frames: f.stall_frames,
-            ..FaultState::default()
-        };
-        if let Ok(mut g) = faults.lock() {
-            g.silence_ft |= sticky.silence_ft;
-            g.corrupt_ft |= sticky.corrupt_ft;
-            g.stall_frames |= sticky.stall_frames;
-        }
         let t = rig.time();
         if f.drop_rtde {
             for s in &mut sessions {
@@ -467,10 +465,7 @@ fn run(
         // Force samples.
         wrenches.clear();
         rig.drain_wrenches(&mut wrenches);
-        let (silent, corrupt, stalled) = faults
-            .lock()
-            .map(|g| (g.silence_ft, g.corrupt_ft, g.stall_frames))
-            .unwrap_or_default();
+        let (silent, corrupt, stalled) = (f.silence_ft, f.corrupt_ft, f.stall_frames);
         if !silent {
             for w in &wrenches {
                 let r = cfg.mounting.reading(&w.wrench_tcp);
