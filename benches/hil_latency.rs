@@ -9,10 +9,10 @@
 
 use spinetwin_core::hal::{Arm, ArmState, DeviceError, SpeedCommand};
 use spinetwin_core::scan_loop::{Devices, FrameRecord, ScanObserver, run_scan};
-use spinetwin_hw::backend::HwRig;
-use spinetwin_hw::clock::{StoppableClock, wall_now};
+use spinetwin_emulate::{Emulator, EmulatorConfig};
+use spinetwin_hw::clock::WallClock;
+use spinetwin_hw::preflight::HwRig;
 use spinetwin_hw::rig::RigConfig;
-use spinetwin_sim::emulate::{Emulator, EmulatorConfig};
 use std::cell::RefCell;
 use std::rc::Rc;
 
@@ -22,6 +22,7 @@ type Pending = Rc<RefCell<(Vec<f64>, Vec<f64>)>>;
 struct Timed<'a> {
     arm: &'a mut dyn Arm,
     pending: Pending,
+    clock: WallClock,
 }
 
 impl Arm for Timed<'_> {
@@ -30,7 +31,7 @@ impl Arm for Timed<'_> {
     }
     fn speed_tcp(&mut self, c: &SpeedCommand) -> Result<(), DeviceError> {
         let r = self.arm.speed_tcp(c);
-        let now = wall_now();
+        let now = self.clock.now_s();
         let mut p = self.pending.borrow_mut();
         let arrivals = std::mem::take(&mut p.0);
         p.1.extend(arrivals.iter().map(|a| now - a));
@@ -84,11 +85,11 @@ fn main() {
     };
     rig.apply(&mut scenario);
     let model = root.join("assets/models/spinetwin-localizer.onnx");
-    let mut localizer = match spinetwin_core::onnx_localizer::OnnxLocalizer::load(&model) {
+    let mut localizer = match spinetwin_localizer_onnx::OnnxLocalizer::load(&model) {
         Ok(l) => l,
         Err(e) => return eprintln!("{e}"),
     };
-    let mut hw = match HwRig::connect(&rig) {
+    let mut hw = match HwRig::connect(&rig, WallClock::new()) {
         Ok(h) => h,
         Err(e) => return eprintln!("{e}"),
     };
@@ -97,16 +98,17 @@ fn main() {
         return eprintln!("preflight: {} failed: {}", c.item, c.detail);
     }
     let pending: Pending = Rc::default();
-    let mut clock = StoppableClock {
-        stop: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
-    };
+    let mut clock = hw.clock;
     let p0 = hw.arm.packages();
-    let t0 = wall_now();
+    let t0 = clock.now_s();
     let outcome = {
-        let HwRig { arm, ft, frames } = &mut hw;
+        let HwRig {
+            arm, ft, frames, ..
+        } = &mut hw;
         let mut timed = Timed {
             arm,
             pending: Rc::clone(&pending),
+            clock,
         };
         run_scan(
             Devices {
@@ -114,13 +116,14 @@ fn main() {
                 force: ft,
                 frames,
                 clock: &mut clock,
+                stop: None,
             },
             &mut localizer,
             &scenario,
             &mut Frames(Rc::clone(&pending)),
         )
     };
-    let secs = wall_now() - t0;
+    let secs = clock.now_s() - t0;
     let rate = (hw.arm.packages() - p0) as f64 / secs;
     let gap = hw.arm.max_gap_s();
     drop(hw);

@@ -4,7 +4,7 @@ use anyhow::{Context, Result};
 use clap::ValueEnum;
 use spinetwin_core::config::{LocalizerKind, Scenario};
 use spinetwin_core::localizer::Localizer;
-use spinetwin_core::onnx_localizer::OnnxLocalizer;
+use spinetwin_localizer_onnx::OnnxLocalizer;
 use std::path::Path;
 use std::sync::OnceLock;
 use std::time::Instant;

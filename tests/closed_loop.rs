@@ -84,11 +84,7 @@ fn every_scenario_scans_from_s1_to_the_top_and_meets_its_criteria() {
                 s.name, r.deviation_mean_abs_mm
             ));
         }
-        assert!(
-            r.force_max_n.unwrap() < s.gains.force.f_crit_n,
-            "{}",
-            s.name
-        );
+        assert!(r.force_max_n.unwrap() < s.limits.f_crit_n, "{}", s.name);
         assert!(r.force_rms_error_n.unwrap() <= 1.5, "{}", s.name);
         assert!(r.contact_lost_max_s <= 0.2, "{}", s.name);
         assert_eq!(
@@ -207,8 +203,9 @@ fn a_silent_sensor_aborts_within_its_timeout() {
 fn a_non_finite_sample_never_reaches_a_command() {
     let s = with_fault(FaultKind::Nan, 40.0, 0.0, 0.0);
     let (r, cycles) = scan(&s);
-    // The sim arm rejects non-finite commands with a device error; the abort must come
-    // from the core's check instead, before any command is formed.
+    // The command boundary (`LimitedArm`) refuses non-finite commands with a device
+    // error; the abort must come from the core's check instead, before any command is
+    // formed.
     assert_eq!(
         r.report.outcome.abort_reason,
         Some(AbortReason::NonFinite {

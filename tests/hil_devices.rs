@@ -4,11 +4,13 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use nalgebra::Vector3;
+use spinetwin_core::hal::Mounting;
 use spinetwin_core::hal::{Arm, DeviceError, ForceTorqueSensor, FrameSource, SpeedCommand, Twist};
-use spinetwin_hw::ft300::driver::{Ft300, FtLink};
-use spinetwin_hw::ft300::mounting::Mounting;
-use spinetwin_hw::ur::{Generation, UrArm, UrConfig};
-use spinetwin_sim::emulate::{Emulator, EmulatorConfig, Fault};
+use spinetwin_emulate::{Emulator, EmulatorConfig, Fault};
+use spinetwin_hw::clock::WallClock;
+use spinetwin_hw::ft300::{Ft300, FtLink};
+use spinetwin_hw::ur::{UrArm, UrConfig};
+use spinetwin_protocols::ur::Generation;
 use std::time::{Duration, Instant};
 
 /// The mild patient with the probe well off the skin (at the default 10 mm the
@@ -87,7 +89,7 @@ fn the_ur_driver_negotiates_moves_the_twin_and_stops_with_the_watchdog() {
             },
         )
         .unwrap();
-        let mut arm = UrArm::connect(&ur_config(&emu)).unwrap();
+        let mut arm = UrArm::connect(&ur_config(&emu), WallClock::new()).unwrap();
         assert_eq!(
             arm.info.generation, generation,
             "taken from the controller version"
@@ -143,7 +145,7 @@ fn the_ur_driver_negotiates_moves_the_twin_and_stops_with_the_watchdog() {
 fn a_dropped_rtde_link_and_a_protective_stop_are_reported_and_latched() {
     let _one = serial();
     let emu = Emulator::start(&scenario(), &quiet()).unwrap();
-    let mut arm = UrArm::connect(&ur_config(&emu)).unwrap();
+    let mut arm = UrArm::connect(&ur_config(&emu), WallClock::new()).unwrap();
     drive(&mut arm, Vector3::zeros(), 0.3).unwrap();
     emu.inject(Fault::ProtectiveStop);
     let e = drive(&mut arm, Vector3::zeros(), 1.0).unwrap_err();
@@ -154,7 +156,7 @@ fn a_dropped_rtde_link_and_a_protective_stop_are_reported_and_latched() {
     assert!(drive(&mut arm, Vector3::zeros(), 0.2).is_err());
     drop(arm);
     // A new connection starts the program again, at rest.
-    let mut arm = UrArm::connect(&ur_config(&emu)).unwrap();
+    let mut arm = UrArm::connect(&ur_config(&emu), WallClock::new()).unwrap();
     let s = drive(&mut arm, Vector3::zeros(), 0.3).unwrap();
     assert!(
         s.tcp_twist_base.linear.norm() < 1e-3,
@@ -216,7 +218,7 @@ fn the_ft300_streams_over_the_urcap_socket_and_the_serial_line_and_zeroes() {
         },
     ];
     for link in links {
-        let mut ft = Ft300::connect(&link, mounting()).unwrap();
+        let mut ft = Ft300::connect(&link, mounting(), WallClock::new()).unwrap();
         let s = samples(&mut ft, 0.6);
         assert!(
             s.len() > 40,
@@ -273,8 +275,13 @@ fn rendered_frames_arrive_over_openigtlink() {
         },
     )
     .unwrap();
-    let mut frames =
-        spinetwin_hw::igtl::client::connect("127.0.0.1", emu.ports().igtl, (640, 480)).unwrap();
+    let mut frames = spinetwin_hw::frames::igtl::connect(
+        "127.0.0.1",
+        emu.ports().igtl,
+        (640, 480),
+        WallClock::new(),
+    )
+    .unwrap();
     let got = frames_for(&mut frames, 1.5);
     assert!(got.len() >= 10, "{} frames in 1.5 s (10 fps)", got.len());
     assert!(
@@ -283,8 +290,13 @@ fn rendered_frames_arrive_over_openigtlink() {
     );
     // Frames of the wrong size are rejected with a reason, not passed on.
     drop(frames);
-    let mut small =
-        spinetwin_hw::igtl::client::connect("127.0.0.1", emu.ports().igtl, (320, 240)).unwrap();
+    let mut small = spinetwin_hw::frames::igtl::connect(
+        "127.0.0.1",
+        emu.ports().igtl,
+        (320, 240),
+        WallClock::new(),
+    )
+    .unwrap();
     std::thread::sleep(Duration::from_millis(500));
     let mut none = Vec::new();
     small.poll(&mut none).unwrap();
@@ -311,8 +323,14 @@ fn rendered_frames_arrive_over_the_sonoptek_websocket() {
         },
     )
     .unwrap();
-    let mut frames =
-        spinetwin_hw::sonoptek::connect("127.0.0.1", emu.ports().sonoptek, (640, 480), 2).unwrap();
+    let mut frames = spinetwin_hw::frames::sonoptek::connect(
+        "127.0.0.1",
+        emu.ports().sonoptek,
+        (640, 480),
+        2,
+        WallClock::new(),
+    )
+    .unwrap();
     let got = frames_for(&mut frames, 1.5);
     assert!(got.len() >= 10, "{} frames in 1.5 s (10 fps)", got.len());
     let stats = frames.stats();

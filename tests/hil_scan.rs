@@ -8,10 +8,10 @@ use spinetwin_core::controller::CycleRecord;
 use spinetwin_core::hal::DeviceKind;
 use spinetwin_core::procedure::{AbortReason, Transition};
 use spinetwin_core::scan_loop::{Devices, ScanObserver, ScanOutcome, run_scan};
-use spinetwin_hw::backend::HwRig;
-use spinetwin_hw::clock::{StoppableClock, wall_now};
+use spinetwin_emulate::{Emulator, EmulatorConfig, Fault, Summary};
+use spinetwin_hw::clock::WallClock;
+use spinetwin_hw::preflight::HwRig;
 use spinetwin_hw::rig::RigConfig;
-use spinetwin_sim::emulate::{Emulator, EmulatorConfig, Fault, Summary};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -220,17 +220,16 @@ fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
     let rig = RigConfig::from_toml_str(&rig_text, "rig.toml").unwrap();
     let mut scenario = scenario;
     rig.apply(&mut scenario);
-    let mut localizer = spinetwin_core::onnx_localizer::OnnxLocalizer::load(
+    let mut localizer = spinetwin_localizer_onnx::OnnxLocalizer::load(
         &root().join("assets/models/spinetwin-localizer.onnx"),
     )
     .unwrap();
-    let mut hw = HwRig::connect(&rig).unwrap();
+    let mut hw = HwRig::connect(&rig, WallClock::new()).unwrap();
     let checks = hw.preflight(&rig, 0.5);
     assert!(checks.iter().all(|c| c.ok), "{checks:?}");
     let mut watch = Watch::default();
-    let mut clock = StoppableClock {
-        stop: std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
-    };
+    let mut clock = hw.clock;
+    let stamp = hw.clock;
     let injected = std::sync::Mutex::new(f64::NAN);
     let scanning = std::sync::atomic::AtomicBool::new(false);
     let done = std::sync::atomic::AtomicBool::new(false);
@@ -247,7 +246,7 @@ fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
                 std::thread::sleep(Duration::from_millis(10));
             }
             std::thread::sleep(Duration::from_secs(2));
-            *injected.lock().unwrap() = wall_now();
+            *injected.lock().unwrap() = stamp.now_s();
             emu.inject(fault);
         });
         struct Flag<'a>(&'a std::sync::atomic::AtomicBool, &'a mut Watch);
@@ -262,13 +261,16 @@ fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
                 self.1.on_cycle(c);
             }
         }
-        let HwRig { arm, ft, frames } = &mut hw;
+        let HwRig {
+            arm, ft, frames, ..
+        } = &mut hw;
         let outcome = run_scan(
             Devices {
                 arm,
                 force: ft,
                 frames,
                 clock: &mut clock,
+                stop: None,
             },
             &mut localizer,
             &scenario,
@@ -478,12 +480,8 @@ fn the_operator_confirms_then_ctrl_c_during_a_hardware_scan_stops_the_arm() {
     );
     let r = report(&report_path);
     assert_eq!(r["completed"], false);
-    assert!(
-        r["abort_reason"]
-            .to_string()
-            .contains("stopped by the operator"),
-        "{r}"
-    );
+    // The operator's stop, not a device or clock fault.
+    assert_eq!(r["abort_reason"], "stopped by the operator", "{r}");
     std::thread::sleep(Duration::from_millis(300));
     let summary = emu.stop().unwrap();
     assert!(summary.final_command_speed_m_s < 1e-9, "{summary:?}");

@@ -7,8 +7,8 @@
 use spinetwin_core::anatomy::SpineRegion;
 use spinetwin_core::config::load_scenario;
 use spinetwin_core::controller::CycleRecord;
-use spinetwin_core::onnx_localizer::OnnxLocalizer;
 use spinetwin_core::scan_loop::ScanObserver;
+use spinetwin_localizer_onnx::OnnxLocalizer;
 use spinetwin_sim::scan::{run_sim_scan, run_sim_scan_with};
 use std::path::PathBuf;
 

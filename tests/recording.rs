@@ -4,8 +4,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use spinetwin_core::config::{Scenario, load_scenario};
-use spinetwin_core::recording::record::Recorder;
-use spinetwin_core::recording::replay::{Recording, replay_scan};
+use spinetwin_recording::record::Recorder;
+use spinetwin_recording::replay::{Recording, replay_scan};
 use spinetwin_sim::scan::{oracle_for, run_sim_scan_recorded};
 use std::path::PathBuf;
 
@@ -17,7 +17,13 @@ fn record(name: &str) -> (Scenario, PathBuf, spinetwin_core::report::ScanReport)
     let path = std::env::temp_dir().join(format!("spinetwin-{name}-{}.mcap", std::process::id()));
     let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
     let rec = Recorder::new(file, &toml::to_string(&s).unwrap()).unwrap();
-    let live = run_sim_scan_recorded(&s, &mut oracle_for(&s), &mut (), Some(&rec)).unwrap();
+    let live = run_sim_scan_recorded(
+        &s,
+        &mut oracle_for(&s),
+        &mut (),
+        Some(&rec as &dyn spinetwin_core::scan_loop::DeviceLayer),
+    )
+    .unwrap();
     // Before `finish` (as after a crash or a kill) the file on disk already holds the
     // stream up to the last one-second flush.
     let on_disk = Recording::read(&std::fs::read(&path).unwrap(), "unfinished.mcap").unwrap();

@@ -43,7 +43,7 @@ fn defaults_are_the_papers_and_the_authors_settings() {
         (
             g.force.v_lim_mm_s,
             g.force.f_max_n,
-            g.force.f_crit_n,
+            s.limits.f_crit_n,
             g.force.moving_average
         ),
         (2.0, 30.0, 35.0, 15)
@@ -352,4 +352,36 @@ fn a_missing_file_is_a_read_error_naming_it() {
     let err = load_scenario(std::path::Path::new("scenarios/does-not-exist.toml")).unwrap_err();
     assert!(matches!(err, ConfigError::Read { .. }));
     assert!(err.to_string().contains("does-not-exist.toml"));
+}
+
+#[test]
+fn a_gains_file_cannot_carry_a_safety_limit_and_limits_have_their_own_table() {
+    let dir = std::env::temp_dir().join(format!("spinetwin-gains-limit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("gains.toml");
+    // F_crit was once `[force] f_crit_n` in a gains file: now refused, naming the key.
+    std::fs::write(&path, "[force]\nkp = 3e-4\nf_crit_n = 80\n").unwrap();
+    let e = spinetwin_core::config::load_gains(&path).unwrap_err();
+    match &e {
+        ConfigError::Key { key, message, .. } => {
+            assert_eq!(key, "force", "{e}");
+            assert!(message.contains("f_crit_n"), "{e}");
+        }
+        other => panic!("{other}"),
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    // In a scenario the limit is `[limits] f_crit_n`, and F_max must stay below it.
+    let s = Scenario::from_toml_str(
+        "name = \"x\"\n[patient]\n[limits]\nf_crit_n = 28\n",
+        "l.toml",
+    );
+    let e = s.unwrap_err();
+    assert!(e.to_string().contains("gains.force.f_max_n"), "{e}");
+    assert!(e.to_string().contains("limits.f_crit_n (28)"), "{e}");
+    let s = Scenario::from_toml_str(
+        "name = \"x\"\n[patient]\n[limits]\nf_crit_n = 28\n[gains.force]\nf_max_n = 25\n",
+        "l.toml",
+    )
+    .unwrap();
+    assert_eq!(s.limits.f_crit_n, 28.0);
 }

@@ -1,7 +1,7 @@
 """Write the small ONNX files the Rust tests load (untrained, tiny preset):
-``core/tests/fixtures/tiny-localizer.onnx`` keeps the contract,
-``core/tests/fixtures/wrong-heatmap-size.onnx`` says a heatmap size it does not have, and
-``core/tests/fixtures/no-contract.onnx`` has no contract metadata.
+``localizer-onnx/tests/fixtures/tiny-localizer.onnx`` keeps the contract,
+``localizer-onnx/tests/fixtures/wrong-heatmap-size.onnx`` says a heatmap size it does not have, and
+``localizer-onnx/tests/fixtures/no-contract.onnx`` has no contract metadata.
 Run: ``python train/make_fixtures.py`` (from the repository root)."""
 
 import os
@@ -13,7 +13,7 @@ from spinetwin_train.export import export
 from spinetwin_train.model import LocalizerNet
 from spinetwin_train.presets import PRESETS
 
-out = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "core", "tests", "fixtures")
+out = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "localizer-onnx", "tests", "fixtures")
 os.makedirs(out, exist_ok=True)
 torch.manual_seed(0)
 p = PRESETS["tiny"]

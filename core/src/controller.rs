@@ -3,7 +3,7 @@
 //! [`crate::scan_loop`] (or a test) feeds it time, arm state, wrenches and detections.
 
 use crate::anatomy::{SpineRegion, VertebraLevel};
-use crate::config::Scenario;
+use crate::config::{RegionSetting, Scenario};
 use crate::control::{
     Climb, ForceLimit, ForcePid, LateralServo, MomentRotation, MovingAverage, RegionSchedule,
     YawAlign,
@@ -17,10 +17,6 @@ use crate::procedure::{
 use crate::tracking::{Kalman1d, KalmanStep, LevelCounter, PathHeading};
 use nalgebra::{Isometry3, Vector3};
 use serde::Serialize;
-
-/// First contact counts as reached within this much of the first-contact force (N),
-/// since the force loop approaches its setpoint asymptotically.
-pub const FIRST_CONTACT_TOLERANCE_N: f64 = 0.5;
 
 /// What the controller asks of the arm this cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -116,6 +112,19 @@ pub struct ScanController {
     last_position_base: Option<Vector3<f64>>,
     climbed: f64,
     last_seen_climbed: f64,
+}
+
+/// What one cycle's force samples (and the arm's state) say.
+#[derive(Clone, Copy, Debug)]
+struct Sensed {
+    /// A device that delivered a non-finite value this cycle.
+    non_finite: Option<DeviceKind>,
+    /// The largest raw contact force of the cycle's samples (N).
+    peak_n: Option<f64>,
+    /// The moving-average contact force (N).
+    force_n: Option<f64>,
+    /// The moving-average wrench (TCP frame).
+    wrench: Option<Wrench>,
 }
 
 fn pose_is_finite(p: &Isometry3<f64>) -> bool {
@@ -247,8 +256,59 @@ impl ScanController {
     }
 
     /// One control cycle at time `t` with the arm state and the force samples that
-    /// arrived since the previous cycle.
+    /// arrived since the previous cycle, in named steps: sense the force, track the
+    /// probe's position, step the procedure (the safety checks and the state), compose
+    /// the twist of the state's control laws, and turn it into the arm command.
     pub fn cycle(&mut self, t: f64, arm: &ArmState, wrenches: &[WrenchSample]) -> CycleOutput {
+        let sensed = self.sense_force(arm, wrenches);
+        let (position_init, init_from_tcp) = self.track_position(arm, sensed.non_finite);
+        let dt = self
+            .last_t
+            .map_or(self.control_dt, |l| t - l)
+            .clamp(1e-6, 1.0);
+        self.last_t = Some(t);
+        let frame_age_s = self.last_frame_t.map_or(f64::INFINITY, |f| t - f);
+        let mut transition = self.step_procedure(t, &sensed, position_init, frame_age_s);
+        let setting = self.schedule.step(dt);
+        let (mut twist, force_limit) =
+            self.compose_twist(&sensed, &init_from_tcp, setting, frame_age_s, dt);
+        if !twist.is_finite() {
+            twist = Twist::zero();
+            let reason = AbortReason::NonFinite {
+                device: DeviceKind::Arm,
+            };
+            transition = self.procedure.abort(t, reason, position_init).cloned();
+        }
+        let state = self.procedure.state();
+        let command = self.command_for(state, &mut twist);
+        let record = CycleRecord {
+            t,
+            state,
+            force_n: sensed.force_n,
+            force_peak_n: sensed.peak_n,
+            wrench_tcp: sensed.wrench,
+            setpoint_n: setting.force_n,
+            pitch_gain: setting.pitch_gain,
+            region: self.schedule.active(),
+            level: self.levels.level(),
+            command_tcp: twist,
+            force_limit,
+            estimate_px: self.kalman.estimate(),
+            variance_px2: self.kalman.variance(),
+            position_init,
+            scanned_length: self.climbed,
+            frame_age_s,
+        };
+        CycleOutput {
+            command,
+            record,
+            transition,
+        }
+    }
+
+    /// Push this cycle's finite samples into the moving average; note the peak, the
+    /// newest sample time and whether the sensor or the arm delivered a non-finite value.
+    fn sense_force(&mut self, arm: &ArmState, wrenches: &[WrenchSample]) -> Sensed {
         let mut non_finite = None;
         let mut peak: Option<f64> = None;
         for w in wrenches {
@@ -268,7 +328,22 @@ impl ScanController {
             force: Vector3::new(a[0], a[1], a[2]),
             torque: Vector3::new(a[3], a[4], a[5]),
         });
-        let force_n = wrench.map(|w| w.force.z);
+        Sensed {
+            non_finite,
+            peak_n: peak,
+            force_n: wrench.map(|w| w.force.z),
+            wrench,
+        }
+    }
+
+    /// The TCP in the init frame (the last finite one when the arm's pose is not
+    /// finite), and the climbed length: the TCP's motion along its own +y, summed over
+    /// the scan phase.
+    fn track_position(
+        &mut self,
+        arm: &ArmState,
+        non_finite: Option<DeviceKind>,
+    ) -> (Vector3<f64>, Isometry3<f64>) {
         let init_from_tcp = self.init_from_tcp(arm);
         let position_init = if non_finite == Some(DeviceKind::Arm) {
             self.last_position_init
@@ -276,7 +351,6 @@ impl ScanController {
             init_from_tcp.translation.vector
         };
         self.last_position_init = position_init;
-        // Climbed length: the TCP's motion along its own +y, summed over the scan phase.
         let position_base = arm.base_from_tcp.translation.vector;
         if non_finite != Some(DeviceKind::Arm) {
             if let Some(prev) = self.last_position_base
@@ -287,27 +361,45 @@ impl ScanController {
             }
             self.last_position_base = Some(position_base);
         }
-        let dt = self
-            .last_t
-            .map_or(self.control_dt, |l| t - l)
-            .clamp(1e-6, 1.0);
-        self.last_t = Some(t);
-        let frame_age_s = self.last_frame_t.map_or(f64::INFINITY, |f| t - f);
+        (position_init, init_from_tcp)
+    }
+
+    /// The procedure's step: its safety checks (F_crit among them) and state changes.
+    fn step_procedure(
+        &mut self,
+        t: f64,
+        sensed: &Sensed,
+        position_init: Vector3<f64>,
+        frame_age_s: f64,
+    ) -> Option<Transition> {
         let input = ProcedureInput {
             t,
-            force_n,
-            force_peak_n: peak,
+            force_n: sensed.force_n,
+            force_peak_n: sensed.peak_n,
             sensor_age_s: self.last_force_t.map_or(f64::INFINITY, |f| t - f),
             frame_age_s,
-            non_finite,
+            non_finite: sensed.non_finite,
             position_init,
             scanned_length: self.climbed,
             unseen_length: self.climbed - self.last_seen_climbed,
             level: self.levels.level(),
         };
-        let mut transition = self.procedure.step(&input).cloned();
-        let setting = self.schedule.step(dt);
-        let force = force_n.unwrap_or(0.0);
+        self.procedure.step(&input).cloned()
+    }
+
+    /// The twist of the current state's control laws: the approach's speed then force
+    /// loop; in the scan the lateral servo, the climb, the force loop, pitch, roll and
+    /// yaw; the retract's speed.
+    fn compose_twist(
+        &mut self,
+        sensed: &Sensed,
+        init_from_tcp: &Isometry3<f64>,
+        setting: RegionSetting,
+        frame_age_s: f64,
+        dt: f64,
+    ) -> (Twist, Option<ForceLimit>) {
+        let force = sensed.force_n.unwrap_or(0.0);
+        let wrench = sensed.wrench;
         let pitch_moment = wrench.map_or(0.0, |w| self.pitch.moment_at_reference(&w).x);
         let roll_moment = wrench.map_or(0.0, |w| self.roll.moment_at_reference(&w).y);
         let mut twist = Twist::zero();
@@ -344,25 +436,16 @@ impl ScanController {
             ScanState::Retract => twist.linear.z = -self.retract_speed,
             ScanState::Idle | ScanState::Done | ScanState::Aborted => {}
         }
-        if !twist.is_finite() {
-            twist = Twist::zero();
-            let p = position_init;
-            transition = self
-                .procedure
-                .abort(
-                    t,
-                    AbortReason::NonFinite {
-                        device: DeviceKind::Arm,
-                    },
-                    p,
-                )
-                .cloned();
-        }
-        let state = self.procedure.state();
-        let command = match state {
+        (twist, force_limit)
+    }
+
+    /// The arm command for `state`: the twist while moving, else a stop (and the twist
+    /// recorded as zero, the servos reset).
+    fn command_for(&mut self, state: ScanState, twist: &mut Twist) -> Command {
+        match state {
             ScanState::Approach | ScanState::Scan | ScanState::Retract => {
                 Command::Speed(SpeedCommand {
-                    twist_tcp: twist,
+                    twist_tcp: *twist,
                     linear_accel: self.linear_accel,
                     angular_accel: self.angular_accel,
                     hold: 3.0 * self.control_dt,
@@ -371,34 +454,11 @@ impl ScanController {
             _ => {
                 self.lateral.reset();
                 self.climb.reset();
-                twist = Twist::zero();
+                *twist = Twist::zero();
                 Command::Stop {
                     decel: self.stop_decel,
                 }
             }
-        };
-        let record = CycleRecord {
-            t,
-            state,
-            force_n,
-            force_peak_n: peak,
-            wrench_tcp: wrench,
-            setpoint_n: setting.force_n,
-            pitch_gain: setting.pitch_gain,
-            region: self.schedule.active(),
-            level: self.levels.level(),
-            command_tcp: twist,
-            force_limit,
-            estimate_px: self.kalman.estimate(),
-            variance_px2: self.kalman.variance(),
-            position_init,
-            scanned_length: self.climbed,
-            frame_age_s,
-        };
-        CycleOutput {
-            command,
-            record,
-            transition,
         }
     }
 }

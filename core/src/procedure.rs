@@ -10,6 +10,10 @@ use nalgebra::Vector3;
 use serde::Serialize;
 use std::fmt;
 
+/// First contact counts as reached within this much of the first-contact force (N),
+/// since the force loop approaches its setpoint asymptotically.
+pub const FIRST_CONTACT_TOLERANCE_N: f64 = 0.5;
+
 /// Where the procedure is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -292,7 +296,7 @@ impl ProcedureLimits {
         Self {
             first_contact_n: c.first_contact_n,
             touch_n: c.touch_n,
-            f_crit_n: s.gains.force.f_crit_n,
+            f_crit_n: s.limits.f_crit_n,
             contact_threshold_n: c.contact_threshold_n,
             contact_grace_s: c.contact_grace_s,
             spine_lost: c.spine_lost_mm * 1e-3,
@@ -494,16 +498,13 @@ impl Procedure {
         let l = &self.limits;
         let force = i.force_n.unwrap_or(0.0);
         match self.state {
-            ScanState::Approach
-                if force >= l.first_contact_n - crate::controller::FIRST_CONTACT_TOLERANCE_N =>
-            {
-                self.go(
+            ScanState::Approach if force >= l.first_contact_n - FIRST_CONTACT_TOLERANCE_N => self
+                .go(
                     i.t,
                     ScanState::Scan,
                     TransitionReason::FirstContact { force_n: force },
                     i.position_init,
-                )
-            }
+                ),
             ScanState::Scan => {
                 let length = i.scanned_length;
                 if i.level >= l.top {

@@ -4,8 +4,8 @@
 use crate::config::Scenario;
 use crate::controller::{Command, CycleRecord, ScanController};
 use crate::hal::{
-    Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, UltrasoundFrame,
-    WrenchSample,
+    Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, LimitedArm, StopRequest,
+    UltrasoundFrame, WrenchSample,
 };
 use crate::localizer::{Detection, Heatmap, Localizer};
 use crate::procedure::{AbortReason, ScanState, Transition};
@@ -22,6 +22,31 @@ pub struct Devices<'a> {
     pub frames: &'a mut dyn FrameSource,
     /// The clock.
     pub clock: &'a mut dyn Clock,
+    /// The operator's stop, read every cycle (none in simulation and replay).
+    pub stop: Option<&'a dyn StopRequest>,
+}
+
+/// A layer between the loop and the devices (the recorder is one): it is handed the
+/// devices and runs the loop on its own view of them, so every backend gets it alike.
+pub trait DeviceLayer {
+    /// Run `scan` on the layered view of `devices`.
+    fn run<'a>(
+        &'a self,
+        devices: Devices<'a>,
+        scan: &mut dyn FnMut(Devices<'_>) -> ScanOutcome,
+    ) -> ScanOutcome;
+}
+
+/// Run `scan` on `devices` through `layer`, or straight on them when there is none.
+pub fn run_layered<'a>(
+    layer: Option<&'a dyn DeviceLayer>,
+    devices: Devices<'a>,
+    scan: &mut dyn FnMut(Devices<'_>) -> ScanOutcome,
+) -> ScanOutcome {
+    match layer {
+        Some(l) => l.run(devices, scan),
+        None => scan(devices),
+    }
 }
 
 /// One processed frame, as the observers see it.
@@ -291,7 +316,8 @@ impl RestDetector {
 }
 
 /// Run one scan: bias the sensor, approach, climb, retract, and stop the arm, with every
-/// event going to `observer`. Device errors abort the scan (the arm is told to stop) and
+/// event going to `observer`. The arm is driven through a [`LimitedArm`] with the
+/// scenario's `[limits]`: a refused command aborts the scan as a device error. Device errors abort the scan (the arm is told to stop) and
 /// are reported in the outcome; the loop is bounded by the scenario's duration limit.
 pub fn run_scan(
     devices: Devices<'_>,
@@ -302,8 +328,24 @@ pub fn run_scan(
     let controller = ScanController::new(scenario);
     let dt = controller.control_dt();
     let t0 = devices.clock.now();
+    // The one command-boundary check: whatever the backend, the loop drives its arm
+    // through the scenario's limits.
+    let Devices {
+        arm,
+        force,
+        frames,
+        clock,
+        stop,
+    } = devices;
+    let mut limited = LimitedArm::new(arm, scenario.limits.arm());
     let mut lp = Loop {
-        devices,
+        devices: Devices {
+            arm: &mut limited,
+            force,
+            frames,
+            clock,
+            stop,
+        },
         localizer,
         observer,
         controller,
@@ -347,6 +389,17 @@ pub fn run_scan(
     let mut rest = RestDetector::default();
     for k in 1..=max_cycles {
         let t = t0 + k as f64 * dt;
+        if lp.devices.stop.is_some_and(|s| s.requested()) {
+            let tr = lp
+                .controller
+                .abort(lp.devices.clock.now(), AbortReason::Operator);
+            lp.note(tr);
+            if let Err(e) = lp.devices.arm.stop(lp.controller.stop_decel()) {
+                lp.outcome.stop_errors.push(e.to_string());
+            }
+            lp.outcome.ended_at = lp.devices.clock.now();
+            break;
+        }
         if let Err(e) = lp.devices.clock.sleep_until(t) {
             lp.device_abort(t, &e);
             if let Err(e) = lp.devices.arm.stop(lp.controller.stop_decel()) {

@@ -296,6 +296,7 @@ fn scan_with(
         force: &mut ft,
         frames: &mut us,
         clock: &mut clock,
+        stop: None,
     };
     let outcome = run_scan(devices, localizer, s, &mut metrics as &mut dyn ScanObserver);
     (outcome, metrics, world)
@@ -470,6 +471,7 @@ fn wrong_size_frames_are_rejected_and_counted() {
         force: &mut ft,
         frames: &mut us,
         clock: &mut clock,
+        stop: None,
     };
     let outcome = run_scan(devices, &mut Oracle, &s, &mut ());
     assert!(outcome.rejected_frames > 0);
@@ -480,4 +482,76 @@ fn wrong_size_frames_are_rejected_and_counted() {
         "{:?}",
         outcome.abort_reason
     );
+}
+
+#[test]
+fn an_operator_stop_aborts_as_the_operator_and_brings_the_arm_to_rest() {
+    /// Raised from the loop's `n`-th look on (about `n` control cycles in).
+    struct After {
+        looks: std::cell::Cell<u32>,
+        n: u32,
+    }
+    impl StopRequest for After {
+        fn requested(&self) -> bool {
+            self.looks.set(self.looks.get() + 1);
+            self.looks.get() >= self.n
+        }
+    }
+    let s = scenario();
+    let world = Rc::new(RefCell::new(World::new(Faults::default())));
+    let (mut arm, mut ft, mut us) = (Rig(world.clone()), Rig(world.clone()), Rig(world.clone()));
+    let mut clock = StepClock(Rig(world.clone()));
+    // Two seconds in at 30 Hz: mid-approach.
+    let stop = After {
+        looks: std::cell::Cell::new(0),
+        n: 60,
+    };
+    let devices = Devices {
+        arm: &mut arm,
+        force: &mut ft,
+        frames: &mut us,
+        clock: &mut clock,
+        stop: Some(&stop),
+    };
+    let outcome = run_scan(devices, &mut Oracle, &s, &mut ());
+    assert_eq!(outcome.abort_reason, Some(AbortReason::Operator));
+    assert_eq!(outcome.final_state, ScanState::Aborted);
+    assert_eq!(
+        stop.looks.get(),
+        60,
+        "the loop stopped looking once stopped"
+    );
+    let w = world.borrow();
+    assert_eq!(
+        w.target,
+        Twist::zero(),
+        "the last command to the arm is a stop"
+    );
+    assert!(outcome.ended_at < 2.5, "ended at {}", outcome.ended_at);
+}
+
+#[test]
+fn a_command_beyond_the_limits_is_refused_at_the_boundary_and_aborts_the_scan() {
+    let mut s = scenario();
+    // A force loop that asks for 20 mm/s on contact, under a 10 mm/s speed limit.
+    s.gains.force.kp = 1e-2;
+    s.gains.force.v_lim_mm_s = 20.0;
+    s.limits.max_tcp_speed_mm_s = 10.0;
+    s.check("test").unwrap();
+    let (outcome, _, world) = scan(Faults::default(), &s);
+    match &outcome.abort_reason {
+        Some(AbortReason::Device { device, detail }) => {
+            assert_eq!(*device, DeviceKind::Arm);
+            assert!(detail.contains("linear speed"), "{detail}");
+            assert!(detail.contains("above the limit 10.0 mm/s"), "{detail}");
+        }
+        other => panic!("{other:?}"),
+    }
+    let w = world.borrow();
+    assert!(
+        w.max_commanded_vz <= 0.010 + 1e-12,
+        "{} m/s reached the arm",
+        w.max_commanded_vz
+    );
+    assert_eq!(w.target, Twist::zero());
 }

@@ -1,32 +1,45 @@
-//! The wall clock of the hardware backend: seconds since the process's first reading.
-//! Drivers stamp arrivals with [`wall_now`], the control loop reads the same epoch
-//! through [`WallClock`].
+//! The wall clock of the hardware backend, as a handle: seconds since the handle's
+//! epoch, the same epoch for every copy. The drivers stamp arrivals with the handle they
+//! are given and the control loop reads the same one, so stamps and the loop agree
+//! without a process-wide clock.
 
 use spinetwin_core::hal::{Clock, DeviceError};
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-fn epoch() -> Instant {
-    static EPOCH: OnceLock<Instant> = OnceLock::new();
-    *EPOCH.get_or_init(Instant::now)
+/// A handle on the wall clock; copies share its epoch.
+#[derive(Clone, Copy, Debug)]
+pub struct WallClock {
+    epoch: Instant,
 }
 
-/// Seconds since the process's epoch (monotonic).
-pub fn wall_now() -> f64 {
-    epoch().elapsed().as_secs_f64()
+impl WallClock {
+    /// A clock whose epoch is now.
+    pub fn new() -> Self {
+        Self {
+            epoch: Instant::now(),
+        }
+    }
+
+    /// Seconds since the epoch (monotonic).
+    pub fn now_s(&self) -> f64 {
+        self.epoch.elapsed().as_secs_f64()
+    }
 }
 
-/// The wall clock as the core's [`Clock`]: `sleep_until` sleeps.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct WallClock;
+impl Default for WallClock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
 
+/// As the core's [`Clock`]: `sleep_until` sleeps.
 impl Clock for WallClock {
     fn now(&self) -> f64 {
-        wall_now()
+        self.now_s()
     }
 
     fn sleep_until(&mut self, t: f64) -> Result<(), DeviceError> {
-        let dt = t - wall_now();
+        let dt = t - self.now_s();
         if dt > 0.0 {
             std::thread::sleep(Duration::from_secs_f64(dt));
         }
@@ -34,26 +47,19 @@ impl Clock for WallClock {
     }
 }
 
-/// The wall clock, stopped by a flag (set by Ctrl-C): once set, `sleep_until` fails, so
-/// the control loop aborts and stops the arm.
-#[derive(Clone, Debug)]
-pub struct StoppableClock {
-    /// Set to stop.
-    pub stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-impl Clock for StoppableClock {
-    fn now(&self) -> f64 {
-        wall_now()
-    }
-
-    fn sleep_until(&mut self, t: f64) -> Result<(), DeviceError> {
-        if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
-            return Err(DeviceError::Fault {
-                device: spinetwin_core::hal::DeviceKind::Clock,
-                detail: "stopped by the operator (Ctrl-C)".into(),
-            });
-        }
-        WallClock.sleep_until(t)
+    #[test]
+    fn copies_share_the_epoch_and_time_moves_on() {
+        let a = WallClock::new();
+        let b = a;
+        let (ta, tb) = (a.now_s(), b.now_s());
+        assert!(tb >= ta && tb - ta < 1.0);
+        std::thread::sleep(Duration::from_millis(5));
+        assert!(b.now_s() >= ta + 0.004);
+        // A new handle has its own, later epoch.
+        assert!(WallClock::new().now_s() < b.now_s());
     }
 }

@@ -1,12 +1,13 @@
 //! The rig file (TOML): where each device is, how the tool is mounted, and the limits
 //! this rig allows. Unknown keys are errors naming the file and the key.
 
-use crate::ft300::driver::FtLink;
-use crate::ft300::mounting::Mounting;
-use crate::ur::{Generation, UrConfig};
+use crate::ft300::FtLink;
+use crate::ur::UrConfig;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 use spinetwin_core::config::{ConfigError, Scenario, Workspace, parse_toml};
+use spinetwin_core::hal::Mounting;
+use spinetwin_protocols::ur::Generation;
 use std::path::Path;
 
 /// The whole rig.
@@ -64,10 +65,10 @@ pub struct RobotConfig {
 }
 
 fn rtde_port() -> u16 {
-    crate::rtde::PORT
+    spinetwin_protocols::rtde::PORT
 }
 fn script_port() -> u16 {
-    crate::ur::program::SCRIPT_PORT
+    spinetwin_protocols::ur::program::SCRIPT_PORT
 }
 fn tcp_mm() -> [f64; 3] {
     [0.0, 0.0, 315.0]
@@ -110,7 +111,7 @@ pub struct ForceConfig {
 }
 
 fn urcap_port() -> u16 {
-    crate::ft300::urcap::PORT
+    spinetwin_protocols::ft300::urcap::PORT
 }
 fn sensor_to_tcp_mm() -> f64 {
     296.25
@@ -340,8 +341,8 @@ impl RigConfig {
     /// The frame server's port.
     pub fn frames_port(&self) -> u16 {
         self.frames.port.unwrap_or(match self.frames.source {
-            FrameSourceKind::Sonoptek => crate::sonoptek::PORT,
-            _ => crate::igtl::PORT,
+            FrameSourceKind::Sonoptek => spinetwin_protocols::sonoptek::PORT,
+            _ => spinetwin_protocols::igtl::PORT,
         })
     }
 
@@ -402,7 +403,7 @@ impl RigConfig {
         s.probe.width_px = p.width_px;
         s.probe.height_px = p.height_px;
         s.probe.fps = self.frames.fps;
-        s.gains.force.f_crit_n = s.gains.force.f_crit_n.min(self.limits.f_crit_n);
+        s.limits.f_crit_n = s.limits.f_crit_n.min(self.limits.f_crit_n);
         let (w, l) = (&mut s.scan.workspace, &self.limits.workspace);
         for (a, b) in [
             (&mut w.x_mm, l.x_mm),
@@ -441,9 +442,9 @@ workspace = { x_mm = [-50, 50], y_mm = [-10, 400], z_mm = [-30, 60] }
         assert_eq!(r.robot.generation, Some(Generation::ESeries));
         assert_eq!(r.ur_config().tcp[2], 0.315);
         let mut s = Scenario::new("t", 1, spinetwin_core::config::Patient::default());
-        let f0 = s.gains.force.f_crit_n;
+        let f0 = s.limits.f_crit_n;
         r.apply(&mut s);
-        assert_eq!(s.gains.force.f_crit_n, f0.min(25.0));
+        assert_eq!(s.limits.f_crit_n, f0.min(25.0));
         assert_eq!(s.scan.workspace.x_mm, [-50.0, 50.0]);
     }
 

@@ -4,7 +4,7 @@
 use crate::anatomy::Anatomy;
 use crate::image_truth::rendered_frame_truth;
 use crate::render::{RenderParams, Renderer, Scene, probe_on_skin};
-use crate::world::sub_seed;
+use crate::rig::sub_seed;
 use image::GrayImage;
 use nalgebra::Isometry3;
 use rand::{RngExt, SeedableRng};

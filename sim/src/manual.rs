@@ -5,8 +5,8 @@
 use crate::error::SimError;
 use crate::oracle::OracleLocalizer;
 use crate::render::probe_on_skin;
+use crate::rig::{SimRig, sub_seed};
 use crate::scan::{SimScanResult, measure};
-use crate::world::{SimRig, sub_seed};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -66,7 +66,8 @@ pub fn run_manual_scan(
     let geometry = ProbeGeometry::from(&scenario.probe);
     let mut oracle = OracleLocalizer::new(scenario.sim.oracle, sub_seed(scenario.seed, 2));
     let mut kalman = Kalman1d::new(scenario.gains.kalman, geometry.centre_u_px());
-    let mut metrics = MetricsCollector::new(geometry, scenario.scan.contact_threshold_n);
+    let mut metrics = MetricsCollector::new(geometry, scenario.scan.contact_threshold_n)
+        .with_detection_threshold(scenario.gains.kalman.threshold);
     let mut path = PathRecorder::new(geometry);
     let mut rng = ChaCha8Rng::seed_from_u64(sub_seed(scenario.seed, 20));
     let base_from_patient = rig.base_from_patient_rest();

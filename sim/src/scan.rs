@@ -3,17 +3,17 @@
 
 use crate::error::SimError;
 use crate::oracle::OracleLocalizer;
+use crate::rig::{FrameContact, SimHandles, SimRig, sub_seed};
 use crate::robot::ArmDiagnostics;
-use crate::world::{FrameContact, SimHandles, SimRig, sub_seed};
 use spinetwin_core::anatomy::{VertebraLevel, typical_level_at};
 use spinetwin_core::config::Scenario;
 use spinetwin_core::controller::CycleRecord;
 use spinetwin_core::localizer::Localizer;
-use spinetwin_core::metrics::MetricsCollector;
 use spinetwin_core::probe::ProbeGeometry;
 use spinetwin_core::reconstruction::{PathRecorder, measure_curves, smooth_path};
 use spinetwin_core::report::{Measured, ReportContext, ReportTruth, ScanReport, match_curves};
-use spinetwin_core::scan_loop::{Devices, Fanout, FrameRecord, ScanObserver, run_scan};
+use spinetwin_core::scan_loop::{DeviceLayer, Devices, Fanout, FrameRecord, ScanObserver};
+use spinetwin_core::session::run_session;
 use std::time::Instant;
 
 /// The result of a simulated scan.
@@ -149,15 +149,15 @@ pub fn run_sim_scan_with(
     localizer: &mut dyn Localizer,
     observer: &mut dyn ScanObserver,
 ) -> Result<SimScanResult, SimError> {
-    run_sim_scan_recorded::<std::io::Cursor<Vec<u8>>>(scenario, localizer, observer, None)
+    run_sim_scan_recorded(scenario, localizer, observer, None)
 }
 
-/// Run one scan with any localizer, recording the device stream when `recorder` is given.
-pub fn run_sim_scan_recorded<W: std::io::Write + std::io::Seek>(
+/// Run one scan with any localizer, through a device layer (a recorder) when one is given.
+pub fn run_sim_scan_recorded(
     scenario: &Scenario,
     localizer: &mut dyn Localizer,
     observer: &mut dyn ScanObserver,
-    recorder: Option<&spinetwin_core::recording::record::Recorder<W>>,
+    layer: Option<&dyn DeviceLayer>,
 ) -> Result<SimScanResult, SimError> {
     let wall = Instant::now();
     let rig = SimRig::new(scenario)?;
@@ -172,35 +172,18 @@ pub fn run_sim_scan_recorded<W: std::io::Write + std::io::Seek>(
         handles.clone(),
         handles.clone(),
     );
-    let mut metrics = MetricsCollector::new(
-        ProbeGeometry::from(&scenario.probe),
-        scenario.scan.contact_threshold_n,
-    )
-    .with_detection_threshold(scenario.gains.kalman.threshold);
     let mut levels = Levels::default();
     let mut path = PathRecorder::new(ProbeGeometry::from(&scenario.probe));
-    let outcome = {
-        let observers: &mut [&mut dyn ScanObserver] =
-            &mut [&mut metrics, &mut levels, &mut path, observer];
+    let session = {
+        let observers: &mut [&mut dyn ScanObserver] = &mut [&mut levels, &mut path, observer];
         let devices = Devices {
             arm: &mut arm,
             force: &mut ft,
             frames: &mut us,
             clock: &mut clock,
+            stop: None,
         };
-        match recorder {
-            Some(rec) => {
-                let mut recorded =
-                    spinetwin_core::recording::record::RecordingDevices::new(devices, rec);
-                run_scan(
-                    recorded.devices(),
-                    localizer,
-                    scenario,
-                    &mut Fanout(observers),
-                )
-            }
-            None => run_scan(devices, localizer, scenario, &mut Fanout(observers)),
-        }
+        run_session(devices, localizer, scenario, layer, &mut Fanout(observers))
     };
     let rig = handles.0.borrow();
     let measured = measure(&rig, &path, &scenario.patient.curve);
@@ -216,7 +199,7 @@ pub fn run_sim_scan_recorded<W: std::io::Write + std::io::Seek>(
         measured: Some(measured),
     };
     Ok(SimScanResult {
-        report: ScanReport::new(ctx, outcome, metrics.metrics()),
+        report: session.report(ctx),
         arm: rig.arm.diagnostics(),
         frame_contacts: rig.frame_contacts().to_vec(),
         path: path.points.clone(),

@@ -6,8 +6,8 @@
 use crate::scenario_arg;
 use anyhow::{Context, Result};
 use clap::Args;
-use spinetwin_hw::ur::Generation;
-use spinetwin_sim::emulate::{Emulator, EmulatorConfig};
+use spinetwin_emulate::{Emulator, EmulatorConfig};
+use spinetwin_protocols::ur::Generation;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -41,7 +41,7 @@ pub struct EmulateArgs {
 }
 
 /// A rig file for the emulators' ports.
-fn rig_text(ports: &spinetwin_sim::emulate::Ports, generation: Generation) -> String {
+fn rig_text(ports: &spinetwin_emulate::Ports, generation: Generation) -> String {
     let (link, serial) = match &ports.ft_serial {
         Some(p) => ("serial", format!("serial_path = \"{p}\"\n")),
         None => ("urcap", String::new()),
@@ -91,11 +91,11 @@ pub fn run(args: EmulateArgs) -> Result<()> {
     };
     let std_port = |p: u16| if args.any_port { 0 } else { p };
     let cfg = EmulatorConfig {
-        rtde_port: std_port(spinetwin_hw::rtde::PORT),
-        script_port: std_port(spinetwin_hw::ur::program::SCRIPT_PORT),
-        urcap_port: std_port(spinetwin_hw::ft300::urcap::PORT),
-        igtl_port: std_port(spinetwin_hw::igtl::PORT),
-        sonoptek_port: std_port(spinetwin_hw::sonoptek::PORT),
+        rtde_port: std_port(spinetwin_protocols::rtde::PORT),
+        script_port: std_port(spinetwin_protocols::ur::program::SCRIPT_PORT),
+        urcap_port: std_port(spinetwin_protocols::ft300::urcap::PORT),
+        igtl_port: std_port(spinetwin_protocols::igtl::PORT),
+        sonoptek_port: std_port(spinetwin_protocols::sonoptek::PORT),
         ft_serial: !args.no_serial,
         render: !args.no_render,
         generation,

@@ -4,7 +4,8 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use spinetwin_hw::backend::{Check, HwRig, check_frames, connect_frames};
+use spinetwin_hw::clock::WallClock;
+use spinetwin_hw::preflight::{Check, HwRig, check_frames, connect_frames};
 use spinetwin_hw::rig::RigConfig;
 use std::path::PathBuf;
 
@@ -46,10 +47,12 @@ pub fn run(args: PreflightArgs) -> Result<()> {
     }
     println!("preflight of rig `{}` ({}):", rig.name, args.rig.display());
     let checks = if args.frames_only {
-        let mut frames = connect_frames(&rig).context("connecting the frame source")?;
+        let mut frames =
+            connect_frames(&rig, WallClock::new()).context("connecting the frame source")?;
         vec![check_frames(&mut frames, &rig, args.seconds, || {})]
     } else {
-        let mut hw = HwRig::connect(&rig).context("connecting to the rig; nothing was moved")?;
+        let mut hw = HwRig::connect(&rig, WallClock::new())
+            .context("connecting to the rig; nothing was moved")?;
         hw.preflight(&rig, args.seconds)
     };
     print(&checks)

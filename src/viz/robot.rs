@@ -163,8 +163,8 @@ mod tests {
     use super::*;
     use spinetwin_core::config::Patient;
     use spinetwin_sim::anatomy::Anatomy;
+    use spinetwin_sim::rig::{base_from_patient_rest, start_pose};
     use spinetwin_sim::robot::{UR5_URDF, Ur5};
-    use spinetwin_sim::world::{base_from_patient_rest, start_pose};
 
     #[test]
     fn the_chain_puts_the_tcp_where_the_simulated_arm_has_it() {

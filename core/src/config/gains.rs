@@ -15,10 +15,9 @@ pub struct ForceGains {
     pub v_lim_mm_s: f64,
     /// Moving average over this many force samples (1 = none).
     pub moving_average: usize,
-    /// Soft limit F_max (N): above it the loop only retreats.
+    /// Soft limit F_max (N): above it the loop only retreats. It must stay below the
+    /// scenario's `limits.f_crit_n`, which aborts the scan (a limit, not a gain).
     pub f_max_n: f64,
-    /// Critical force F_crit (N): reaching it aborts the scan.
-    pub f_crit_n: f64,
 }
 
 impl Default for ForceGains {
@@ -30,7 +29,6 @@ impl Default for ForceGains {
             v_lim_mm_s: 2.0,
             moving_average: 15,
             f_max_n: 30.0,
-            f_crit_n: 35.0,
         }
     }
 }

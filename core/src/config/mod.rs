@@ -4,6 +4,7 @@
 
 mod error;
 mod gains;
+mod limits;
 mod localizer;
 mod patient;
 mod scan;
@@ -14,6 +15,7 @@ pub use error::ConfigError;
 pub use gains::{
     ForceGains, Gains, KalmanGains, LateralGains, MomentGains, RegionGains, RegionSetting, YawGains,
 };
+pub use limits::Limits;
 pub use localizer::{LocalizerConfig, LocalizerKind};
 pub use patient::{Breathing, Curve, Patient, RegionPair, Side};
 pub use scan::{Expect, ProbeConfig, ScanConfig, Workspace};
@@ -45,6 +47,9 @@ pub struct Scenario {
     /// Controller gains.
     #[serde(default)]
     pub gains: Gains,
+    /// Safety limits (F_crit).
+    #[serde(default)]
+    pub limits: Limits,
     /// Pass criteria for tests and tuning.
     #[serde(default)]
     pub expect: Expect,
@@ -67,6 +72,7 @@ impl Scenario {
             scan: ScanConfig::default(),
             probe: ProbeConfig::default(),
             gains: Gains::default(),
+            limits: Limits::default(),
             expect: Expect::default(),
             sim: SimConfig::default(),
             localizer: LocalizerConfig::default(),

@@ -98,7 +98,66 @@ impl Scenario {
         self.validate_patient()?;
         self.validate_gains()?;
         self.validate_scan()?;
+        self.validate_limits()?;
         self.validate_sim()
+    }
+
+    /// The command-boundary limits, and the scan's own settings against them, so a
+    /// scenario cannot configure a command its limits would refuse.
+    fn validate_limits(&self) -> Check {
+        let l = &self.limits;
+        let s = &self.scan;
+        above(
+            "limits.max_tcp_speed_mm_s",
+            l.max_tcp_speed_mm_s,
+            0.0,
+            250.0,
+        )?;
+        above(
+            "limits.max_tcp_rotation_deg_s",
+            l.max_tcp_rotation_deg_s,
+            0.0,
+            180.0,
+        )?;
+        above(
+            "limits.max_linear_accel_mm_s2",
+            l.max_linear_accel_mm_s2,
+            0.0,
+            5000.0,
+        )?;
+        above(
+            "limits.max_angular_accel_deg_s2",
+            l.max_angular_accel_deg_s2,
+            0.0,
+            3600.0,
+        )?;
+        above("limits.max_hold_s", l.max_hold_s, 0.0, 2.0)?;
+        let v = l.max_tcp_speed_mm_s;
+        above("scan.speed_mm_s", s.speed_mm_s, 0.0, v)?;
+        above("scan.approach_speed_mm_s", s.approach_speed_mm_s, 0.0, v)?;
+        above("scan.retract_speed_mm_s", s.retract_speed_mm_s, 0.0, v)?;
+        above(
+            "scan.linear_accel_mm_s2",
+            s.linear_accel_mm_s2,
+            0.0,
+            l.max_linear_accel_mm_s2,
+        )?;
+        above(
+            "scan.angular_accel_deg_s2",
+            s.angular_accel_deg_s2,
+            0.0,
+            l.max_angular_accel_deg_s2,
+        )?;
+        // Each command holds for three control periods.
+        let least_hz = 3.0 / l.max_hold_s;
+        if s.control_hz < least_hz {
+            let allowed = format!(
+                "at least {least_hz} Hz (a command holds three periods, at most limits.max_hold_s = {} s)",
+                l.max_hold_s
+            );
+            return Err(violation("scan.control_hz", s.control_hz, allowed));
+        }
+        Ok(())
     }
 
     fn validate_patient(&self) -> Check {
@@ -242,13 +301,11 @@ impl Scenario {
             1.0,
             1000.0,
         )?;
-        above("gains.force.f_crit_n", g.force.f_crit_n, 0.0, 100.0)?;
+        let f_crit = self.limits.f_crit_n;
+        above("limits.f_crit_n", f_crit, 0.0, 100.0)?;
         let f_max = g.force.f_max_n;
-        if !(f_max.is_finite() && f_max > 0.0 && f_max < g.force.f_crit_n) {
-            let allowed = format!(
-                "a number above 0 and below gains.force.f_crit_n ({})",
-                g.force.f_crit_n
-            );
+        if !(f_max.is_finite() && f_max > 0.0 && f_max < f_crit) {
+            let allowed = format!("a number above 0 and below limits.f_crit_n ({f_crit})");
             return Err(violation("gains.force.f_max_n", f_max, allowed));
         }
         within("gains.lateral.gain_near", g.lateral.gain_near, 0.0, 10.0)?;

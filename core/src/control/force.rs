@@ -11,8 +11,8 @@ pub enum ForceLimit {
     Clipped,
     /// The force is at or above F_max: the loop retreats at v_lim.
     OverMax,
-    /// The force is at or above F_crit: no motion; the procedure aborts.
-    Critical,
+    /// An input was not finite: no motion (the procedure aborts on the bad sample).
+    NonFinite,
 }
 
 /// One force-loop output.
@@ -27,7 +27,8 @@ pub struct ForceOutput {
 /// The paper's force PID along the probe axis (eq. 3):
 /// `v_z = Kp e + Ki integral(e) - Kd dF/dt`, `e = F_ref - F`, derivative on the measured
 /// force only (a setpoint change gives no kick), conditional integration and an integral
-/// bound against wind-up, output clipped to v_lim, retreat above F_max, stop at F_crit.
+/// bound against wind-up, output clipped to v_lim, retreat above F_max. F_crit is
+/// not the loop's: the procedure aborts on it (`Procedure`'s safety check).
 #[derive(Clone, Debug)]
 pub struct ForcePid {
     gains: ForceGains,
@@ -63,14 +64,7 @@ impl ForcePid {
         if !(measured.is_finite() && setpoint.is_finite() && dt.is_finite() && dt > 0.0) {
             return ForceOutput {
                 v_z: 0.0,
-                limit: ForceLimit::Critical,
-            };
-        }
-        if measured >= g.f_crit_n {
-            self.previous = Some(measured);
-            return ForceOutput {
-                v_z: 0.0,
-                limit: ForceLimit::Critical,
+                limit: ForceLimit::NonFinite,
             };
         }
         let derivative = self.previous.map_or(0.0, |p| (measured - p) / dt);
@@ -222,14 +216,16 @@ mod tests {
     }
 
     #[test]
-    fn over_fmax_retreats_and_fcrit_stops() {
+    fn over_fmax_retreats_however_high_and_a_non_finite_force_stops() {
         let mut pid = ForcePid::new(ForceGains::default());
-        let o = pid.step(15.0, 31.0, DT);
-        assert_eq!(o.limit, ForceLimit::OverMax);
-        assert!((o.v_z + 0.002).abs() < 1e-12);
-        let o = pid.step(15.0, 35.0, DT);
-        assert_eq!((o.v_z, o.limit), (0.0, ForceLimit::Critical));
+        // Above F_max the loop retreats at v_lim, at any force (F_crit's abort is the
+        // procedure's, not the loop's).
+        for f in [31.0, 35.0, 80.0] {
+            let o = pid.step(15.0, f, DT);
+            assert_eq!(o.limit, ForceLimit::OverMax, "{f} N");
+            assert!((o.v_z + 0.002).abs() < 1e-12, "{f} N: {}", o.v_z);
+        }
         let o = pid.step(15.0, f64::NAN, DT);
-        assert_eq!((o.v_z, o.limit), (0.0, ForceLimit::Critical));
+        assert_eq!((o.v_z, o.limit), (0.0, ForceLimit::NonFinite));
     }
 }

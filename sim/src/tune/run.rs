@@ -153,7 +153,7 @@ impl TuneRun<'_> {
                     return invalid(e.to_string());
                 }
                 match run_sim_scan(&s, &mut ()) {
-                    Ok(r) => scenario_result(&r.report, w, s.gains.force.f_crit_n),
+                    Ok(r) => scenario_result(&r.report, w, s.limits.f_crit_n),
                     Err(e) => invalid(e.to_string()),
                 }
             })

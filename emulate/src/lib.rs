@@ -1,0 +1,530 @@
+//! # spinetwin-emulate
+//!
+//! The twin behind real protocols, on loopback: a UR controller (RTDE and the script
+//! interface) whose arm is the Rapier UR5, an FT300 (the URCap's text socket, and the
+//! Modbus RTU stream on a pseudo-terminal) fed by the simulated contact, and an
+//! OpenIGTLink server sending the rendered frames. The simulation runs in real time on
+//! its own thread, so the hardware backend can drive it as it would drive the rig.
+
+mod controller;
+mod net;
+mod rtde;
+mod sonoptek;
+
+use controller::{Controller, Snapshot};
+use net::{Conn, accept_all, listen};
+use serialport::SerialPort;
+use spinetwin_core::config::Scenario;
+use spinetwin_core::hal::Mounting;
+use spinetwin_protocols::ft300::stream::{encode_frame, start_stream_command};
+use spinetwin_protocols::ft300::urcap::format_tuple;
+use spinetwin_protocols::igtl::header::Header;
+use spinetwin_protocols::igtl::image;
+use spinetwin_protocols::ur::Generation;
+use spinetwin_sim::error::SimError;
+use spinetwin_sim::rig::SimRig;
+use std::io::{Read, Write};
+use std::net::{IpAddr, Ipv4Addr, TcpListener};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+pub use rtde::output_type;
+
+/// Which ports to serve (0: any free port) and how.
+#[derive(Clone, Debug)]
+pub struct EmulatorConfig {
+    /// Address to bind (loopback).
+    pub host: IpAddr,
+    /// RTDE (30004 on a controller).
+    pub rtde_port: u16,
+    /// Script interface (30002).
+    pub script_port: u16,
+    /// FT300 URCap text socket (63351).
+    pub urcap_port: u16,
+    /// OpenIGTLink (18944).
+    pub igtl_port: u16,
+    /// Sonoptek-style WebSocket frames (4100).
+    pub sonoptek_port: u16,
+    /// Also serve the FT300 Modbus stream on a pseudo-terminal.
+    pub ft_serial: bool,
+    /// The controller generation (sets the RTDE rate and version).
+    pub generation: Generation,
+    /// Where the FT300 sits relative to the TCP.
+    pub mounting: Mounting,
+    /// Render B-mode frames (off: blank frames, for tests that need no images).
+    pub render: bool,
+}
+
+impl Default for EmulatorConfig {
+    fn default() -> Self {
+        Self {
+            host: IpAddr::V4(Ipv4Addr::LOCALHOST),
+            rtde_port: 0,
+            script_port: 0,
+            urcap_port: 0,
+            igtl_port: 0,
+            sonoptek_port: 0,
+            ft_serial: true,
+            generation: Generation::ESeries,
+            mounting: Mounting::on_axis(
+                spinetwin_sim::robot::TCP_OFFSET - spinetwin_sim::ft300::SENSOR_ORIGIN_FROM_FLANGE,
+            ),
+            render: true,
+        }
+    }
+}
+
+/// Where the emulators listen.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Ports {
+    /// RTDE.
+    pub rtde: u16,
+    /// Script interface.
+    pub script: u16,
+    /// FT300 URCap socket.
+    pub urcap: u16,
+    /// OpenIGTLink.
+    pub igtl: u16,
+    /// Sonoptek-style WebSocket.
+    pub sonoptek: u16,
+    /// The pseudo-terminal carrying the FT300 Modbus stream, if any.
+    pub ft_serial: Option<String>,
+}
+
+/// Faults to inject, as a test or a user asks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fault {
+    /// Close every RTDE connection now (the link drops).
+    DropRtde,
+    /// The FT300 sends nothing.
+    SilenceFt,
+    /// The FT300's frames and tuples arrive corrupted.
+    CorruptFt,
+    /// No more ultrasound frames.
+    StallFrames,
+    /// A protective stop.
+    ProtectiveStop,
+    /// The robot's emergency stop pressed.
+    EmergencyStop,
+    /// Undo the silence, corruption and stall; clear a protective stop.
+    Clear,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct FaultState {
+    drop_rtde: bool,
+    silence_ft: bool,
+    corrupt_ft: bool,
+    stall_frames: bool,
+    protective_stop: bool,
+    emergency_stop: bool,
+    clear_stop: bool,
+}
+
+/// What the emulator did, returned when it stops.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Summary {
+    /// Simulated (= real) seconds run.
+    pub seconds: f64,
+    /// RTDE data packages sent.
+    pub rtde_packages: u64,
+    /// Force samples sent.
+    pub ft_samples: u64,
+    /// Frames sent.
+    pub frames: u64,
+    /// Why the control program last stopped, if it did.
+    pub program_stop: Option<String>,
+    /// Scripts that were not spinetwin's program (not run).
+    pub foreign_scripts: u64,
+    /// The TCP speed the controller commanded when the emulator stopped (m/s).
+    pub final_command_speed_m_s: f64,
+}
+
+/// The running emulator.
+pub struct Emulator {
+    ports: Ports,
+    faults: Arc<Mutex<FaultState>>,
+    quit: Arc<AtomicBool>,
+    handle: Option<JoinHandle<Result<Summary, SimError>>>,
+}
+
+struct Listeners {
+    rtde: TcpListener,
+    script: TcpListener,
+    urcap: TcpListener,
+    igtl: TcpListener,
+    sonoptek: TcpListener,
+}
+
+impl Emulator {
+    /// Bind the ports and start the twin of `scenario` in real time.
+    pub fn start(scenario: &Scenario, cfg: &EmulatorConfig) -> Result<Self, SimError> {
+        let io = |what: &str, e: std::io::Error| SimError::Emulator {
+            detail: format!("{what}: {e}"),
+        };
+        let (rtde, rtde_port) = listen(cfg.host, cfg.rtde_port).map_err(|e| io("RTDE port", e))?;
+        let (script, script_port) =
+            listen(cfg.host, cfg.script_port).map_err(|e| io("script port", e))?;
+        let (urcap, urcap_port) =
+            listen(cfg.host, cfg.urcap_port).map_err(|e| io("URCap port", e))?;
+        let (igtl, igtl_port) =
+            listen(cfg.host, cfg.igtl_port).map_err(|e| io("OpenIGTLink port", e))?;
+        let (sonoptek_listener, sonoptek_port) =
+            listen(cfg.host, cfg.sonoptek_port).map_err(|e| io("Sonoptek port", e))?;
+        let (pty, ft_serial) = if cfg.ft_serial {
+            let (mut master, slave) =
+                serialport::TTYPort::pair().map_err(|e| SimError::Emulator {
+                    detail: format!("creating the FT300 pseudo-terminal: {e}"),
+                })?;
+            // The loop polls the line: reads return at once.
+            master
+                .set_timeout(Duration::ZERO)
+                .map_err(|e| SimError::Emulator {
+                    detail: format!("FT300 pseudo-terminal: {e}"),
+                })?;
+            let name = slave.name();
+            (Some((master, slave)), name)
+        } else {
+            (None, None)
+        };
+        let ports = Ports {
+            rtde: rtde_port,
+            script: script_port,
+            urcap: urcap_port,
+            igtl: igtl_port,
+            sonoptek: sonoptek_port,
+            ft_serial,
+        };
+        let mut scenario = scenario.clone();
+        scenario.sim.render = cfg.render;
+        let faults = Arc::new(Mutex::new(FaultState::default()));
+        let quit = Arc::new(AtomicBool::new(false));
+        let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), SimError>>(1);
+        let handle = {
+            let (faults, quit, cfg) = (Arc::clone(&faults), Arc::clone(&quit), cfg.clone());
+            let listeners = Listeners {
+                rtde,
+                script,
+                urcap,
+                igtl,
+                sonoptek: sonoptek_listener,
+            };
+            std::thread::Builder::new()
+                .name("twin-emulator".into())
+                .spawn(move || {
+                    let rig = match SimRig::new(&scenario) {
+                        Ok(r) => {
+                            let _ = ready_tx.send(Ok(()));
+                            r
+                        }
+                        Err(e) => {
+                            let _ = ready_tx.send(Err(e));
+                            return Ok(Summary::default());
+                        }
+                    };
+                    // Render on one thread: the other cores are for the clients (on
+                    // this computer, the control loop and its network).
+                    match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
+                        Ok(pool) => pool.install(|| run(rig, listeners, pty, &cfg, &faults, &quit)),
+                        Err(_) => run(rig, listeners, pty, &cfg, &faults, &quit),
+                    }
+                })
+                .map_err(|e| io("starting the emulator thread", e))?
+        };
+        match ready_rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(e),
+            Err(_) => {
+                return Err(SimError::Emulator {
+                    detail: "the emulator thread stopped while building the twin".into(),
+                });
+            }
+        }
+        Ok(Self {
+            ports,
+            faults,
+            quit,
+            handle: Some(handle),
+        })
+    }
+
+    /// Where it listens.
+    pub fn ports(&self) -> &Ports {
+        &self.ports
+    }
+
+    /// Inject a fault.
+    pub fn inject(&self, f: Fault) {
+        if let Ok(mut s) = self.faults.lock() {
+            match f {
+                Fault::DropRtde => s.drop_rtde = true,
+                Fault::SilenceFt => s.silence_ft = true,
+                Fault::CorruptFt => s.corrupt_ft = true,
+                Fault::StallFrames => s.stall_frames = true,
+                Fault::ProtectiveStop => s.protective_stop = true,
+                Fault::EmergencyStop => s.emergency_stop = true,
+                Fault::Clear => {
+                    *s = FaultState {
+                        clear_stop: true,
+                        ..FaultState::default()
+                    }
+                }
+            }
+        }
+    }
+
+    /// Stop and say what it did.
+    pub fn stop(mut self) -> Result<Summary, SimError> {
+        self.quit.store(true, Ordering::Relaxed);
+        match self.handle.take().map(JoinHandle::join) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => Err(SimError::Emulator {
+                detail: "the emulator thread panicked".into(),
+            }),
+            None => Ok(Summary::default()),
+        }
+    }
+}
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        self.quit.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn ur_pose(p: &nalgebra::Isometry3<f64>) -> [f64; 6] {
+    let t = p.translation.vector;
+    let r = p.rotation.scaled_axis();
+    [t.x, t.y, t.z, r.x, r.y, r.z]
+}
+
+fn snapshot(rig: &SimRig, ctl: &Controller) -> Snapshot {
+    let js = rig.arm.joint_state();
+    let tw = rig.arm.tcp_twist_base();
+    let c = rig.contact();
+    // The controller's estimate of the load on the tool: the environment's push.
+    let f = c.force_on_probe_base;
+    let m = c.torque_on_probe_base;
+    Snapshot {
+        timestamp: rig.time(),
+        q: js.positions,
+        qd: js.velocities,
+        tcp_pose: ur_pose(&rig.arm.tcp_pose()),
+        tcp_speed: [
+            tw.linear.x,
+            tw.linear.y,
+            tw.linear.z,
+            tw.angular.x,
+            tw.angular.y,
+            tw.angular.z,
+        ],
+        tcp_force: [f.x, f.y, f.z, m.x, m.y, m.z],
+        robot_mode: ctl.robot_mode,
+        safety_mode: ctl.safety_mode,
+        runtime_state: ctl.runtime_state,
+    }
+}
+
+/// The emulator's loop: real-time physics, protocol service, fault injection.
+fn run(
+    mut rig: SimRig,
+    l: Listeners,
+    pty: Option<(serialport::TTYPort, serialport::TTYPort)>,
+    cfg: &EmulatorConfig,
+    faults: &Mutex<FaultState>,
+    quit: &AtomicBool,
+) -> Result<Summary, SimError> {
+    let version = match cfg.generation {
+        Generation::Cb3 => [3, 15, 8, 0],
+        Generation::ESeries => [5, 11, 6, 0],
+    };
+    let hz = cfg.generation.frequency();
+    let period = 1.0 / hz;
+    let mut ctl = Controller::default();
+    let mut sessions: Vec<rtde::Session> = Vec::new();
+    let mut scripts: Vec<(Conn, Vec<u8>)> = Vec::new();
+    let mut urcap: Vec<Conn> = Vec::new();
+    let mut igtl: Vec<Conn> = Vec::new();
+    let mut sono: Vec<sonoptek::Client> = Vec::new();
+    let mut frame_index = 0u32;
+    // The pty master: the emulator's end of the serial line. The slave end stays open
+    // here so the line exists while no driver holds it.
+    let (mut serial, _slave) = match pty {
+        Some((m, s)) => (Some(m), Some(s)),
+        None => (None, None),
+    };
+    let mut serial_streaming = false;
+    let mut serial_in = Vec::new();
+    let mut summary = Summary::default();
+    let t_rig0 = rig.time();
+    let wall0 = Instant::now();
+    let mut next_period = t_rig0;
+    let mut wrenches = Vec::new();
+    let mut frames = Vec::new();
+    let mut new_conns = Vec::new();
+    while !quit.load(Ordering::Relaxed) {
+        // Connections.
+        new_conns.clear();
+        accept_all(&l.rtde, &mut new_conns);
+        sessions.extend(new_conns.drain(..).map(rtde::Session::new));
+        accept_all(&l.script, &mut new_conns);
+        scripts.extend(new_conns.drain(..).map(|c| (c, Vec::new())));
+        accept_all(&l.urcap, &mut urcap);
+        accept_all(&l.igtl, &mut igtl);
+        while let Ok((s, _)) = l.sonoptek.accept() {
+            sono.extend(sonoptek::accept(s));
+        }
+        // This iteration's faults: the one-shot events are consumed, the silence,
+        // corruption and stall stay until cleared.
+        let f = faults
+            .lock()
+            .map(|mut g| {
+                let now = *g;
+                g.drop_rtde = false;
+                g.protective_stop = false;
+                g.emergency_stop = false;
+                g.clear_stop = false;
+                now
+            })
+            .unwrap_or_default();
+        let t = rig.time();
+        if f.drop_rtde {
+            for s in &mut sessions {
+                s.conn.close();
+            }
+        }
+        if f.protective_stop {
+            ctl.protective_stop(&mut rig.arm, t);
+        }
+        if f.emergency_stop {
+            ctl.emergency_stop(&mut rig.arm, t);
+        }
+        if f.clear_stop {
+            ctl.clear_stop();
+        }
+        // Requests.
+        for i in 0..sessions.len() {
+            let (before, rest) = sessions.split_at_mut(i);
+            let Some((me, after)) = rest.split_first_mut() else {
+                continue;
+            };
+            let others = |n: &str| before.iter().chain(after.iter()).any(|s| s.holds(n));
+            me.serve(&mut ctl, t, hz, version, &others);
+        }
+        sessions.retain(|s| s.conn.open);
+        for (c, text) in &mut scripts {
+            c.read_available(text);
+        }
+        for (c, text) in &scripts {
+            if !c.open {
+                ctl.script(
+                    &String::from_utf8_lossy(text),
+                    wall0.elapsed().as_secs_f64(),
+                );
+            }
+        }
+        scripts.retain(|(c, _)| c.open);
+        if let Some(m) = serial.as_mut() {
+            let mut buf = [0u8; 256];
+            if let Ok(n) = m.read(&mut buf) {
+                serial_in.extend_from_slice(&buf[..n]);
+                let start = start_stream_command();
+                if serial_in
+                    .windows(start.len())
+                    .any(|w| w == start.as_slice())
+                {
+                    serial_streaming = true;
+                    serial_in.clear();
+                } else if serial_in.ends_with(&[0xFF; 8]) {
+                    serial_streaming = false;
+                    serial_in.clear();
+                }
+                if serial_in.len() > 4096 {
+                    serial_in.drain(..2048);
+                }
+            }
+        }
+        // Physics up to the wall clock.
+        let target = t_rig0 + wall0.elapsed().as_secs_f64();
+        while rig.time() < target {
+            let t = rig.time();
+            if t + 1e-9 >= next_period {
+                ctl.period(&mut rig.arm, t, period, wall0.elapsed().as_secs_f64());
+                next_period += period;
+                let snap = snapshot(&rig, &ctl);
+                for s in &mut sessions {
+                    s.publish(&snap, t);
+                }
+                summary.rtde_packages += sessions.len() as u64;
+            }
+            rig.step();
+        }
+        // Force samples.
+        wrenches.clear();
+        rig.drain_wrenches(&mut wrenches);
+        let (silent, corrupt, stalled) = (f.silence_ft, f.corrupt_ft, f.stall_frames);
+        if !silent {
+            for w in &wrenches {
+                let r = cfg.mounting.reading(&w.wrench_tcp);
+                let mut text = format_tuple(&r).into_bytes();
+                let mut frame = encode_frame(&r);
+                if corrupt {
+                    text[2] = b'#';
+                    frame[7] ^= 0x5A;
+                }
+                for c in &mut urcap {
+                    c.send(&text);
+                }
+                if serial_streaming {
+                    if let Some(m) = serial.as_mut() {
+                        let _ = m.write_all(&frame);
+                    }
+                }
+                summary.ft_samples += 1;
+            }
+        }
+        urcap.retain(|c| c.open);
+        // Frames.
+        frames.clear();
+        rig.drain_frames(&mut frames);
+        if !stalled {
+            for fr in &frames {
+                let (Ok(w), Ok(h)) = (u16::try_from(fr.width()), u16::try_from(fr.height())) else {
+                    continue;
+                };
+                let body = image::encode(w, h, [0.125, 0.125], fr.pixels());
+                let secs = fr.t.max(0.0);
+                let stamp =
+                    ((secs.trunc() as u64) << 32) | ((secs.fract() * 4_294_967_296.0) as u64);
+                let msg = Header::message(1, "IMAGE", "Probe", stamp, &body);
+                for c in &mut igtl {
+                    c.send(&msg);
+                }
+                if !sono.is_empty() {
+                    let m = Arc::new(sonoptek::message(frame_index, fr.t, w, h, fr.pixels()));
+                    for c in &mut sono {
+                        c.send(&m);
+                    }
+                }
+                frame_index = frame_index.wrapping_add(1);
+                summary.frames += 1;
+            }
+        }
+        igtl.retain(|c| c.open);
+        sono.retain(|c| c.open);
+        for s in &mut sessions {
+            s.conn.flush();
+        }
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    summary.seconds = rig.time() - t_rig0;
+    summary.program_stop = ctl.stop_reason.clone();
+    summary.foreign_scripts = ctl.foreign_scripts;
+    summary.final_command_speed_m_s = rig.arm.commanded_twist().linear.norm();
+    Ok(summary)
+}

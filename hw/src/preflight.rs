@@ -1,0 +1,220 @@
+//! The real rig, connected: the arm, the sensor and the frames from a rig file, and the
+//! preflight checklist that must pass before anything moves.
+
+use crate::clock::WallClock;
+use crate::frames::LiveFrames;
+use crate::ft300::Ft300;
+use crate::rig::{FrameSourceKind, RigConfig};
+use crate::ur::UrArm;
+use spinetwin_core::hal::{Arm, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource};
+use std::time::Duration;
+
+/// The connected devices.
+pub struct HwRig {
+    /// The arm.
+    pub arm: UrArm,
+    /// The force/torque sensor.
+    pub ft: Ft300,
+    /// The frames.
+    pub frames: LiveFrames,
+    /// The clock the drivers stamp arrivals with (the loop's clock).
+    pub clock: WallClock,
+}
+
+/// One line of the preflight checklist.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Check {
+    /// What was checked.
+    pub item: String,
+    /// Whether it passed.
+    pub ok: bool,
+    /// What was seen.
+    pub detail: String,
+}
+
+/// Connect the rig's frame source alone, stamping frames on `clock`.
+pub fn connect_frames(rig: &RigConfig, clock: WallClock) -> Result<LiveFrames, DeviceError> {
+    Ok(match rig.frames.source {
+        FrameSourceKind::Openigtlink => crate::frames::igtl::connect(
+            &rig.frames.host,
+            rig.frames_port(),
+            (rig.probe.width_px, rig.probe.height_px),
+            clock,
+        )?,
+        FrameSourceKind::Sonoptek => crate::frames::sonoptek::connect(
+            &rig.frames.host,
+            rig.frames_port(),
+            (rig.probe.width_px, rig.probe.height_px),
+            rig.frames.us_module,
+            clock,
+        )?,
+        FrameSourceKind::V4l2 => {
+            return Err(DeviceError::Disconnected {
+                    device: DeviceKind::Ultrasound,
+                    detail: "V4L2 capture is not implemented in this build; use source = \"openigtlink\" (e.g. a frame grabber through PLUS Server) or \"sonoptek\"".into(),
+                });
+        }
+    })
+}
+
+/// Watch a frame source for `secs`: the checklist line for frames. `tick` runs every
+/// 20 ms meanwhile (to keep an arm's watchdog fed).
+pub fn check_frames(
+    frames: &mut LiveFrames,
+    rig: &RigConfig,
+    secs: f64,
+    mut tick: impl FnMut(),
+) -> Check {
+    let t0 = std::time::Instant::now();
+    let mut got = Vec::new();
+    let mut error = None;
+    while t0.elapsed().as_secs_f64() < secs {
+        if let Err(e) = frames.poll(&mut got) {
+            error.get_or_insert(e.to_string());
+        }
+        tick();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let fps = got.len() as f64 / t0.elapsed().as_secs_f64().max(1e-3);
+    let stats = frames.stats();
+    Check {
+        item: "frames: flowing at the expected rate and size".into(),
+        ok: error.is_none() && fps > 0.5 * rig.frames.fps,
+        detail: error.unwrap_or_else(|| {
+            format!(
+                "{fps:.1} frames/s of {}x{} (expected {} frames/s); rejected: {:?}",
+                rig.probe.width_px, rig.probe.height_px, rig.frames.fps, stats.rejected
+            )
+        }),
+    }
+}
+
+impl HwRig {
+    /// Connect every device of `rig`, each stamping its arrivals on `clock`. The arm's
+    /// control program starts at rest.
+    pub fn connect(rig: &RigConfig, clock: WallClock) -> Result<Self, DeviceError> {
+        let frames = connect_frames(rig, clock)?;
+        let ft = Ft300::connect(&rig.ft_link(), rig.mounting(), clock)?;
+        let arm = UrArm::connect(&rig.ur_config(), clock)?;
+        Ok(Self {
+            arm,
+            ft,
+            frames,
+            clock,
+        })
+    }
+
+    /// Watch every device for `secs` (keeping the arm at rest) and zero the sensor:
+    /// the checklist. Motion is allowed only if every line passed.
+    pub fn preflight(&mut self, rig: &RigConfig, secs: f64) -> Vec<Check> {
+        let mut checks = Vec::new();
+        let mut check = |item: &str, ok: bool, detail: String| {
+            checks.push(Check {
+                item: item.into(),
+                ok,
+                detail,
+            });
+        };
+        let info = self.arm.info.clone();
+        let v = info.controller_version;
+        check(
+            "robot: RTDE protocol 2, controller version",
+            true,
+            format!(
+                "{}.{}.{}.{} ({:?}, {} Hz)",
+                v[0], v[1], v[2], v[3], info.generation, info.frequency
+            ),
+        );
+        let p0 = self.arm.packages();
+        let mut wrenches = Vec::new();
+        let t0 = std::time::Instant::now();
+        let mut arm_error = None;
+        let mut ft_error = None;
+        while t0.elapsed().as_secs_f64() < secs {
+            if let Err(e) = self.arm.state().and_then(|_| self.arm.stop(0.5)) {
+                arm_error.get_or_insert(e.to_string());
+            }
+            if let Err(e) = self.ft.poll(&mut wrenches) {
+                ft_error.get_or_insert(e.to_string());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let dt = t0.elapsed().as_secs_f64().max(1e-3);
+        let rate = (self.arm.packages() - p0) as f64 / dt;
+        check(
+            "robot: state streaming at the controller's rate",
+            (rate - info.frequency).abs() < 0.2 * info.frequency,
+            format!("{rate:.0} packages/s"),
+        );
+        match (&arm_error, self.arm.status()) {
+            (None, Some((_, st))) => check(
+                "robot: running, safety normal, control program playing",
+                true,
+                format!(
+                    "robot mode {}, safety mode {}, program {}",
+                    spinetwin_protocols::ur::status::robot_mode_name(st.robot_mode),
+                    spinetwin_protocols::ur::status::safety_mode_name(st.safety_mode),
+                    spinetwin_protocols::ur::status::runtime_state_name(st.runtime_state)
+                ),
+            ),
+            (e, _) => check(
+                "robot: running, safety normal, control program playing",
+                false,
+                e.clone().unwrap_or_else(|| "no state".into()),
+            ),
+        }
+        let ft_rate = wrenches.len() as f64 / dt;
+        let finite = wrenches.iter().all(|w| {
+            w.wrench_tcp
+                .force
+                .iter()
+                .chain(w.wrench_tcp.torque.iter())
+                .all(|v| v.is_finite())
+        });
+        check(
+            "force: FT300 samples flowing (about 100 Hz), finite",
+            ft_error.is_none() && ft_rate > 50.0 && finite,
+            ft_error.unwrap_or_else(|| format!("{ft_rate:.0} samples/s")),
+        );
+        let z = self.ft.zero_bias();
+        check(
+            "force: bias zeroed out of contact",
+            z.is_ok(),
+            match z {
+                Ok(()) => format!("bias {:.2?} (N, N m)", self.ft.bias()),
+                Err(e) => e.to_string(),
+            },
+        );
+        // Frames from now on (the queue holds those of the wait above), the arm held.
+        let _ = self.frames.poll(&mut Vec::new());
+        let arm = &mut self.arm;
+        checks.push(check_frames(&mut self.frames, rig, 0.5, || {
+            let _ = arm.stop(0.5);
+        }));
+        checks
+    }
+}
+
+impl HwRig {
+    /// Hold the arm at rest (keeping the controller's watchdog fed) and drain the
+    /// sensor and the frames until `done()` says so: while the operator decides.
+    pub fn hold(&mut self, mut done: impl FnMut() -> bool) -> Result<(), DeviceError> {
+        let (mut w, mut f) = (Vec::new(), Vec::new());
+        while !done() {
+            self.arm.state()?;
+            self.arm.stop(0.5)?;
+            self.ft.poll(&mut w)?;
+            self.frames.poll(&mut f)?;
+            w.clear();
+            f.clear();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Ok(())
+    }
+}
+
+impl Drop for HwRig {
+    fn drop(&mut self) {
+        let _ = self.arm.stop(1.0);
+    }
+}

@@ -1,0 +1,87 @@
+//! The ONNX localizer against the contract, on small untrained fixtures written by
+//! `train/make_fixtures.py`.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use spinetwin_core::hal::{ImagingSettings, UltrasoundFrame};
+use spinetwin_core::localizer::{LocalizeError, Localizer};
+use spinetwin_localizer_onnx::{ModelError, OnnxLocalizer};
+use std::path::PathBuf;
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
+}
+
+fn frame(w: u32, h: u32) -> UltrasoundFrame {
+    let px: Vec<u8> = (0..w * h).map(|i| (i % 251) as u8).collect();
+    UltrasoundFrame::new(0.0, w, h, px, ImagingSettings::default()).unwrap()
+}
+
+#[test]
+fn a_model_keeping_the_contract_gives_valid_detections() {
+    let mut m = OnnxLocalizer::load(&fixture("tiny-localizer.onnx"))
+        .unwrap()
+        .with_clock(|| 0.0);
+    assert_eq!(m.name(), "tiny-localizer.onnx");
+    assert_eq!(m.info().heatmap_size, 16);
+    assert!(m.info().metadata["spinetwin.training"].contains("untrained"));
+    let d = m.localize(&frame(640, 480)).unwrap();
+    assert!(d.is_valid(), "{d:?}");
+    assert!((0.0..640.0).contains(&d.u_px) && (0.0..480.0).contains(&d.v_px));
+    assert!(d.region.unwrap().is_valid());
+    assert_eq!(d.latency_s, Some(0.0));
+    // The same frame gives the same answer.
+    assert_eq!(m.localize(&frame(640, 480)).unwrap(), d);
+    // The heatmap behind it: 16x16, its peak cell holds the detection.
+    let h = m.heatmap().unwrap();
+    assert_eq!((h.size, h.values.len()), (16, 256));
+    let (i, _) = h
+        .values
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .unwrap();
+    let (cx, cy) = ((i % 16) as f64 * 40.0, (i / 16) as f64 * 30.0);
+    assert!(
+        (cx - 20.0..cx + 60.0).contains(&d.u_px) && (cy - 15.0..cy + 45.0).contains(&d.v_px),
+        "peak cell {i} vs detection {d:?}"
+    );
+}
+
+#[test]
+fn a_frame_of_another_size_is_refused_not_resized() {
+    let mut m = OnnxLocalizer::load(&fixture("tiny-localizer.onnx")).unwrap();
+    let e = m.localize(&frame(320, 240)).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            LocalizeError::BadFrame {
+                width: 320,
+                height: 240,
+                ..
+            }
+        ),
+        "{e}"
+    );
+}
+
+#[test]
+fn mismatched_models_name_what_is_wrong_and_the_contract() {
+    let e = OnnxLocalizer::load(&fixture("wrong-heatmap-size.onnx")).unwrap_err();
+    let msg = e.to_string();
+    assert!(matches!(e, ModelError::Contract { .. }), "{msg}");
+    assert!(
+        msg.contains("heatmap shape") && msg.contains("32x32"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("1x1x480x640"),
+        "states the expected contract: {msg}"
+    );
+    let e = OnnxLocalizer::load(&fixture("no-contract.onnx")).unwrap_err();
+    assert!(e.to_string().contains("no spinetwin.contract"), "{e}");
+    let e = OnnxLocalizer::load(&fixture("missing.onnx")).unwrap_err();
+    assert!(matches!(e, ModelError::Read { .. }), "{e}");
+}

@@ -1,0 +1,277 @@
+//! Writing a recording: device wrappers that forward to the real (or simulated) devices
+//! and write what passes through them.
+
+use super::{
+    FRAME_ENCODING, TOPIC_ARM, TOPIC_COMMAND, TOPIC_CONFIG, TOPIC_FRAME, TOPIC_STOP, TOPIC_WRENCH,
+    nanos,
+};
+use spinetwin_core::hal::{
+    Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, SpeedCommand, StopRequest,
+    UltrasoundFrame, WrenchSample,
+};
+use spinetwin_core::scan_loop::{DeviceLayer, Devices, ScanOutcome};
+use std::cell::RefCell;
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+
+/// A recording could not be written.
+#[derive(Debug, thiserror::Error)]
+#[error("recording: {detail}")]
+pub struct RecordError {
+    /// What failed.
+    pub detail: String,
+}
+
+fn err(e: impl std::fmt::Display) -> RecordError {
+    RecordError {
+        detail: e.to_string(),
+    }
+}
+
+struct Channels {
+    arm: u16,
+    wrench: u16,
+    frame: u16,
+    command: u16,
+    stop: u16,
+}
+
+struct Inner<W: Write + Seek> {
+    writer: mcap::Writer<W>,
+    channels: Channels,
+    sequence: u32,
+    last_flush_t: f64,
+    error: Option<RecordError>,
+    messages: u64,
+}
+
+/// The MCAP writer the device wrappers share.
+pub struct Recorder<W: Write + Seek> {
+    inner: RefCell<Inner<W>>,
+}
+
+impl<W: Write + Seek> Recorder<W> {
+    /// Start a recording into `out` (a file, usually behind a `BufWriter`), beginning with
+    /// the scenario text that configures the run.
+    pub fn new(out: W, scenario_toml: &str) -> Result<Self, RecordError> {
+        let mut writer = mcap::WriteOptions::new()
+            .use_chunks(false)
+            .profile("spinetwin")
+            .create(out)
+            .map_err(err)?;
+        let none = BTreeMap::new();
+        let mut add = |topic: &str, enc: &str| writer.add_channel(0, topic, enc, &none);
+        let config = add(TOPIC_CONFIG, "toml").map_err(err)?;
+        let channels = Channels {
+            arm: add(TOPIC_ARM, "json").map_err(err)?,
+            wrench: add(TOPIC_WRENCH, "json").map_err(err)?,
+            frame: add(TOPIC_FRAME, FRAME_ENCODING).map_err(err)?,
+            command: add(TOPIC_COMMAND, "json").map_err(err)?,
+            stop: add(TOPIC_STOP, "json").map_err(err)?,
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: config,
+            sequence: 0,
+            log_time: 0,
+            publish_time: 0,
+        };
+        writer
+            .write_to_known_channel(&header, scenario_toml.as_bytes())
+            .map_err(err)?;
+        writer.flush().map_err(err)?;
+        Ok(Self {
+            inner: RefCell::new(Inner {
+                writer,
+                channels,
+                sequence: 1,
+                last_flush_t: 0.0,
+                error: None,
+                messages: 1,
+            }),
+        })
+    }
+
+    fn write(&self, pick: fn(&Channels) -> u16, t: f64, data: &[u8]) {
+        let mut i = self.inner.borrow_mut();
+        if i.error.is_some() {
+            return;
+        }
+        let header = mcap::records::MessageHeader {
+            channel_id: pick(&i.channels),
+            sequence: i.sequence,
+            log_time: nanos(t),
+            publish_time: nanos(t),
+        };
+        i.sequence = i.sequence.wrapping_add(1);
+        let mut r = i.writer.write_to_known_channel(&header, data);
+        if r.is_ok() && t - i.last_flush_t >= 1.0 {
+            i.last_flush_t = t;
+            r = i.writer.flush();
+        }
+        match r {
+            Ok(()) => i.messages += 1,
+            Err(e) => i.error = Some(err(e)),
+        }
+    }
+
+    fn write_json(&self, pick: fn(&Channels) -> u16, t: f64, v: &impl serde::Serialize) {
+        match serde_json::to_vec(v) {
+            Ok(bytes) => self.write(pick, t, &bytes),
+            Err(e) => {
+                let mut i = self.inner.borrow_mut();
+                if i.error.is_none() {
+                    i.error = Some(err(e));
+                }
+            }
+        }
+    }
+
+    fn write_frame(&self, f: &UltrasoundFrame) {
+        let header = serde_json::json!({
+            "t": f.t,
+            "width": f.width(),
+            "height": f.height(),
+            "settings": f.settings,
+            "truth": f.truth,
+        });
+        let Ok(h) = serde_json::to_vec(&header) else {
+            return;
+        };
+        let mut data = Vec::with_capacity(4 + h.len() + f.pixels().len());
+        data.extend_from_slice(&(h.len() as u32).to_le_bytes());
+        data.extend_from_slice(&h);
+        data.extend_from_slice(f.pixels());
+        self.write(|c| c.frame, f.t, &data);
+    }
+
+    /// Messages written so far (the scenario included).
+    pub fn messages(&self) -> u64 {
+        self.inner.borrow().messages
+    }
+
+    /// Write the summary and footer; returns the first error of the whole recording.
+    pub fn finish(self) -> Result<u64, RecordError> {
+        let mut i = self.inner.into_inner();
+        if let Some(e) = i.error.take() {
+            return Err(e);
+        }
+        i.writer.finish().map_err(err)?;
+        Ok(i.messages)
+    }
+}
+
+/// The arm, forwarding and recording its states, commands and stops.
+pub struct RecordingArm<'a, W: Write + Seek> {
+    rec: &'a Recorder<W>,
+    inner: &'a mut dyn Arm,
+    last_t: f64,
+}
+
+/// The force sensor, forwarding and recording its samples.
+pub struct RecordingForce<'a, W: Write + Seek> {
+    rec: &'a Recorder<W>,
+    inner: &'a mut dyn ForceTorqueSensor,
+}
+
+/// The frame source, forwarding and recording its frames.
+pub struct RecordingFrames<'a, W: Write + Seek> {
+    rec: &'a Recorder<W>,
+    inner: &'a mut dyn FrameSource,
+}
+
+/// The devices of a scan with every reading and command also written to a [`Recorder`]
+/// (the clock passes through: every message carries its device time).
+pub struct RecordingDevices<'a, W: Write + Seek> {
+    arm: RecordingArm<'a, W>,
+    force: RecordingForce<'a, W>,
+    frames: RecordingFrames<'a, W>,
+    clock: &'a mut dyn Clock,
+    stop: Option<&'a dyn StopRequest>,
+}
+
+impl<'a, W: Write + Seek> RecordingDevices<'a, W> {
+    /// Wrap `devices`.
+    pub fn new(devices: Devices<'a>, rec: &'a Recorder<W>) -> Self {
+        Self {
+            arm: RecordingArm {
+                rec,
+                inner: devices.arm,
+                last_t: 0.0,
+            },
+            force: RecordingForce {
+                rec,
+                inner: devices.force,
+            },
+            frames: RecordingFrames {
+                rec,
+                inner: devices.frames,
+            },
+            clock: devices.clock,
+            stop: devices.stop,
+        }
+    }
+
+    /// The wrapped devices, for [`spinetwin_core::scan_loop::run_scan`].
+    pub fn devices(&mut self) -> Devices<'_> {
+        Devices {
+            arm: &mut self.arm,
+            force: &mut self.force,
+            frames: &mut self.frames,
+            clock: &mut *self.clock,
+            stop: self.stop,
+        }
+    }
+}
+
+impl<W: Write + Seek> DeviceLayer for Recorder<W> {
+    fn run<'a>(
+        &'a self,
+        devices: Devices<'a>,
+        scan: &mut dyn FnMut(Devices<'_>) -> ScanOutcome,
+    ) -> ScanOutcome {
+        let mut recorded = RecordingDevices::new(devices, self);
+        scan(recorded.devices())
+    }
+}
+
+impl<W: Write + Seek> Arm for RecordingArm<'_, W> {
+    fn state(&mut self) -> Result<ArmState, DeviceError> {
+        let s = self.inner.state()?;
+        self.last_t = s.t;
+        self.rec.write_json(|c| c.arm, s.t, &s);
+        Ok(s)
+    }
+    fn speed_tcp(&mut self, c: &SpeedCommand) -> Result<(), DeviceError> {
+        self.rec.write_json(|ch| ch.command, self.last_t, c);
+        self.inner.speed_tcp(c)
+    }
+    fn stop(&mut self, decel: f64) -> Result<(), DeviceError> {
+        self.rec.write_json(|ch| ch.stop, self.last_t, &decel);
+        self.inner.stop(decel)
+    }
+}
+
+impl<W: Write + Seek> ForceTorqueSensor for RecordingForce<'_, W> {
+    fn poll(&mut self, out: &mut Vec<WrenchSample>) -> Result<(), DeviceError> {
+        let from = out.len();
+        let r = self.inner.poll(out);
+        for s in &out[from.min(out.len())..] {
+            self.rec.write_json(|c| c.wrench, s.t, s);
+        }
+        r
+    }
+    fn zero_bias(&mut self) -> Result<(), DeviceError> {
+        self.inner.zero_bias()
+    }
+}
+
+impl<W: Write + Seek> FrameSource for RecordingFrames<'_, W> {
+    fn poll(&mut self, out: &mut Vec<UltrasoundFrame>) -> Result<(), DeviceError> {
+        let from = out.len();
+        let r = self.inner.poll(out);
+        for f in &out[from.min(out.len())..] {
+            self.rec.write_frame(f);
+        }
+        r
+    }
+}

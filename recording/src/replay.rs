@@ -1,0 +1,328 @@
+//! Replaying a recording: devices that play the recorded stream back in time order, so
+//! the same core (localizer, filter, procedure, metrics, reconstruction) runs on it with
+//! no arm to move. Commands are accepted and dropped.
+
+use super::{FRAME_ENCODING, TOPIC_ARM, TOPIC_CONFIG, TOPIC_FRAME, TOPIC_WRENCH};
+use spinetwin_core::hal::{
+    Arm, ArmState, Clock, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource, FrameTruth,
+    ImagingSettings, SpeedCommand, UltrasoundFrame, WrenchSample,
+};
+use spinetwin_core::scan_loop::Devices;
+
+/// A recording could not be read at all.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// Not an MCAP file (or not one of ours).
+    #[error("recording {path}: {detail}")]
+    Format {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        detail: String,
+    },
+}
+
+/// What a recording held, read up to its end or its first damaged byte.
+#[derive(Clone, Debug)]
+pub struct Recording {
+    /// The scenario text (TOML) that produced it.
+    pub scenario_toml: String,
+    /// Arm states, in time order.
+    pub arm: Vec<ArmState>,
+    /// Force samples, in time order.
+    pub wrenches: Vec<WrenchSample>,
+    /// Frames, in time order.
+    pub frames: Vec<UltrasoundFrame>,
+    /// Messages read.
+    pub messages: u64,
+    /// Why reading stopped early, if it did (a truncated or damaged file).
+    pub truncated: Option<String>,
+}
+
+fn decode_frame(data: &[u8]) -> Result<UltrasoundFrame, String> {
+    #[derive(serde::Deserialize)]
+    struct Header {
+        t: f64,
+        width: u32,
+        height: u32,
+        settings: ImagingSettings,
+        truth: Option<FrameTruth>,
+    }
+    let len = data
+        .get(..4)
+        .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+        .ok_or("frame message shorter than its length field")?;
+    let json = data
+        .get(4..4 + len)
+        .ok_or("frame header runs past the message")?;
+    let h: Header = serde_json::from_slice(json).map_err(|e| format!("frame header: {e}"))?;
+    let pixels = data[4 + len..].to_vec();
+    let frame = UltrasoundFrame::new(h.t, h.width, h.height, pixels, h.settings)
+        .map_err(|e| e.to_string())?;
+    Ok(match h.truth {
+        Some(t) => frame.with_truth(t),
+        None => frame,
+    })
+}
+
+impl Recording {
+    /// Read a recording's bytes; `path` names it in errors. A file cut short or damaged
+    /// part-way gives everything before the damage and says why in `truncated`.
+    pub fn read(bytes: &[u8], path: &str) -> Result<Self, ReplayError> {
+        let format = |detail: String| ReplayError::Format {
+            path: path.to_owned(),
+            detail,
+        };
+        let stream = mcap::MessageStream::new(bytes).map_err(|e| format(e.to_string()))?;
+        let mut r = Recording {
+            scenario_toml: String::new(),
+            arm: Vec::new(),
+            wrenches: Vec::new(),
+            frames: Vec::new(),
+            messages: 0,
+            truncated: None,
+        };
+        let mut have_config = false;
+        for m in stream {
+            let m = match m {
+                Ok(m) => m,
+                Err(e) => {
+                    r.truncated = Some(format!("after {} messages: {e}", r.messages));
+                    break;
+                }
+            };
+            let bad = |what: &str, e: &dyn std::fmt::Display| {
+                format!("message {} on {what}: {e}", m.sequence)
+            };
+            let decoded: Result<(), String> = match m.channel.topic.as_str() {
+                TOPIC_CONFIG => String::from_utf8(m.data.to_vec())
+                    .map(|s| {
+                        r.scenario_toml = s;
+                        have_config = true;
+                    })
+                    .map_err(|e| bad(TOPIC_CONFIG, &e)),
+                TOPIC_ARM => serde_json::from_slice(&m.data)
+                    .map(|s| r.arm.push(s))
+                    .map_err(|e| bad(TOPIC_ARM, &e)),
+                TOPIC_WRENCH => serde_json::from_slice(&m.data)
+                    .map(|s| r.wrenches.push(s))
+                    .map_err(|e| bad(TOPIC_WRENCH, &e)),
+                TOPIC_FRAME if m.channel.message_encoding == FRAME_ENCODING => {
+                    decode_frame(&m.data)
+                        .map(|f| r.frames.push(f))
+                        .map_err(|e| bad(TOPIC_FRAME, &e))
+                }
+                _ => Ok(()),
+            };
+            if let Err(e) = decoded {
+                r.truncated = Some(format!("after {} messages: {e}", r.messages));
+                break;
+            }
+            r.messages += 1;
+        }
+        if !have_config {
+            return Err(format(
+                "no /spinetwin/config message: not a spinetwin recording".into(),
+            ));
+        }
+        Ok(r)
+    }
+
+    /// Devices that play this recording back.
+    pub fn player(&self) -> Player<'_> {
+        Player {
+            rec: self,
+            now: std::cell::Cell::new(self.arm.first().map_or(0.0, |s| s.t)),
+        }
+    }
+
+    /// When the recording ends (s): its last message's time.
+    pub fn end_t(&self) -> f64 {
+        let last = |v: Option<f64>| v.unwrap_or(f64::NEG_INFINITY);
+        last(self.arm.last().map(|s| s.t))
+            .max(last(self.wrenches.last().map(|s| s.t)))
+            .max(last(self.frames.last().map(|f| f.t)))
+    }
+}
+
+/// Plays a recording back through the device traits: the clock is moved by the loop's
+/// sleeps; each poll returns what was recorded up to the clock; the arm reports the
+/// newest recorded state and drops commands. A second after the recording's end the arm
+/// reports an error, which ends a scan the recording itself does not end (a cut file).
+#[derive(Debug)]
+pub struct Player<'r> {
+    rec: &'r Recording,
+    now: std::cell::Cell<f64>,
+}
+
+impl<'r> Player<'r> {
+    /// The device views, for [`spinetwin_core::scan_loop::run_scan`].
+    pub fn views(&self) -> PlayerDevices<'_, 'r> {
+        PlayerDevices {
+            arm: PlayArm { p: self, next: 0 },
+            force: PlayForce { p: self, next: 0 },
+            frames: PlayFrames { p: self, next: 0 },
+            clock: PlayClock { p: self },
+        }
+    }
+}
+
+/// The four device views of one [`Player`].
+#[derive(Debug)]
+pub struct PlayerDevices<'p, 'r> {
+    arm: PlayArm<'p, 'r>,
+    force: PlayForce<'p, 'r>,
+    frames: PlayFrames<'p, 'r>,
+    clock: PlayClock<'p, 'r>,
+}
+
+impl PlayerDevices<'_, '_> {
+    /// As [`Devices`].
+    pub fn devices(&mut self) -> Devices<'_> {
+        Devices {
+            arm: &mut self.arm,
+            force: &mut self.force,
+            frames: &mut self.frames,
+            clock: &mut self.clock,
+            stop: None,
+        }
+    }
+}
+
+/// The recorded arm.
+#[derive(Debug)]
+pub struct PlayArm<'p, 'r> {
+    p: &'p Player<'r>,
+    next: usize,
+}
+
+/// The recorded force sensor.
+#[derive(Debug)]
+pub struct PlayForce<'p, 'r> {
+    p: &'p Player<'r>,
+    next: usize,
+}
+
+/// The recorded frame source.
+#[derive(Debug)]
+pub struct PlayFrames<'p, 'r> {
+    p: &'p Player<'r>,
+    next: usize,
+}
+
+/// The replay clock.
+#[derive(Debug)]
+pub struct PlayClock<'p, 'r> {
+    p: &'p Player<'r>,
+}
+
+/// Advance `next` over the items at or before `now`; returns the range passed.
+fn advance<T>(items: &[T], next: &mut usize, now: f64, t: fn(&T) -> f64) -> std::ops::Range<usize> {
+    let from = *next;
+    while *next < items.len() && t(&items[*next]) <= now + 1e-9 {
+        *next += 1;
+    }
+    from..*next
+}
+
+impl Arm for PlayArm<'_, '_> {
+    fn state(&mut self) -> Result<ArmState, DeviceError> {
+        let now = self.p.now.get();
+        let arm = &self.p.rec.arm;
+        advance(arm, &mut self.next, now, |s| s.t);
+        if now > self.p.rec.end_t() + 1.0 {
+            return Err(DeviceError::Disconnected {
+                device: DeviceKind::Arm,
+                detail: "the recording has ended".into(),
+            });
+        }
+        self.next
+            .checked_sub(1)
+            .and_then(|i| arm.get(i))
+            .or(arm.first())
+            .copied()
+            .ok_or(DeviceError::Disconnected {
+                device: DeviceKind::Arm,
+                detail: "the recording has no arm states".into(),
+            })
+    }
+    fn speed_tcp(&mut self, _: &SpeedCommand) -> Result<(), DeviceError> {
+        Ok(())
+    }
+    fn stop(&mut self, _: f64) -> Result<(), DeviceError> {
+        Ok(())
+    }
+}
+
+impl ForceTorqueSensor for PlayForce<'_, '_> {
+    fn poll(&mut self, out: &mut Vec<WrenchSample>) -> Result<(), DeviceError> {
+        let w = &self.p.rec.wrenches;
+        let r = advance(w, &mut self.next, self.p.now.get(), |s| s.t);
+        out.extend_from_slice(&w[r]);
+        Ok(())
+    }
+    fn zero_bias(&mut self) -> Result<(), DeviceError> {
+        // The recorded samples were taken after the live zeroing.
+        Ok(())
+    }
+}
+
+impl FrameSource for PlayFrames<'_, '_> {
+    fn poll(&mut self, out: &mut Vec<UltrasoundFrame>) -> Result<(), DeviceError> {
+        let f = &self.p.rec.frames;
+        let r = advance(f, &mut self.next, self.p.now.get(), |f| f.t);
+        out.extend(f[r].iter().cloned());
+        Ok(())
+    }
+}
+
+impl Clock for PlayClock<'_, '_> {
+    fn now(&self) -> f64 {
+        self.p.now.get()
+    }
+    fn sleep_until(&mut self, t: f64) -> Result<(), DeviceError> {
+        // The live clock landed on the first tick at or after `t` and the loop read the
+        // arm right after: land on that recorded state's time.
+        let arm = &self.p.rec.arm;
+        let i = arm.partition_point(|s| s.t < t - 1e-12);
+        let landed = arm.get(i).map_or(t, |s| s.t.max(t));
+        if landed > self.p.now.get() {
+            self.p.now.set(landed);
+        }
+        Ok(())
+    }
+}
+
+/// The result of replaying a recording through the core.
+#[derive(Debug)]
+pub struct Replayed {
+    /// The procedure's outcome on the replayed stream.
+    pub outcome: spinetwin_core::scan_loop::ScanOutcome,
+    /// Metrics of the replayed scan (perception against the recorded truth included).
+    pub metrics: spinetwin_core::metrics::ScanMetrics,
+    /// Frames the recording held.
+    pub frames: usize,
+    /// Why the recording ended early, if it did.
+    pub truncated: Option<String>,
+}
+
+/// Feed `recording` through the same core as a live scan of `scenario` (the localizer,
+/// Kalman filter, procedure, metrics and any `observer`: reconstruction, logging), with
+/// no arm to move.
+pub fn replay_scan(
+    recording: &Recording,
+    scenario: &spinetwin_core::config::Scenario,
+    localizer: &mut dyn spinetwin_core::localizer::Localizer,
+    observer: &mut dyn spinetwin_core::scan_loop::ScanObserver,
+) -> Replayed {
+    let player = recording.player();
+    let mut views = player.views();
+    let session =
+        spinetwin_core::session::run_session(views.devices(), localizer, scenario, None, observer);
+    Replayed {
+        outcome: session.outcome,
+        metrics: session.metrics,
+        frames: recording.frames.len(),
+        truncated: recording.truncated.clone(),
+    }
+}

@@ -1,0 +1,363 @@
+//! The simulated rig: the UR5 pressing a breathing back, the FT300 and the probe's frames,
+//! stepped on the simulated clock. [`SimHandles`] gives the core its device traits.
+
+use crate::anatomy::Anatomy;
+use crate::contact::{self, ContactParams, ContactState, PatientPose};
+use crate::error::SimError;
+use crate::ft300::Ft300;
+use crate::image_truth::{frame_truth, rendered_frame_truth};
+use crate::render::{RenderParams, Renderer, Scene};
+use crate::robot::{TCP_OFFSET, Ur5};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use spinetwin_core::config::Scenario;
+use spinetwin_core::hal::{
+    Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, ImagingSettings,
+    SpeedCommand, Twist, UltrasoundFrame, WrenchSample,
+};
+use spinetwin_core::probe::ProbeGeometry;
+use std::cell::RefCell;
+use std::rc::Rc;
+
+/// Where the skin over the S1 spinous process sits in the robot base frame (m): the
+/// patient stands facing away from the robot, the back 0.8 m in front of its base.
+pub const S1_SKIN_IN_BASE: [f64; 3] = [0.80, 0.0, -0.20];
+
+/// Derive an independent seed for one random stream of a run.
+pub fn sub_seed(seed: u64, stream: u64) -> u64 {
+    // SplitMix64 of (seed, stream).
+    let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Contact seen by one frame.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct FrameContact {
+    /// Frame time (s).
+    pub t: f64,
+    /// Fraction of the image-left half of the face in contact.
+    pub contact_left: f64,
+    /// Fraction of the image-right half in contact.
+    pub contact_right: f64,
+    /// Deepest compression (mm).
+    pub compression_max_mm: f64,
+    /// Mean compression where in contact (mm).
+    pub compression_mean_mm: f64,
+}
+
+/// The whole simulated rig.
+pub struct SimRig {
+    t: f64,
+    dt: f64,
+    /// The patient.
+    pub anatomy: Anatomy,
+    base_from_patient0: Isometry3<f64>,
+    breathing_amplitude: f64,
+    breathing_period: f64,
+    /// The arm.
+    pub arm: Ur5,
+    contact: ContactState,
+    contact_params: ContactParams,
+    ft: Ft300,
+    frames: Vec<UltrasoundFrame>,
+    frame_period: f64,
+    next_frame_t: f64,
+    geometry: ProbeGeometry,
+    settings: ImagingSettings,
+    slab: f64,
+    frame_contacts: Vec<FrameContact>,
+    renderer: Option<Renderer>,
+    hand: Option<(Isometry3<f64>, Twist)>,
+}
+
+/// `base_from_patient` at rest: patient +y up (base +z), patient +z (posterior) toward
+/// the robot (base -x), patient +x (right) along base -y; the skin over S1 at
+/// [`S1_SKIN_IN_BASE`].
+pub fn base_from_patient_rest(anatomy: &Anatomy) -> Isometry3<f64> {
+    let r = Rotation3::from_matrix_unchecked(Matrix3::new(
+        0.0, 0.0, -1.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0,
+    ));
+    let rot = UnitQuaternion::from_rotation_matrix(&r);
+    let tip = anatomy.vertebrae[0].sp_tip;
+    let skin = Point3::new(tip.x, tip.y, anatomy.back.skin_z(tip.x, tip.y));
+    let anchor = Vector3::from(S1_SKIN_IN_BASE);
+    Isometry3::from_parts(Translation3::from(anchor - rot * skin.coords), rot)
+}
+
+/// The start pose: `gap` off the skin over the S1 spinous process along the skin normal,
+/// probe axis into the back, TCP +y cranial.
+pub fn start_pose(
+    anatomy: &Anatomy,
+    base_from_patient: &Isometry3<f64>,
+    gap: f64,
+) -> Isometry3<f64> {
+    let tip = anatomy.vertebrae[0].sp_tip;
+    base_from_patient * contact::probe_on_skin(anatomy, tip.x, tip.y, -gap, 0.0)
+}
+
+impl SimRig {
+    /// Build the rig for a scenario: anatomy, patient placement, arm at the start pose.
+    pub fn new(scenario: &Scenario) -> Result<Self, SimError> {
+        let anatomy = Anatomy::generate(&scenario.patient);
+        let base_from_patient0 = base_from_patient_rest(&anatomy);
+        let sim = &scenario.sim;
+        let start = start_pose(&anatomy, &base_from_patient0, sim.start_gap_mm * 1e-3);
+        let arm = Ur5::new(&start, sim.physics_hz)?;
+        let ft = Ft300::new(
+            sim.ft,
+            sim.fault.clone(),
+            TCP_OFFSET,
+            sub_seed(scenario.seed, 1),
+            0.0,
+        );
+        let contact_params = ContactParams {
+            mu: sim.friction_mu,
+            damping: sim.contact_damping_s_per_m,
+            ..ContactParams::default()
+        };
+        let p = &scenario.probe;
+        let renderer = if sim.render {
+            let scene = Scene::new(&anatomy).ok_or_else(|| SimError::MissingPart {
+                what: "renderable tissue meshes".into(),
+            })?;
+            let params = RenderParams {
+                width: p.width_mm * 1e-3,
+                depth: p.depth_mm * 1e-3,
+                width_px: p.width_px,
+                height_px: p.height_px,
+                frequency_mhz: p.frequency_mhz,
+                seed: sub_seed(scenario.seed, 3),
+                ..RenderParams::default()
+            };
+            Some(Renderer::new(scene, params))
+        } else {
+            None
+        };
+        Ok(Self {
+            t: 0.0,
+            dt: 1.0 / sim.physics_hz,
+            anatomy,
+            base_from_patient0,
+            breathing_amplitude: scenario.patient.breathing.amplitude_mm * 1e-3,
+            breathing_period: scenario.patient.breathing.period_s,
+            arm,
+            contact: ContactState::default(),
+            contact_params,
+            ft,
+            frames: Vec::new(),
+            frame_period: 1.0 / p.fps,
+            next_frame_t: 0.0,
+            geometry: ProbeGeometry::from(p),
+            settings: ImagingSettings {
+                depth_mm: p.depth_mm,
+                gain_db: 0.0,
+                frequency_mhz: p.frequency_mhz,
+            },
+            slab: sim.oracle.slab_mm * 1e-3,
+            frame_contacts: Vec::new(),
+            renderer,
+            hand: None,
+        })
+    }
+
+    /// `base_from_patient` with the patient at rest (no breathing).
+    pub fn base_from_patient_rest(&self) -> Isometry3<f64> {
+        self.base_from_patient0
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+
+    /// The patient's pose at time `t`, breathing included.
+    pub fn patient_pose(&self, t: f64) -> PatientPose {
+        let w = std::f64::consts::TAU / self.breathing_period;
+        let b = self.breathing_amplitude * (w * t).sin();
+        PatientPose {
+            base_from_patient: self.base_from_patient0 * Translation3::new(0.0, 0.0, b),
+            breathing_velocity: self.breathing_amplitude * w * (w * t).cos(),
+        }
+    }
+
+    /// The latest contact evaluation.
+    pub fn contact(&self) -> &ContactState {
+        &self.contact
+    }
+
+    /// Contact per frame so far.
+    pub fn frame_contacts(&self) -> &[FrameContact] {
+        &self.frame_contacts
+    }
+
+    /// Hold the probe by hand instead of by the arm: from now on the probe is at
+    /// `base_from_tcp` moving with `twist` (base frame) until set again (the manual
+    /// operator; the arm stays where it is and takes no load).
+    pub fn set_hand(&mut self, base_from_tcp: Isometry3<f64>, twist: Twist) {
+        self.hand = Some((base_from_tcp, twist));
+    }
+
+    /// The probe's pose: the hand's when held by hand, else the arm's TCP.
+    pub fn probe_pose(&self) -> Isometry3<f64> {
+        self.hand.map_or_else(|| self.arm.tcp_pose(), |h| h.0)
+    }
+
+    /// Take every new force sample (oldest first).
+    pub fn drain_wrenches(&mut self, out: &mut Vec<spinetwin_core::hal::WrenchSample>) {
+        self.ft.drain(out);
+    }
+
+    /// Take every new frame (oldest first).
+    pub fn drain_frames(&mut self, out: &mut Vec<UltrasoundFrame>) {
+        out.append(&mut self.frames);
+    }
+
+    /// One physics step.
+    pub fn step(&mut self) {
+        let t = self.t;
+        let patient = self.patient_pose(t);
+        let (pose, twist) = match self.hand {
+            Some(h) => h,
+            None => (self.arm.tcp_pose(), self.arm.tcp_twist_base()),
+        };
+        self.contact = contact::evaluate(
+            &self.anatomy.back,
+            &patient,
+            &pose,
+            &twist,
+            &self.contact_params,
+        );
+        if self.hand.is_none() {
+            self.arm.set_external_wrench(
+                self.contact.force_on_probe_base,
+                self.contact.torque_on_probe_base,
+            );
+            self.arm.step(t);
+        }
+        self.t = t + self.dt;
+        let eps = 1e-9;
+        while self.ft.next_sample_time() <= self.t + eps {
+            let ts = self.ft.next_sample_time();
+            self.ft.sample(ts, &self.contact.wrench_tcp);
+        }
+        if self.next_frame_t <= self.t + eps {
+            self.next_frame_t += self.frame_period;
+            self.capture_frame();
+        }
+    }
+
+    fn capture_frame(&mut self) {
+        let patient = self.patient_pose(self.t);
+        let pose = self.probe_pose();
+        let truth = match &self.renderer {
+            Some(r) => rendered_frame_truth(
+                &self.anatomy,
+                r,
+                &patient.base_from_patient,
+                &pose,
+                &self.geometry,
+                self.slab,
+            ),
+            None => frame_truth(
+                &self.anatomy,
+                &patient.base_from_patient,
+                &pose,
+                &self.geometry,
+                self.slab,
+            ),
+        };
+        let (w, h) = (self.geometry.width_px, self.geometry.height_px);
+        let mut pixels = vec![0u8; w as usize * h as usize];
+        if let Some(r) = &self.renderer {
+            let patient_from_tcp = patient.base_from_patient.inverse() * pose;
+            r.render(&patient_from_tcp, &mut pixels);
+        }
+        if let Ok(frame) = UltrasoundFrame::new(self.t, w, h, pixels, self.settings) {
+            self.frames.push(frame.with_truth(truth));
+        }
+        let c = &self.contact;
+        self.frame_contacts.push(FrameContact {
+            t: self.t,
+            contact_left: c.contact_left,
+            contact_right: c.contact_right,
+            compression_max_mm: c.compression_max * 1e3,
+            compression_mean_mm: c.compression_mean * 1e3,
+        });
+    }
+}
+
+/// Shared handles on one rig, one per device trait.
+#[derive(Clone)]
+pub struct SimHandles(pub Rc<RefCell<SimRig>>);
+
+impl SimHandles {
+    /// Wrap a rig.
+    pub fn new(rig: SimRig) -> Self {
+        Self(Rc::new(RefCell::new(rig)))
+    }
+}
+
+impl Arm for SimHandles {
+    fn state(&mut self) -> Result<ArmState, DeviceError> {
+        let r = self.0.borrow();
+        Ok(ArmState {
+            t: r.t,
+            base_from_tcp: r.arm.tcp_pose(),
+            tcp_twist_base: r.arm.tcp_twist_base(),
+            joints: r.arm.joint_state(),
+        })
+    }
+
+    fn speed_tcp(&mut self, command: &SpeedCommand) -> Result<(), DeviceError> {
+        // Commands were checked at the loop's command boundary (`LimitedArm`).
+        let mut r = self.0.borrow_mut();
+        let t = r.t;
+        r.arm.command(command, t);
+        Ok(())
+    }
+
+    fn stop(&mut self, decel: f64) -> Result<(), DeviceError> {
+        let mut r = self.0.borrow_mut();
+        let t = r.t;
+        r.arm.stop(decel, t);
+        Ok(())
+    }
+}
+
+impl ForceTorqueSensor for SimHandles {
+    fn poll(&mut self, out: &mut Vec<WrenchSample>) -> Result<(), DeviceError> {
+        self.0.borrow_mut().ft.drain(out);
+        Ok(())
+    }
+
+    fn zero_bias(&mut self) -> Result<(), DeviceError> {
+        let mut r = self.0.borrow_mut();
+        // Zero on a reading taken now (out of contact).
+        let (t, w) = (r.t, r.contact.wrench_tcp);
+        r.ft.zero_on(t, &w);
+        Ok(())
+    }
+}
+
+impl FrameSource for SimHandles {
+    fn poll(&mut self, out: &mut Vec<UltrasoundFrame>) -> Result<(), DeviceError> {
+        out.append(&mut self.0.borrow_mut().frames);
+        Ok(())
+    }
+}
+
+impl Clock for SimHandles {
+    fn now(&self) -> f64 {
+        self.0.borrow().t
+    }
+
+    fn sleep_until(&mut self, t: f64) -> Result<(), DeviceError> {
+        let mut r = self.0.borrow_mut();
+        let eps = 1e-9;
+        while r.t < t - eps {
+            r.step();
+        }
+        Ok(())
+    }
+}

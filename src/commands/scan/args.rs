@@ -1,0 +1,114 @@
+//! The arguments of `spinetwin scan`, and the sinks they name (recording, Rerun).
+
+use crate::localizer_arg::LocalizerChoice;
+use anyhow::{Context, Result};
+use clap::{Args, ValueEnum};
+use spinetwin_recording::record::Recorder;
+use std::path::PathBuf;
+
+/// Which backend drives the scan.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Backend {
+    /// The simulated twin.
+    Sim,
+    /// The real UR5, FT300 and probe.
+    Hw,
+    /// A recording (`--recording FILE`) played back through the core, no arm.
+    Replay,
+}
+
+/// Who holds the probe.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Operator {
+    /// The robot, under the control core.
+    Robot,
+    /// A simulated sonographer, by hand (the manual baseline).
+    Manual,
+}
+
+/// Arguments of `spinetwin scan`.
+#[derive(Args, Debug)]
+pub struct ScanArgs {
+    /// Scenario file (TOML); the embedded default (moderate) when omitted.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Backend.
+    #[arg(long, value_enum, default_value_t = Backend::Sim)]
+    pub backend: Backend,
+    /// Who holds the probe.
+    #[arg(long, value_enum, default_value_t = Operator::Robot)]
+    pub operator: Operator,
+    /// Localizer: the learned network on rendered frames, or the simulation's oracle;
+    /// default: the scenario's `[localizer] kind` (the network unless it says otherwise).
+    #[arg(long, value_enum)]
+    pub localizer: Option<LocalizerChoice>,
+    /// ONNX model file for the network (default: the scenario's, else the shipped model).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Gains file (TOML, the `[gains]` tables at top level) replacing the scenario's gains.
+    #[arg(long)]
+    pub gains: Option<PathBuf>,
+    /// Where to write the JSON report (inside `--out` when that is given).
+    #[arg(long, default_value = "out/scan/report.json")]
+    pub report: PathBuf,
+    /// Write everything to this folder: report.json, volume.nrrd, coronal.png,
+    /// coronal_measured.png, path.csv. Turns the B-mode renderer on.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Voxel size of the reconstructed volume (mm), with `--out`.
+    #[arg(long, default_value_t = 0.5)]
+    pub voxel_mm: f64,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Also write every control cycle as CSV here.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Record the raw device stream (frames, force samples, arm states, commands, the
+    /// scenario) losslessly to this MCAP file.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// The rig file for `--backend hw` (addresses, mounting, limits).
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Start the hardware scan without asking (after the preflight passed).
+    #[arg(long)]
+    pub yes: bool,
+    /// The recording `--backend replay` plays (its scenario is used unless `--scenario`).
+    #[arg(long)]
+    pub recording: Option<PathBuf>,
+    /// Stream the scan to Rerun and save it to this .rrd file.
+    #[arg(long, conflicts_with_all = ["spawn", "connect"])]
+    pub rrd: Option<PathBuf>,
+    /// Stream the scan to a Rerun viewer started for it (needs `rerun` installed).
+    #[arg(long, conflicts_with = "connect")]
+    pub spawn: bool,
+    /// Stream the scan to a running Rerun viewer at this gRPC URL
+    /// (e.g. rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long)]
+    pub connect: Option<String>,
+}
+
+/// The MCAP recorder `--record FILE` asks for, with the scenario stored in it.
+pub fn open_recorder(
+    args: &ScanArgs,
+    scenario: &spinetwin_core::config::Scenario,
+) -> Result<Option<Recorder<std::io::BufWriter<std::fs::File>>>> {
+    let Some(path) = &args.record else {
+        return Ok(None);
+    };
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let text = toml::to_string(scenario).context("the scenario as TOML")?;
+    Ok(Some(Recorder::new(std::io::BufWriter::new(file), &text)?))
+}
+
+/// Where `--rrd`, `--spawn` or `--connect` send the Rerun stream, if anywhere.
+pub fn rerun_sink(args: &ScanArgs) -> Option<crate::viz::Sink> {
+    match (&args.rrd, args.spawn, &args.connect) {
+        (Some(p), _, _) => Some(crate::viz::Sink::File(p.clone())),
+        (None, true, _) => Some(crate::viz::Sink::Spawn),
+        (None, false, Some(url)) => Some(crate::viz::Sink::Connect(url.clone())),
+        (None, false, None) => None,
+    }
+}

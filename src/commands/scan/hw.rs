@@ -1,0 +1,141 @@
+//! `spinetwin scan --backend hw --rig RIG.toml`: the same control core on the real rig.
+//! Connect, run the preflight checklist, move only after the operator confirms (or
+//! `--yes`), stop the arm on Ctrl-C.
+
+use super::args::{ScanArgs, open_recorder, rerun_sink};
+use super::summary::{print_summary, write_report};
+use crate::localizer_arg::{self, LocalizerChoice};
+use anyhow::{Context, Result, bail};
+use spinetwin_core::config::Scenario;
+use spinetwin_core::hal::StopFlag;
+use spinetwin_core::probe::ProbeGeometry;
+use spinetwin_core::procedure::Transition;
+use spinetwin_core::report::ReportContext;
+use spinetwin_core::scan_loop::{DeviceLayer, Devices, Fanout, ScanObserver};
+use spinetwin_core::session::run_session;
+use spinetwin_hw::clock::WallClock;
+use spinetwin_hw::preflight::HwRig;
+use spinetwin_hw::rig::RigConfig;
+use std::io::BufRead;
+use std::time::Instant;
+
+/// Prints each transition as it happens.
+struct Transitions;
+
+impl ScanObserver for Transitions {
+    fn on_transition(&mut self, t: &Transition) {
+        println!("  t={:7.2} s  {} -> {}: {}", t.t, t.from, t.to, t.reason);
+    }
+}
+
+/// Run the scan on the rig.
+pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
+    let rig_path = args
+        .rig
+        .as_ref()
+        .context("--backend hw needs --rig RIG.toml (README: connecting a real rig)")?;
+    let rig = RigConfig::load(rig_path)?;
+    rig.apply(&mut scenario);
+    scenario.check(&rig_path.display().to_string())?;
+    if args.localizer == Some(LocalizerChoice::Oracle) {
+        bail!(
+            "the oracle reads the simulation's truth; real frames have none: use --localizer model"
+        );
+    }
+    let mut localizer = localizer_arg::build(
+        Some(LocalizerChoice::Model),
+        args.model.as_deref(),
+        &mut scenario,
+    )?;
+    println!("connecting to rig `{}` ({})", rig.name, rig_path.display());
+    let mut hw = HwRig::connect(&rig, WallClock::new())
+        .context("connecting to the rig; nothing was moved")?;
+    println!("preflight:");
+    crate::commands::preflight::print(&hw.preflight(&rig, 1.0)).context("nothing was moved")?;
+    if !args.yes {
+        println!(
+            "The arm will approach the patient and scan `{}` (stop force {} N). Type `yes` to start:",
+            scenario.name, scenario.limits.f_crit_n
+        );
+        // The answer is read on its own thread while the arm is held at rest (the
+        // controller's watchdog needs commands meanwhile).
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut line = String::new();
+            let r = std::io::stdin().lock().read_line(&mut line).map(|_| line);
+            let _ = tx.send(r);
+        });
+        let mut answer = None;
+        hw.hold(|| {
+            if answer.is_none() {
+                answer = rx.try_recv().ok();
+            }
+            answer.is_some()
+        })
+        .context("holding the arm while waiting for the confirmation; nothing was moved")?;
+        let line = answer
+            .context("no confirmation")?
+            .context("reading the confirmation")?;
+        if line.trim() != "yes" {
+            bail!("not confirmed; nothing was moved");
+        }
+    }
+    let stop = StopFlag::new();
+    {
+        let stop = stop.clone();
+        // A second handler cannot be set in one process; then Ctrl-C ends the process
+        // and the controller's watchdog stops the arm.
+        if let Err(e) = ctrlc::set_handler(move || stop.request()) {
+            eprintln!(
+                "  warning: no Ctrl-C handler ({e}); the watchdog still stops the arm if this process ends"
+            );
+        }
+    }
+    let geometry = ProbeGeometry::from(&scenario.probe);
+    let mut viz = rerun_sink(args)
+        .map(|s| crate::viz::RerunLogger::new(&s, geometry, None, true))
+        .transpose()?;
+    let recorder = open_recorder(args, &scenario)?;
+    let mut clock = hw.clock;
+    let wall = Instant::now();
+    let session = {
+        let observers: &mut [&mut dyn ScanObserver] = &mut [&mut Transitions, &mut viz];
+        let HwRig {
+            arm, ft, frames, ..
+        } = &mut hw;
+        let devices = Devices {
+            arm,
+            force: ft,
+            frames,
+            clock: &mut clock,
+            stop: Some(&stop),
+        };
+        let layer = recorder.as_ref().map(|r| r as &dyn DeviceLayer);
+        run_session(
+            devices,
+            localizer.as_mut(),
+            &scenario,
+            layer,
+            &mut Fanout(observers),
+        )
+    };
+    drop(hw);
+    if let Some(v) = viz {
+        v.finish()?;
+    }
+    if let (Some(rec), Some(path)) = (recorder, &args.record) {
+        let n = rec.finish()?;
+        println!("  recorded {n} messages to {}", path.display());
+    }
+    let ctx = ReportContext {
+        scenario: scenario.name.clone(),
+        backend: "hw".into(),
+        localizer: localizer.name().to_owned(),
+        wall_time_s: wall.elapsed().as_secs_f64(),
+        ..ReportContext::default()
+    };
+    let report = session.report(ctx);
+    print_summary(&report);
+    write_report(&args.report, &serde_json::to_value(&report)?)?;
+    Ok(())
+}

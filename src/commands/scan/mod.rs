@@ -1,0 +1,30 @@
+//! `spinetwin scan`: one closed-loop scan, with a progress bar, a summary table and a
+//! JSON report, on the simulated twin ([`sim`]), a real rig ([`hw`]) or a recording
+//! ([`replay`]). The arguments are in [`args`], the summary and report in [`summary`],
+//! the reconstruction outputs of `--out` in [`reconstruction`].
+
+pub mod args;
+pub mod hw;
+pub mod reconstruction;
+pub mod replay;
+pub mod sim;
+pub mod summary;
+
+use crate::scenario_arg;
+use anyhow::Result;
+use args::Backend;
+pub use args::ScanArgs;
+
+/// Run the subcommand: load the scenario (and `--gains`), then the chosen backend.
+pub fn run(args: ScanArgs) -> Result<()> {
+    let mut scenario = scenario_arg::load(args.scenario.as_deref())?;
+    if let Some(path) = &args.gains {
+        scenario.gains = spinetwin_core::config::load_gains(path)?;
+        scenario.check(&path.display().to_string())?;
+    }
+    match args.backend {
+        Backend::Replay => replay::run(&args),
+        Backend::Hw => hw::run(&args, scenario),
+        Backend::Sim => sim::run(&args, scenario),
+    }
+}

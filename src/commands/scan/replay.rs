@@ -1,0 +1,67 @@
+//! `spinetwin scan --backend replay --recording FILE`: a recorded scan fed back through
+//! the core (localizer, Kalman filter, procedure, metrics) with no arm.
+
+use super::args::{ScanArgs, rerun_sink};
+use super::summary::{print_summary, write_report};
+use crate::localizer_arg;
+use anyhow::{Context, Result};
+use spinetwin_core::config::Scenario;
+use spinetwin_core::report::{ReportContext, ScanReport};
+use spinetwin_recording::replay::{Recording, replay_scan};
+use std::time::Instant;
+
+/// Run the replay.
+pub fn run(args: &ScanArgs) -> Result<()> {
+    let path = args
+        .recording
+        .as_ref()
+        .context("--backend replay needs --recording FILE")?;
+    let shown = path.display().to_string();
+    let bytes = std::fs::read(path).with_context(|| format!("reading {shown}"))?;
+    let recording = Recording::read(&bytes, &shown)?;
+    let mut scenario = match &args.scenario {
+        Some(p) => spinetwin_core::config::load_scenario(p)?,
+        None => Scenario::from_toml_str(&recording.scenario_toml, &format!("{shown} (config)"))?,
+    };
+    if let Some(g) = &args.gains {
+        scenario.gains = spinetwin_core::config::load_gains(g)?;
+        scenario.check(&g.display().to_string())?;
+    }
+    let mut localizer = localizer_arg::build(args.localizer, args.model.as_deref(), &mut scenario)?;
+    // The recorded patient is not known (the recording may come from a person): no
+    // patient meshes. The replay clock is not the wall, so the stream is complete.
+    let mut viz = rerun_sink(args)
+        .map(|s| {
+            crate::viz::RerunLogger::new(
+                &s,
+                spinetwin_core::probe::ProbeGeometry::from(&scenario.probe),
+                None,
+                false,
+            )
+        })
+        .transpose()?;
+    let wall = Instant::now();
+    let r = replay_scan(&recording, &scenario, localizer.as_mut(), &mut viz);
+    if let Some(v) = viz {
+        v.finish()?;
+    }
+    let ctx = ReportContext {
+        scenario: scenario.name.clone(),
+        backend: "replay".into(),
+        localizer: localizer.name().to_owned(),
+        wall_time_s: wall.elapsed().as_secs_f64(),
+        ..ReportContext::default()
+    };
+    let report = ScanReport::new(ctx, r.outcome, r.metrics);
+    println!("replayed {} frames from {shown}", r.frames);
+    if let Some(why) = &r.truncated {
+        println!("  the recording is truncated: {why}; replayed up to the cut");
+    }
+    print_summary(&report);
+    let mut json = serde_json::to_value(&report)?;
+    if let Some(o) = json.as_object_mut() {
+        o.insert("recording_truncated".into(), serde_json::json!(r.truncated));
+    }
+    write_report(&args.report, &json)?;
+    Ok(())
+}

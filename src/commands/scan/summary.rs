@@ -1,0 +1,142 @@
+//! What a scan prints and writes at the end, the same for every backend: the summary
+//! table and the JSON report.
+
+use anyhow::{Context, Result};
+use spinetwin_core::report::ScanReport;
+use std::path::Path;
+
+fn fmt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".to_owned(), |v| format!("{v:.digits$}"))
+}
+
+/// The summary's heading line.
+fn summary_heading(r: &ScanReport) -> String {
+    let what = match r.backend.as_str() {
+        "replay" => "a recorded stream played back",
+        "hw" => "live devices of the rig file",
+        _ => "simulated: synthetic patient and images",
+    };
+    format!(
+        "scan of `{}` on the {} backend ({what}; localizer {})",
+        r.scenario, r.backend, r.localizer
+    )
+}
+
+/// Print the summary table.
+pub fn print_summary(r: &ScanReport) {
+    println!("{}", summary_heading(r));
+    for (k, v) in summary_rows(r) {
+        println!("  {k:<38} {v}");
+    }
+}
+
+/// The angles of the summary, as the viewer shows them beside the coronal image.
+pub fn angles_text(r: &ScanReport) -> String {
+    let mut s = summary_heading(r);
+    s.push_str("\n\n");
+    for (k, v) in summary_rows(r) {
+        if k.contains("SPA") || k.contains("angle") {
+            s.push_str(&format!("{k}: {v}\n"));
+        }
+    }
+    s
+}
+
+/// The summary table's rows.
+fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
+    vec![
+        ("completed", r.completed.to_string()),
+        (
+            "abort reason",
+            r.abort_reason.clone().unwrap_or_else(|| "-".into()),
+        ),
+        ("scanned length", format!("{:.0} mm", r.scanned_length_mm)),
+        (
+            "top level (reached / counted / true)",
+            format!(
+                "{} / {} / {}",
+                r.top_level_reached.map_or("-".into(), |l| l.to_string()),
+                r.levels_counted.map_or("-".into(), |l| l.to_string()),
+                r.top_level_truth.map_or("-".into(), |l| l.to_string())
+            ),
+        ),
+        ("frames", r.frames.to_string()),
+        (
+            "deviation from centre (truth)",
+            format!(
+                "mean {} mm, mean |.| {} mm, std {} mm ({} / {} / {} px)",
+                fmt(r.deviation_mean_mm, 2),
+                fmt(r.deviation_mean_abs_mm, 2),
+                fmt(r.deviation_std_mm, 2),
+                fmt(r.deviation_mean_px, 1),
+                fmt(r.deviation_mean_abs_px, 1),
+                fmt(r.deviation_std_px, 1)
+            ),
+        ),
+        (
+            "deviation of the Kalman path",
+            format!("mean |.| {} mm", fmt(r.estimate_deviation_mean_abs_mm, 2)),
+        ),
+        (
+            "force RMS error / max",
+            format!(
+                "{} N / {} N",
+                fmt(r.force_rms_error_n, 2),
+                fmt(r.force_max_n, 1)
+            ),
+        ),
+        (
+            "contact lost (total / longest)",
+            format!("{:.2} s / {:.2} s", r.contact_lost_s, r.contact_lost_max_s),
+        ),
+        (
+            "truth Cobb / SPA",
+            r.truth.as_ref().map_or("-".into(), |t| {
+                format!("{:.1?} deg / {:.1?} deg", t.cobb_deg, t.spa_deg)
+            }),
+        ),
+        (
+            "SPA measured on the path",
+            r.measured.as_ref().map_or("-".into(), |m| {
+                let v: Vec<String> = m
+                    .spa_deg
+                    .iter()
+                    .map(|a| a.map_or("-".into(), |a| format!("{a:.1}")))
+                    .collect();
+                format!("[{}] deg", v.join(", "))
+            }),
+        ),
+        (
+            "lamina-line angle (coronal image)",
+            r.measured.as_ref().and_then(|m| m.lamina.as_ref()).map_or(
+                "- (needs --out)".into(),
+                |l| {
+                    let v: Vec<String> = l
+                        .angle_deg
+                        .iter()
+                        .map(|a| a.map_or("-".into(), |a| format!("{a:.1}")))
+                        .collect();
+                    format!("[{}] deg from {} vertebrae", v.join(", "), l.pairs)
+                },
+            ),
+        ),
+        (
+            "time (sim / wall)",
+            format!(
+                "{:.1} s / {:.2} s, {:.0}x real time",
+                r.sim_time_s, r.wall_time_s, r.realtime_factor
+            ),
+        ),
+    ]
+}
+
+/// Write the JSON report to `path` (its folder is made) and say where it went.
+pub fn write_report(path: &Path, json: &serde_json::Value) -> Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let text = serde_json::to_string_pretty(json)?;
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    println!("  report written to {}", path.display());
+    Ok(())
+}
