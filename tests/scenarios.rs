@@ -364,7 +364,7 @@ fn a_gains_file_cannot_carry_a_safety_limit_and_limits_have_their_own_table() {
     let e = spinetwin_core::config::load_gains(&path).unwrap_err();
     match &e {
         ConfigError::Key { key, message, .. } => {
-            assert_eq!(key, "force", "{e}");
+            assert_eq!(key, "force.f_crit_n", "{e}");
             assert!(message.contains("f_crit_n"), "{e}");
         }
         other => panic!("{other}"),
