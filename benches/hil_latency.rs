@@ -117,6 +117,7 @@ fn main() {
                 frames,
                 clock: &mut clock,
                 stop: None,
+                truth: None,
             },
             &mut localizer,
             &scenario,

@@ -284,10 +284,7 @@ fn rendered_frames_arrive_over_openigtlink() {
     .unwrap();
     let got = frames_for(&mut frames, 1.5);
     assert!(got.len() >= 10, "{} frames in 1.5 s (10 fps)", got.len());
-    assert!(
-        got.iter()
-            .all(|f| f.width() == 640 && f.height() == 480 && f.truth.is_none())
-    );
+    assert!(got.iter().all(|f| f.width() == 640 && f.height() == 480));
     // Frames of the wrong size are rejected with a reason, not passed on.
     drop(frames);
     let mut small = spinetwin_hw::frames::igtl::connect(
@@ -337,10 +334,7 @@ fn rendered_frames_arrive_over_the_sonoptek_websocket() {
     assert_eq!(stats.last_header.as_ref().map(Vec::len), Some(129));
     assert!(stats.last_header.unwrap().starts_with(b"STWN"));
     assert_eq!(stats.last_note.as_deref(), Some("ready to stream"));
-    assert!(
-        got.iter()
-            .all(|f| f.width() == 640 && f.height() == 480 && f.truth.is_none())
-    );
+    assert!(got.iter().all(|f| f.width() == 640 && f.height() == 480));
     drop(frames);
     emu.stop().unwrap();
 }

@@ -271,6 +271,7 @@ fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
                 frames,
                 clock: &mut clock,
                 stop: None,
+                truth: None,
             },
             &mut localizer,
             &scenario,

@@ -201,3 +201,30 @@ fn the_protocols_open_no_socket_and_no_port() {
     }
     assert!(files >= 10, "found only {files} protocol sources");
 }
+
+#[test]
+fn the_hal_uses_no_other_module_of_the_core() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("core/src/hal");
+    let mut files = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        let text = std::fs::read_to_string(&p).unwrap();
+        files += 1;
+        // Code only: a doc comment may link to the loop that uses the traits.
+        for (i, line) in text.lines().enumerate() {
+            if line.trim_start().starts_with("//") {
+                continue;
+            }
+            if let Some(at) = line.find("crate::") {
+                let rest = &line[at + "crate::".len()..];
+                assert!(
+                    rest.starts_with("hal"),
+                    "{}:{}: the HAL reaches into the core: {line}",
+                    p.display(),
+                    i + 1
+                );
+            }
+        }
+    }
+    assert!(files >= 8, "found only {files} HAL sources");
+}

@@ -49,7 +49,7 @@ fn a_recorded_scan_replays_to_the_same_perception_metrics() {
     );
     assert!(recording.wrenches.len() > 1000 && recording.arm.len() > 300);
     assert!(
-        recording.frames.iter().all(|f| f.truth.is_some()),
+        recording.frame_truths.iter().all(Option::is_some),
         "truth recorded"
     );
     let replayed_scenario: Scenario =

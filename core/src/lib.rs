@@ -35,3 +35,4 @@ pub mod report;
 pub mod scan_loop;
 pub mod session;
 pub mod tracking;
+pub mod truth;

@@ -5,6 +5,7 @@
 
 use crate::anatomy::RegionClass;
 use crate::hal::UltrasoundFrame;
+use crate::truth::FrameTruth;
 
 /// Class probabilities of the region head, in [`RegionClass::ALL`] order.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -103,6 +104,16 @@ pub trait Localizer {
     fn name(&self) -> &str;
     /// Detect the spinous process in `frame`.
     fn localize(&mut self, frame: &UltrasoundFrame) -> Result<Detection, LocalizeError>;
+    /// As [`Localizer::localize`], offered the frame's simulation truth when the backend
+    /// knows it (see [`crate::truth`]). Only a localizer that reads the truth (the
+    /// simulation's oracle) uses it; the default ignores it.
+    fn localize_with_truth(
+        &mut self,
+        frame: &UltrasoundFrame,
+        _truth: Option<&FrameTruth>,
+    ) -> Result<Detection, LocalizeError> {
+        self.localize(frame)
+    }
     /// The heatmap behind the last successful [`Localizer::localize`], for display;
     /// `None` for localizers without one.
     fn heatmap(&self) -> Option<Heatmap<'_>> {

@@ -197,7 +197,7 @@ impl ScanObserver for MetricsCollector {
         self.frames += 1;
         self.estimate_px
             .push(self.geometry.offset_px(f.track.estimate_px));
-        if let Some(truth) = f.frame.truth {
+        if let Some(truth) = f.truth {
             let present = f.detection.is_some_and(|d| d.confidence > self.threshold);
             match (present, truth.sp_px.is_some()) {
                 (true, true) => self.true_pos += 1,
@@ -212,7 +212,7 @@ impl ScanObserver for MetricsCollector {
                 }
             }
         }
-        let Some((u, v)) = f.frame.truth.and_then(|t| t.sp_px) else {
+        let Some((u, v)) = f.truth.and_then(|t| t.sp_px) else {
             return;
         };
         self.deviation_px.push(self.geometry.offset_px(u));
@@ -396,9 +396,10 @@ mod tests {
 
     #[test]
     fn deviation_localization_and_pck_from_frames_with_truth() {
-        use crate::hal::{FrameTruth, ImagingSettings, UltrasoundFrame};
+        use crate::hal::{ImagingSettings, UltrasoundFrame};
         use crate::localizer::Detection;
         use crate::tracking::KalmanStep;
+        use crate::truth::FrameTruth;
         let g = ProbeGeometry::default();
         let mut m = MetricsCollector::new(g, 2.0);
         let arm = crate::hal::ArmState {
@@ -415,8 +416,7 @@ mod tests {
                 level: None,
             };
             let f = UltrasoundFrame::new(i as f64, 4, 4, vec![0; 16], ImagingSettings::default())
-                .unwrap()
-                .with_truth(truth);
+                .unwrap();
             let d = Detection {
                 u_px: 360.0 + err,
                 v_px: 100.0,
@@ -436,6 +436,7 @@ mod tests {
                 state: ScanState::Scan,
                 arm: &arm,
                 heatmap: None,
+                truth: Some(truth),
             });
         }
         let r = m.metrics();

@@ -10,6 +10,7 @@ use crate::hal::{
 use crate::localizer::{Detection, Heatmap, Localizer};
 use crate::procedure::{AbortReason, ScanState, Transition};
 use crate::tracking::KalmanStep;
+use crate::truth::{FrameTruth, TruthSource};
 use serde::Serialize;
 
 /// The devices a scan runs on.
@@ -24,6 +25,9 @@ pub struct Devices<'a> {
     pub clock: &'a mut dyn Clock,
     /// The operator's stop, read every cycle (none in simulation and replay).
     pub stop: Option<&'a dyn StopRequest>,
+    /// Beside the devices: the truth of their frames, where the backend knows it (the
+    /// twin, a recording of it); none on a real rig.
+    pub truth: Option<&'a dyn TruthSource>,
 }
 
 /// A layer between the loop and the devices (the recorder is one): it is handed the
@@ -64,6 +68,8 @@ pub struct FrameRecord<'a> {
     pub arm: &'a ArmState,
     /// The localizer's heatmap for this frame, where it has one.
     pub heatmap: Option<Heatmap<'a>>,
+    /// The frame's simulation truth, from the backend's [`TruthSource`], where known.
+    pub truth: Option<FrameTruth>,
 }
 
 /// Why a frame was not used.
@@ -224,7 +230,8 @@ impl Loop<'_, '_> {
                 self.observer.on_rejected_frame(frame.t, &r);
                 continue;
             }
-            let detection = match self.localizer.localize(frame) {
+            let truth = self.devices.truth.and_then(|s| s.frame_truth(frame));
+            let detection = match self.localizer.localize_with_truth(frame, truth.as_ref()) {
                 Ok(d) if d.is_valid() => Some(d),
                 Ok(_) => {
                     self.observer
@@ -251,6 +258,7 @@ impl Loop<'_, '_> {
                 state,
                 arm,
                 heatmap,
+                truth,
             });
         }
         self.frames = frames;
@@ -336,6 +344,7 @@ pub fn run_scan(
         frames,
         clock,
         stop,
+        truth,
     } = devices;
     let mut limited = LimitedArm::new(arm, scenario.limits.arm());
     let mut lp = Loop {
@@ -345,6 +354,7 @@ pub fn run_scan(
             frames,
             clock,
             stop,
+            truth,
         },
         localizer,
         observer,

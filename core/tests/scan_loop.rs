@@ -12,6 +12,7 @@ use spinetwin_core::metrics::MetricsCollector;
 use spinetwin_core::probe::ProbeGeometry;
 use spinetwin_core::procedure::{AbortReason, ScanState};
 use spinetwin_core::scan_loop::{Devices, ScanObserver, run_scan};
+use spinetwin_core::truth::{FrameTruth, TruthLog, TruthSource};
 use std::cell::RefCell;
 use std::rc::Rc;
 
@@ -34,6 +35,7 @@ struct World {
     stiffness: f64,
     samples: Vec<WrenchSample>,
     frames: Vec<UltrasoundFrame>,
+    truths: TruthLog,
     next_sample: f64,
     next_frame: f64,
     faults: Faults,
@@ -53,6 +55,7 @@ impl World {
             stiffness: 1000.0,
             samples: Vec::new(),
             frames: Vec::new(),
+            truths: TruthLog::default(),
             next_sample: 0.0,
             next_frame: 0.0,
             faults,
@@ -131,8 +134,8 @@ impl World {
                 vec![0; 640 * 480],
                 ImagingSettings::default(),
             )
-            .unwrap()
-            .with_truth(truth);
+            .unwrap();
+            self.truths.push(frame.t, truth);
             self.frames.push(frame);
         }
     }
@@ -199,6 +202,13 @@ impl FrameSource for Rig {
     }
 }
 
+/// The test world's truth beside its frames.
+impl TruthSource for Rig {
+    fn frame_truth(&self, frame: &UltrasoundFrame) -> Option<FrameTruth> {
+        self.0.borrow().truths.frame_truth(frame)
+    }
+}
+
 struct StepClock(Rig);
 
 impl Clock for StepClock {
@@ -214,7 +224,7 @@ impl Clock for StepClock {
     }
 }
 
-/// Reads the truth the frame carries: the location when visible, low confidence otherwise.
+/// Reads the truth beside the frame: the location when visible, low confidence otherwise.
 struct Oracle;
 
 impl Localizer for Oracle {
@@ -222,7 +232,14 @@ impl Localizer for Oracle {
         "truth"
     }
     fn localize(&mut self, frame: &UltrasoundFrame) -> Result<Detection, LocalizeError> {
-        let sp = frame.truth.and_then(|t| t.sp_px);
+        self.localize_with_truth(frame, None)
+    }
+    fn localize_with_truth(
+        &mut self,
+        _frame: &UltrasoundFrame,
+        truth: Option<&FrameTruth>,
+    ) -> Result<Detection, LocalizeError> {
+        let sp = truth.and_then(|t| t.sp_px);
         Ok(match sp {
             Some((u, v)) => Detection {
                 u_px: u,
@@ -291,12 +308,14 @@ fn scan_with(
     let (mut arm, mut ft, mut us) = (Rig(world.clone()), Rig(world.clone()), Rig(world.clone()));
     let mut clock = StepClock(Rig(world.clone()));
     let mut metrics = MetricsCollector::new(ProbeGeometry::default(), s.scan.contact_threshold_n);
+    let truths = Rig(world.clone());
     let devices = Devices {
         arm: &mut arm,
         force: &mut ft,
         frames: &mut us,
         clock: &mut clock,
         stop: None,
+        truth: Some(&truths),
     };
     let outcome = run_scan(devices, localizer, s, &mut metrics as &mut dyn ScanObserver);
     (outcome, metrics, world)
@@ -466,12 +485,14 @@ fn wrong_size_frames_are_rejected_and_counted() {
     let (mut arm, mut ft) = (Rig(world.clone()), Rig(world.clone()));
     let mut us = Small(Rig(world.clone()));
     let mut clock = StepClock(Rig(world.clone()));
+    let truths = Rig(world.clone());
     let devices = Devices {
         arm: &mut arm,
         force: &mut ft,
         frames: &mut us,
         clock: &mut clock,
         stop: None,
+        truth: Some(&truths),
     };
     let outcome = run_scan(devices, &mut Oracle, &s, &mut ());
     assert!(outcome.rejected_frames > 0);
@@ -506,12 +527,14 @@ fn an_operator_stop_aborts_as_the_operator_and_brings_the_arm_to_rest() {
         looks: std::cell::Cell::new(0),
         n: 60,
     };
+    let truths = Rig(world.clone());
     let devices = Devices {
         arm: &mut arm,
         force: &mut ft,
         frames: &mut us,
         clock: &mut clock,
         stop: Some(&stop),
+        truth: Some(&truths),
     };
     let outcome = run_scan(devices, &mut Oracle, &s, &mut ());
     assert_eq!(outcome.abort_reason, Some(AbortReason::Operator));

@@ -26,12 +26,13 @@ pub const CONTRACT_HELP: &str = "an ONNX localizer (contract localizer-v1): inpu
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
     /// The file could not be read.
-    #[error("model {path}: cannot read it: {detail}")]
+    #[error("model {path}: cannot read it")]
     Read {
         /// The model file.
         path: String,
         /// What failed.
-        detail: String,
+        #[source]
+        source: std::io::Error,
     },
     /// The bytes are not an ONNX model tract can load.
     #[error("model {path}: not a loadable ONNX model ({detail}); expected {CONTRACT_HELP}")]
@@ -99,9 +100,9 @@ impl OnnxLocalizer {
     /// Load and check a model file.
     pub fn load(path: &Path) -> Result<Self, ModelError> {
         let p = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| ModelError::Read {
+        let bytes = std::fs::read(path).map_err(|source| ModelError::Read {
             path: p.clone(),
-            detail: e.to_string(),
+            source,
         })?;
         let name = path
             .file_name()

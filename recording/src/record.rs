@@ -10,22 +10,32 @@ use spinetwin_core::hal::{
     UltrasoundFrame, WrenchSample,
 };
 use spinetwin_core::scan_loop::{DeviceLayer, Devices, ScanOutcome};
+use spinetwin_core::truth::{FrameTruth, TruthSource};
 use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 
 /// A recording could not be written.
 #[derive(Debug, thiserror::Error)]
-#[error("recording: {detail}")]
-pub struct RecordError {
-    /// What failed.
-    pub detail: String,
+pub enum RecordError {
+    /// The MCAP writer failed (the file system, usually).
+    #[error("recording: writing the MCAP file")]
+    Mcap {
+        /// The writer's error.
+        #[source]
+        source: mcap::McapError,
+    },
+    /// A message could not be encoded.
+    #[error("recording: encoding a message as JSON")]
+    Encode {
+        /// The encoder's error.
+        #[source]
+        source: serde_json::Error,
+    },
 }
 
-fn err(e: impl std::fmt::Display) -> RecordError {
-    RecordError {
-        detail: e.to_string(),
-    }
+fn err(source: mcap::McapError) -> RecordError {
+    RecordError::Mcap { source }
 }
 
 struct Channels {
@@ -120,19 +130,19 @@ impl<W: Write + Seek> Recorder<W> {
             Err(e) => {
                 let mut i = self.inner.borrow_mut();
                 if i.error.is_none() {
-                    i.error = Some(err(e));
+                    i.error = Some(RecordError::Encode { source: e });
                 }
             }
         }
     }
 
-    fn write_frame(&self, f: &UltrasoundFrame) {
+    fn write_frame(&self, f: &UltrasoundFrame, truth: Option<FrameTruth>) {
         let header = serde_json::json!({
             "t": f.t,
             "width": f.width(),
             "height": f.height(),
             "settings": f.settings,
-            "truth": f.truth,
+            "truth": truth,
         });
         let Ok(h) = serde_json::to_vec(&header) else {
             return;
@@ -177,6 +187,7 @@ pub struct RecordingForce<'a, W: Write + Seek> {
 pub struct RecordingFrames<'a, W: Write + Seek> {
     rec: &'a Recorder<W>,
     inner: &'a mut dyn FrameSource,
+    truth: Option<&'a dyn TruthSource>,
 }
 
 /// The devices of a scan with every reading and command also written to a [`Recorder`]
@@ -187,6 +198,7 @@ pub struct RecordingDevices<'a, W: Write + Seek> {
     frames: RecordingFrames<'a, W>,
     clock: &'a mut dyn Clock,
     stop: Option<&'a dyn StopRequest>,
+    truth: Option<&'a dyn TruthSource>,
 }
 
 impl<'a, W: Write + Seek> RecordingDevices<'a, W> {
@@ -205,9 +217,11 @@ impl<'a, W: Write + Seek> RecordingDevices<'a, W> {
             frames: RecordingFrames {
                 rec,
                 inner: devices.frames,
+                truth: devices.truth,
             },
             clock: devices.clock,
             stop: devices.stop,
+            truth: devices.truth,
         }
     }
 
@@ -219,6 +233,7 @@ impl<'a, W: Write + Seek> RecordingDevices<'a, W> {
             frames: &mut self.frames,
             clock: &mut *self.clock,
             stop: self.stop,
+            truth: self.truth,
         }
     }
 }
@@ -270,7 +285,8 @@ impl<W: Write + Seek> FrameSource for RecordingFrames<'_, W> {
         let from = out.len();
         let r = self.inner.poll(out);
         for f in &out[from.min(out.len())..] {
-            self.rec.write_frame(f);
+            self.rec
+                .write_frame(f, self.truth.and_then(|t| t.frame_truth(f)));
         }
         r
     }

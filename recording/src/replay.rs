@@ -4,10 +4,11 @@
 
 use super::{FRAME_ENCODING, TOPIC_ARM, TOPIC_CONFIG, TOPIC_FRAME, TOPIC_WRENCH};
 use spinetwin_core::hal::{
-    Arm, ArmState, Clock, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource, FrameTruth,
-    ImagingSettings, SpeedCommand, UltrasoundFrame, WrenchSample,
+    Arm, ArmState, Clock, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource, ImagingSettings,
+    SpeedCommand, UltrasoundFrame, WrenchSample,
 };
 use spinetwin_core::scan_loop::Devices;
+use spinetwin_core::truth::{FrameTruth, TruthSource};
 
 /// A recording could not be read at all.
 #[derive(Debug, thiserror::Error)]
@@ -33,13 +34,16 @@ pub struct Recording {
     pub wrenches: Vec<WrenchSample>,
     /// Frames, in time order.
     pub frames: Vec<UltrasoundFrame>,
+    /// The simulation truth recorded with each frame (`None` where there was none: a
+    /// real rig), index for index with `frames`.
+    pub frame_truths: Vec<Option<FrameTruth>>,
     /// Messages read.
     pub messages: u64,
     /// Why reading stopped early, if it did (a truncated or damaged file).
     pub truncated: Option<String>,
 }
 
-fn decode_frame(data: &[u8]) -> Result<UltrasoundFrame, String> {
+fn decode_frame(data: &[u8]) -> Result<(UltrasoundFrame, Option<FrameTruth>), String> {
     #[derive(serde::Deserialize)]
     struct Header {
         t: f64,
@@ -59,10 +63,7 @@ fn decode_frame(data: &[u8]) -> Result<UltrasoundFrame, String> {
     let pixels = data[4 + len..].to_vec();
     let frame = UltrasoundFrame::new(h.t, h.width, h.height, pixels, h.settings)
         .map_err(|e| e.to_string())?;
-    Ok(match h.truth {
-        Some(t) => frame.with_truth(t),
-        None => frame,
-    })
+    Ok((frame, h.truth))
 }
 
 impl Recording {
@@ -79,6 +80,7 @@ impl Recording {
             arm: Vec::new(),
             wrenches: Vec::new(),
             frames: Vec::new(),
+            frame_truths: Vec::new(),
             messages: 0,
             truncated: None,
         };
@@ -109,7 +111,10 @@ impl Recording {
                     .map_err(|e| bad(TOPIC_WRENCH, &e)),
                 TOPIC_FRAME if m.channel.message_encoding == FRAME_ENCODING => {
                     decode_frame(&m.data)
-                        .map(|f| r.frames.push(f))
+                        .map(|(f, truth)| {
+                            r.frames.push(f);
+                            r.frame_truths.push(truth);
+                        })
                         .map_err(|e| bad(TOPIC_FRAME, &e))
                 }
                 _ => Ok(()),
@@ -142,6 +147,19 @@ impl Recording {
         last(self.arm.last().map(|s| s.t))
             .max(last(self.wrenches.last().map(|s| s.t)))
             .max(last(self.frames.last().map(|f| f.t)))
+    }
+}
+
+/// The recorded truth beside the replayed frames: looked up by the frame's time.
+impl TruthSource for Recording {
+    fn frame_truth(&self, frame: &UltrasoundFrame) -> Option<FrameTruth> {
+        let i = self.frames.partition_point(|f| f.t < frame.t);
+        let same_time = self.frames.get(i)?.t.to_bits() == frame.t.to_bits();
+        if same_time {
+            self.frame_truths.get(i).copied().flatten()
+        } else {
+            None
+        }
     }
 }
 
@@ -179,12 +197,14 @@ pub struct PlayerDevices<'p, 'r> {
 impl PlayerDevices<'_, '_> {
     /// As [`Devices`].
     pub fn devices(&mut self) -> Devices<'_> {
+        let rec = self.clock.p.rec;
         Devices {
             arm: &mut self.arm,
             force: &mut self.force,
             frames: &mut self.frames,
             clock: &mut self.clock,
             stop: None,
+            truth: Some(rec),
         }
     }
 }

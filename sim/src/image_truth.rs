@@ -4,8 +4,8 @@
 use crate::anatomy::{Anatomy, ProcessFeature};
 use nalgebra::{Isometry3, Point3};
 use spinetwin_core::anatomy::{RegionClass, SpineRegion, VertebraLevel};
-use spinetwin_core::hal::FrameTruth;
 use spinetwin_core::probe::ProbeGeometry;
+use spinetwin_core::truth::FrameTruth;
 
 /// Samples along a process's axis when searching for the plane's cut.
 const AXIS_SAMPLES: usize = 32;

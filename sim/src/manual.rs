@@ -123,9 +123,13 @@ pub fn run_manual_scan(
         let mut all = Fanout(observers);
         for frame in &frames {
             n_frames += 1;
-            let detection = oracle.localize(frame).ok().filter(|d| d.is_valid());
+            let truth = rig.frame_truth(frame);
+            let detection = oracle
+                .localize_with_truth(frame, truth.as_ref())
+                .ok()
+                .filter(|d| d.is_valid());
             let track = kalman.step(0.0, detection.map(|d| (d.u_px, d.confidence)));
-            last_level = frame.truth.and_then(|t| t.level).or(last_level);
+            last_level = truth.and_then(|t| t.level).or(last_level);
             all.on_frame(&FrameRecord {
                 frame,
                 detection: detection.as_ref(),
@@ -133,6 +137,7 @@ pub fn run_manual_scan(
                 state: ScanState::Scan,
                 arm: &arm,
                 heatmap: None,
+                truth,
             });
         }
         let climbed = y - y0;

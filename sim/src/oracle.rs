@@ -1,5 +1,5 @@
-//! The oracle localizer: the ground truth a frame carries, with noise and outliers, as a
-//! network would report it. For control-only tests; it never looks at the pixels.
+//! The oracle localizer: the simulation's truth beside a frame, with noise and outliers,
+//! as a network would report it. For control-only tests; it never looks at the pixels.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -8,6 +8,7 @@ use spinetwin_core::anatomy::RegionClass;
 use spinetwin_core::config::OracleConfig;
 use spinetwin_core::hal::UltrasoundFrame;
 use spinetwin_core::localizer::{Detection, LocalizeError, Localizer, RegionProbabilities};
+use spinetwin_core::truth::FrameTruth;
 
 /// Probability mass on the true class of the region head.
 const CLASS_CONFIDENCE: f64 = 0.85;
@@ -43,11 +44,19 @@ impl Localizer for OracleLocalizer {
     }
 
     fn localize(&mut self, frame: &UltrasoundFrame) -> Result<Detection, LocalizeError> {
-        let truth = frame.truth.ok_or_else(|| LocalizeError::BadFrame {
+        self.localize_with_truth(frame, None)
+    }
+
+    fn localize_with_truth(
+        &mut self,
+        frame: &UltrasoundFrame,
+        truth: Option<&FrameTruth>,
+    ) -> Result<Detection, LocalizeError> {
+        let truth = *truth.ok_or_else(|| LocalizeError::BadFrame {
             localizer: "oracle".into(),
             width: frame.width(),
             height: frame.height(),
-            detail: "the oracle needs frames that carry ground truth (simulated or labelled)"
+            detail: "the oracle needs the simulation's truth beside the frames (simulated or recorded from the twin)"
                 .into(),
         })?;
         let (w, h) = (f64::from(frame.width()), f64::from(frame.height()));
@@ -88,14 +97,9 @@ impl Localizer for OracleLocalizer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use spinetwin_core::hal::{FrameTruth, ImagingSettings};
+    use spinetwin_core::hal::ImagingSettings;
 
-    fn frame(sp: Option<(f64, f64)>) -> UltrasoundFrame {
-        let region = Some(if sp.is_some() {
-            RegionClass::Lumbar
-        } else {
-            RegionClass::Gap
-        });
+    fn bare() -> UltrasoundFrame {
         UltrasoundFrame::new(
             0.0,
             640,
@@ -104,11 +108,21 @@ mod tests {
             ImagingSettings::default(),
         )
         .unwrap()
-        .with_truth(FrameTruth {
+    }
+
+    /// Localize a frame whose truth puts the tip at `sp` (a gap when `None`).
+    fn at(o: &mut OracleLocalizer, sp: Option<(f64, f64)>) -> Detection {
+        let region = Some(if sp.is_some() {
+            RegionClass::Lumbar
+        } else {
+            RegionClass::Gap
+        });
+        let truth = FrameTruth {
             sp_px: sp,
             region,
             level: None,
-        })
+        };
+        o.localize_with_truth(&bare(), Some(&truth)).unwrap()
     }
 
     #[test]
@@ -122,14 +136,14 @@ mod tests {
         );
         let mut errs = Vec::new();
         for _ in 0..2000 {
-            let d = o.localize(&frame(Some((300.0, 150.0)))).unwrap();
+            let d = at(&mut o, Some((300.0, 150.0)));
             assert!(d.confidence > 0.5 && d.is_valid());
             assert_eq!(d.region.unwrap().argmax().0, RegionClass::Lumbar);
             errs.push(d.u_px - 300.0);
         }
         let sd = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
         assert!((sd - 4.0).abs() < 0.3, "{sd}");
-        let d = o.localize(&frame(None)).unwrap();
+        let d = at(&mut o, None);
         assert!(d.confidence < 0.5);
         assert_eq!(d.region.unwrap().argmax().0, RegionClass::Gap);
     }
@@ -145,21 +159,16 @@ mod tests {
             4,
         );
         let far = (0..5000)
-            .filter(|_| {
-                (o.localize(&frame(Some((320.0, 100.0)))).unwrap().u_px - 320.0).abs() > 1e-9
-            })
+            .filter(|_| (at(&mut o, Some((320.0, 100.0))).u_px - 320.0).abs() > 1e-9)
             .count();
         assert!((far as f64 / 5000.0 - 0.2).abs() < 0.02, "{far}");
-        let bare = UltrasoundFrame::new(
-            0.0,
-            640,
-            480,
-            vec![0; 640 * 480],
-            ImagingSettings::default(),
-        )
-        .unwrap();
+        // A frame with no truth beside it (a real rig's) is refused.
         assert!(matches!(
-            o.localize(&bare),
+            o.localize(&bare()),
+            Err(LocalizeError::BadFrame { .. })
+        ));
+        assert!(matches!(
+            o.localize_with_truth(&bare(), None),
             Err(LocalizeError::BadFrame { .. })
         ));
     }

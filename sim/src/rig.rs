@@ -15,6 +15,7 @@ use spinetwin_core::hal::{
     SpeedCommand, Twist, UltrasoundFrame, WrenchSample,
 };
 use spinetwin_core::probe::ProbeGeometry;
+use spinetwin_core::truth::{FrameTruth, TruthLog, TruthSource};
 use std::cell::RefCell;
 use std::rc::Rc;
 
@@ -61,6 +62,7 @@ pub struct SimRig {
     contact_params: ContactParams,
     ft: Ft300,
     frames: Vec<UltrasoundFrame>,
+    truths: TruthLog,
     frame_period: f64,
     next_frame_t: f64,
     geometry: ProbeGeometry,
@@ -146,6 +148,7 @@ impl SimRig {
             contact_params,
             ft,
             frames: Vec::new(),
+            truths: TruthLog::default(),
             frame_period: 1.0 / p.fps,
             next_frame_t: 0.0,
             geometry: ProbeGeometry::from(p),
@@ -213,6 +216,11 @@ impl SimRig {
         out.append(&mut self.frames);
     }
 
+    /// The truth of a frame this rig rendered (kept for the last 256 frames).
+    pub fn frame_truth(&self, frame: &UltrasoundFrame) -> Option<FrameTruth> {
+        self.truths.frame_truth(frame)
+    }
+
     /// One physics step.
     pub fn step(&mut self) {
         let t = self.t;
@@ -274,7 +282,8 @@ impl SimRig {
             r.render(&patient_from_tcp, &mut pixels);
         }
         if let Ok(frame) = UltrasoundFrame::new(self.t, w, h, pixels, self.settings) {
-            self.frames.push(frame.with_truth(truth));
+            self.truths.push(frame.t, truth);
+            self.frames.push(frame);
         }
         let c = &self.contact;
         self.frame_contacts.push(FrameContact {
@@ -344,6 +353,13 @@ impl FrameSource for SimHandles {
     fn poll(&mut self, out: &mut Vec<UltrasoundFrame>) -> Result<(), DeviceError> {
         out.append(&mut self.0.borrow_mut().frames);
         Ok(())
+    }
+}
+
+/// The twin's truth beside its devices.
+impl TruthSource for SimHandles {
+    fn frame_truth(&self, frame: &UltrasoundFrame) -> Option<FrameTruth> {
+        self.0.borrow().frame_truth(frame)
     }
 }
 

@@ -61,7 +61,7 @@ struct Levels {
 
 impl ScanObserver for Levels {
     fn on_frame(&mut self, f: &FrameRecord<'_>) {
-        if let Some(l) = f.frame.truth.and_then(|t| t.level) {
+        if let Some(l) = f.truth.and_then(|t| t.level) {
             self.truth = Some(l);
         }
     }
@@ -182,6 +182,7 @@ pub fn run_sim_scan_recorded(
             frames: &mut us,
             clock: &mut clock,
             stop: None,
+            truth: Some(&handles),
         };
         run_session(devices, localizer, scenario, layer, &mut Fanout(observers))
     };

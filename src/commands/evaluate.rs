@@ -31,8 +31,7 @@ struct Columns(Vec<Option<f64>>);
 impl ScanObserver for Columns {
     fn on_frame(&mut self, f: &FrameRecord<'_>) {
         if f.state == ScanState::Scan {
-            self.0
-                .push(f.frame.truth.and_then(|t| t.sp_px).map(|p| p.0));
+            self.0.push(f.truth.and_then(|t| t.sp_px).map(|p| p.0));
         }
     }
 }

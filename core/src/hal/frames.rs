@@ -1,5 +1,4 @@
 use super::DeviceError;
-use crate::anatomy::{RegionClass, VertebraLevel};
 use std::sync::Arc;
 
 /// Imaging settings that came with a frame.
@@ -23,17 +22,6 @@ impl Default for ImagingSettings {
     }
 }
 
-/// Ground truth a simulated (or labelled) frame carries; `None` on live hardware.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct FrameTruth {
-    /// The spinous-process tip in image pixels (u, v), when one lies in the image slab.
-    pub sp_px: Option<(f64, f64)>,
-    /// What the frame shows.
-    pub region: Option<RegionClass>,
-    /// The nearest vertebral level.
-    pub level: Option<VertebraLevel>,
-}
-
 /// A B-mode frame: 8-bit grey, row-major, `width` x `height`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct UltrasoundFrame {
@@ -44,8 +32,6 @@ pub struct UltrasoundFrame {
     pixels: Arc<Vec<u8>>,
     /// Settings the frame was acquired with.
     pub settings: ImagingSettings,
-    /// Ground truth, where known.
-    pub truth: Option<FrameTruth>,
 }
 
 /// A frame whose buffer does not match its size.
@@ -100,14 +86,7 @@ impl UltrasoundFrame {
             height,
             pixels: Arc::new(pixels),
             settings,
-            truth: None,
         })
-    }
-
-    /// Attach ground truth.
-    pub fn with_truth(mut self, truth: FrameTruth) -> Self {
-        self.truth = Some(truth);
-        self
     }
 
     /// Width in pixels.

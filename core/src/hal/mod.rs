@@ -22,7 +22,7 @@ pub use clock::{Clock, ManualClock};
 pub use dummy::{DummyArm, DummyForceSensor, DummyFrames};
 pub use error::{DeviceError, DeviceKind};
 pub use force::{ForceTorqueSensor, WrenchSample};
-pub use frames::{FrameError, FrameSource, FrameTruth, ImagingSettings, UltrasoundFrame};
+pub use frames::{FrameError, FrameSource, ImagingSettings, UltrasoundFrame};
 pub use limited::{ArmLimits, LimitedArm, REFUSAL_STOP_DECEL};
 pub use mounting::Mounting;
 pub use spatial::{Twist, Wrench};

@@ -109,6 +109,7 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
             frames,
             clock: &mut clock,
             stop: Some(&stop),
+            truth: None,
         };
         let layer = recorder.as_ref().map(|r| r as &dyn DeviceLayer);
         run_session(

@@ -70,12 +70,10 @@ impl PathCsv {
 impl ScanObserver for PathCsv {
     fn on_frame(&mut self, f: &FrameRecord<'_>) {
         let truth = f
-            .frame
             .truth
             .and_then(|t| t.sp_px)
             .map_or(String::new(), |p| format!("{:.2}", p.0));
         let region = f
-            .frame
             .truth
             .and_then(|t| t.region)
             .map_or(String::new(), |r| format!("{r:?}").to_lowercase());

@@ -24,7 +24,7 @@ struct Progress {
 impl ScanObserver for Progress {
     fn on_frame(&mut self, f: &spinetwin_core::scan_loop::FrameRecord<'_>) {
         self.viz.on_frame(f);
-        self.truth_u = f.frame.truth.and_then(|t| t.sp_px).map(|p| p.0);
+        self.truth_u = f.truth.and_then(|t| t.sp_px).map(|p| p.0);
     }
     fn on_cycle(&mut self, r: &CycleRecord) {
         self.viz.on_cycle(r);
