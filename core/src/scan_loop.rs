@@ -5,7 +5,7 @@ use crate::config::Scenario;
 use crate::controller::{Command, CycleRecord, ScanController};
 use crate::hal::{
     Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, LimitedArm, StopRequest,
-    UltrasoundFrame, WrenchSample,
+    UltrasoundFrame, WrenchSample, error_chain,
 };
 use crate::localizer::{Detection, Heatmap, Localizer};
 use crate::procedure::{AbortReason, ScanState, Transition};
@@ -210,7 +210,7 @@ impl Loop<'_, '_> {
     fn device_abort(&mut self, t: f64, e: &DeviceError) {
         let reason = AbortReason::Device {
             device: e.device(),
-            detail: e.to_string(),
+            detail: error_chain(e),
         };
         let tr = self.controller.abort(t, reason);
         self.note(tr);
@@ -240,7 +240,7 @@ impl Loop<'_, '_> {
                 }
                 Err(e) => {
                     let r = FrameRejection::Localizer {
-                        detail: e.to_string(),
+                        detail: error_chain(&e),
                     };
                     self.observer.on_rejected_frame(frame.t, &r);
                     None
@@ -273,7 +273,7 @@ impl Loop<'_, '_> {
                 self.device_abort(t, &e);
                 // Without a state there is no cycle, but the arm is still told to stop.
                 if let Err(e) = self.devices.arm.stop(self.controller.stop_decel()) {
-                    self.outcome.stop_errors.push(e.to_string());
+                    self.outcome.stop_errors.push(error_chain(&e));
                 }
                 return None;
             }
@@ -296,7 +296,7 @@ impl Loop<'_, '_> {
         };
         if let Err(e) = sent {
             if matches!(out.command, Command::Stop { .. }) {
-                self.outcome.stop_errors.push(e.to_string());
+                self.outcome.stop_errors.push(error_chain(&e));
             }
             self.device_abort(t, &e);
         }
@@ -385,7 +385,7 @@ pub fn run_scan(
                 t0,
                 AbortReason::Device {
                     device: e.device(),
-                    detail: e.to_string(),
+                    detail: error_chain(&e),
                 },
             );
             lp.note(tr);
@@ -405,7 +405,7 @@ pub fn run_scan(
                 .abort(lp.devices.clock.now(), AbortReason::Operator);
             lp.note(tr);
             if let Err(e) = lp.devices.arm.stop(lp.controller.stop_decel()) {
-                lp.outcome.stop_errors.push(e.to_string());
+                lp.outcome.stop_errors.push(error_chain(&e));
             }
             lp.outcome.ended_at = lp.devices.clock.now();
             break;
@@ -413,7 +413,7 @@ pub fn run_scan(
         if let Err(e) = lp.devices.clock.sleep_until(t) {
             lp.device_abort(t, &e);
             if let Err(e) = lp.devices.arm.stop(lp.controller.stop_decel()) {
-                lp.outcome.stop_errors.push(e.to_string());
+                lp.outcome.stop_errors.push(error_chain(&e));
             }
             lp.outcome.ended_at = lp.devices.clock.now();
             break;
@@ -439,7 +439,7 @@ pub fn run_scan(
         );
         lp.note(tr);
         if let Err(e) = lp.devices.arm.stop(lp.controller.stop_decel()) {
-            lp.outcome.stop_errors.push(e.to_string());
+            lp.outcome.stop_errors.push(error_chain(&e));
         }
     }
     let p = lp.controller.procedure();

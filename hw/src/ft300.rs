@@ -186,9 +186,11 @@ impl Ft300 {
                     .timeout(Duration::from_millis(50))
                     .open()
                     .map_err(|e| disconnected(format!("opening {path}: {e}")))?;
-                port.write_all(&start_stream_command()).map_err(|e| {
-                    disconnected(format!("starting the FT300 stream on {path}: {e}"))
-                })?;
+                port.write_all(&start_stream_command())
+                    .map_err(crate::net::link(
+                        DeviceKind::ForceSensor,
+                        format!("starting the FT300 stream on {path}"),
+                    ))?;
                 let writer = port
                     .try_clone()
                     .map_err(|e| disconnected(format!("{path}: {e}")))?;

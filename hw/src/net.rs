@@ -14,18 +14,34 @@ pub fn connect(
     connect_timeout: Duration,
     read_timeout: Duration,
 ) -> Result<TcpStream, DeviceError> {
-    let fail = |detail: String| DeviceError::Disconnected { device, detail };
     let addr = (host, port)
         .to_socket_addrs()
-        .map_err(|e| fail(format!("cannot resolve {host}:{port} ({what}): {e}")))?
+        .map_err(link(device, format!("resolving {host}:{port} ({what})")))?
         .next()
-        .ok_or_else(|| fail(format!("{host}:{port} ({what}) resolves to no address")))?;
+        .ok_or_else(|| DeviceError::Disconnected {
+            device,
+            detail: format!("{host}:{port} ({what}) resolves to no address"),
+        })?;
     let s = TcpStream::connect_timeout(&addr, connect_timeout)
-        .map_err(|e| fail(format!("{what} at {addr}: {e}")))?;
+        .map_err(link(device, format!("connecting to {what} at {addr}")))?;
     s.set_read_timeout(Some(read_timeout))
         .and_then(|()| s.set_nodelay(true))
-        .map_err(|e| fail(format!("{what} socket: {e}")))?;
+        .map_err(link(device, format!("setting up the {what} socket")))?;
     Ok(s)
+}
+
+/// The error of an I/O call on `device`'s link while doing `what`, keeping the I/O
+/// error as its source.
+pub fn link(
+    device: DeviceKind,
+    what: impl Into<String>,
+) -> impl FnOnce(std::io::Error) -> DeviceError {
+    let what = what.into();
+    move |source| DeviceError::Link {
+        device,
+        what,
+        source,
+    }
 }
 
 /// Whether a read error only means "nothing yet" (a read timeout, an interrupted

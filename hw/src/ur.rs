@@ -11,6 +11,7 @@
 //! connection is made, so motion never resumes on its own.
 
 use crate::clock::WallClock;
+use crate::net::link;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use spinetwin_core::hal::{
     Arm, ArmState, DeviceError, DeviceKind, JointState, SpeedCommand, Twist,
@@ -115,7 +116,7 @@ fn protocol(detail: impl Into<String>) -> DeviceError {
 fn resolve(host: &str, port: u16) -> Result<SocketAddr, DeviceError> {
     (host, port)
         .to_socket_addrs()
-        .map_err(|e| err(format!("cannot resolve {host}:{port}: {e}")))?
+        .map_err(link(DeviceKind::Arm, format!("resolving {host}:{port}")))?
         .next()
         .ok_or_else(|| err(format!("{host}:{port} resolves to no address")))
 }
@@ -130,7 +131,7 @@ fn exchange(
     let bytes = request.encode().map_err(|e| protocol(e.to_string()))?;
     stream
         .write_all(&bytes)
-        .map_err(|e| err(format!("RTDE write: {e}")))?;
+        .map_err(link(DeviceKind::Arm, "RTDE write"))?;
     let want = bytes[2];
     let mut buf = [0u8; 4096];
     loop {
@@ -223,11 +224,11 @@ impl UrArm {
         let timeout = Duration::from_secs_f64(cfg.connect_timeout_s.max(0.01));
         let addr = resolve(&cfg.host, cfg.rtde_port)?;
         let mut stream = TcpStream::connect_timeout(&addr, timeout)
-            .map_err(|e| err(format!("RTDE connect to {addr}: {e}")))?;
+            .map_err(link(DeviceKind::Arm, format!("RTDE connect to {addr}")))?;
         stream
             .set_read_timeout(Some(timeout))
             .and_then(|()| stream.set_nodelay(true))
-            .map_err(|e| err(format!("RTDE socket: {e}")))?;
+            .map_err(link(DeviceKind::Arm, "RTDE socket"))?;
         let mut deframer = Deframer::new();
         let mut texts = Vec::new();
         let mut ask = |s: &mut TcpStream, r: Request| exchange(s, &mut deframer, &r, &mut texts);
@@ -274,7 +275,7 @@ impl UrArm {
         };
         let mut arm_stream = stream
             .try_clone()
-            .map_err(|e| err(format!("RTDE socket: {e}")))?;
+            .map_err(link(DeviceKind::Arm, "RTDE socket"))?;
         // Inputs at rest before the program starts reading them.
         write_inputs(
             &mut arm_stream,
@@ -286,13 +287,15 @@ impl UrArm {
             1.0,
         )?;
         let script_addr = resolve(&cfg.host, cfg.script_port)?;
-        let mut script = TcpStream::connect_timeout(&script_addr, timeout)
-            .map_err(|e| err(format!("script interface {script_addr}: {e}")))?;
+        let mut script = TcpStream::connect_timeout(&script_addr, timeout).map_err(link(
+            DeviceKind::Arm,
+            format!("script interface {script_addr}"),
+        ))?;
         let text = program::script(1.0 / frequency, cfg.watchdog_hz, cfg.tcp);
         script
             .write_all(text.as_bytes())
             .and_then(|()| script.flush())
-            .map_err(|e| err(format!("sending the control program: {e}")))?;
+            .map_err(link(DeviceKind::Arm, "sending the control program"))?;
         drop(script);
         match ask(&mut stream, Request::Start)? {
             Reply::Start(true) => {}
@@ -300,7 +303,7 @@ impl UrArm {
         }
         stream
             .set_read_timeout(Some(Duration::from_millis(50)))
-            .map_err(|e| err(format!("RTDE socket: {e}")))?;
+            .map_err(link(DeviceKind::Arm, "RTDE socket"))?;
         let shared = Arc::new(Mutex::new(Shared {
             texts,
             ..Shared::default()
@@ -426,7 +429,7 @@ fn write_inputs(
     .map_err(|e| protocol(e.to_string()))?;
     stream
         .write_all(&bytes)
-        .map_err(|e| err(format!("RTDE write: {e}")))
+        .map_err(link(DeviceKind::Arm, "RTDE write"))
 }
 
 /// `base_from_tcp` from a UR pose (position, rotation vector).

@@ -36,6 +36,17 @@ pub enum DeviceError {
         /// What the backend knows.
         detail: String,
     },
+    /// An I/O call on the link to the device failed (the link is gone or going).
+    #[error("{device} disconnected: {what}")]
+    Link {
+        /// The device.
+        device: DeviceKind,
+        /// What was being done.
+        what: String,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
     /// The device answered with something the protocol does not allow.
     #[error("{device} protocol error: {detail}")]
     Protocol {
@@ -67,9 +78,41 @@ impl DeviceError {
     pub fn device(&self) -> DeviceKind {
         match self {
             Self::Disconnected { device, .. }
+            | Self::Link { device, .. }
             | Self::Protocol { device, .. }
             | Self::Fault { device, .. }
             | Self::Rejected { device, .. } => *device,
         }
+    }
+}
+
+/// An error and its sources as one line ("a: b: c"), for a report or a log that keeps
+/// strings (an abort reason): nothing of the chain is lost.
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut s = e.to_string();
+    let mut next = e.source();
+    while let Some(cause) = next {
+        s.push_str(": ");
+        s.push_str(&cause.to_string());
+        next = cause.source();
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_link_error_keeps_its_source_and_the_chain_names_both() {
+        let e = DeviceError::Link {
+            device: DeviceKind::Arm,
+            what: "RTDE write".into(),
+            source: std::io::Error::new(std::io::ErrorKind::BrokenPipe, "broken pipe"),
+        };
+        assert_eq!(e.to_string(), "arm disconnected: RTDE write");
+        assert!(std::error::Error::source(&e).is_some());
+        assert_eq!(error_chain(&e), "arm disconnected: RTDE write: broken pipe");
+        assert_eq!(e.device(), DeviceKind::Arm);
     }
 }

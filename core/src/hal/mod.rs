@@ -20,7 +20,7 @@ mod stop;
 pub use arm::{Arm, ArmState, JointState, SpeedCommand};
 pub use clock::{Clock, ManualClock};
 pub use dummy::{DummyArm, DummyForceSensor, DummyFrames};
-pub use error::{DeviceError, DeviceKind};
+pub use error::{DeviceError, DeviceKind, error_chain};
 pub use force::{ForceTorqueSensor, WrenchSample};
 pub use frames::{FrameError, FrameSource, ImagingSettings, UltrasoundFrame};
 pub use limited::{ArmLimits, LimitedArm, REFUSAL_STOP_DECEL};
