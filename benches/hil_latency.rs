@@ -60,7 +60,8 @@ fn main() {
     let text = std::fs::read_to_string(root.join("scenarios/mild.toml"))
         .unwrap_or_default()
         .replace("top = \"T1\"", "top = \"T1\"\nlength_mm = 60");
-    let mut scenario = match spinetwin_core::config::Scenario::from_toml_str(&text, "mild.toml") {
+    let mut scenario = match spinetwin_sim::scenario::SimScenario::from_toml_str(&text, "mild.toml")
+    {
         Ok(s) => s,
         Err(e) => return eprintln!("{e}"),
     };

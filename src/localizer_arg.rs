@@ -5,6 +5,7 @@ use clap::ValueEnum;
 use spinetwin_core::config::{LocalizerKind, Scenario};
 use spinetwin_core::localizer::Localizer;
 use spinetwin_localizer_onnx::OnnxLocalizer;
+use spinetwin_sim::scenario::SimScenario;
 use std::path::Path;
 use std::sync::OnceLock;
 use std::time::Instant;
@@ -45,7 +46,7 @@ pub fn load_model(path: Option<&Path>) -> Result<OnnxLocalizer> {
 pub fn build(
     choice: Option<LocalizerChoice>,
     model: Option<&Path>,
-    scenario: &mut Scenario,
+    scenario: &mut SimScenario,
 ) -> Result<Box<dyn Localizer>> {
     let kind = match choice {
         Some(LocalizerChoice::Model) => LocalizerKind::Model,
@@ -57,8 +58,14 @@ pub fn build(
         LocalizerKind::Oracle => Box::new(spinetwin_sim::scan::oracle_for(scenario)),
         LocalizerKind::Model => {
             scenario.sim.render = true;
-            let from_scenario = scenario.localizer.model.as_deref().map(Path::new);
-            Box::new(load_model(model.or(from_scenario))?)
+            network(model, scenario)?
         }
     })
+}
+
+/// The learned network: `model`, else the scenario's `[localizer] model`, else the
+/// shipped one (a real rig's only choice).
+pub fn network(model: Option<&Path>, scenario: &Scenario) -> Result<Box<dyn Localizer>> {
+    let from_scenario = scenario.localizer.model.as_deref().map(Path::new);
+    Ok(Box::new(load_model(model.or(from_scenario))?))
 }

@@ -5,18 +5,18 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use spinetwin_core::anatomy::SpineRegion;
-use spinetwin_core::config::{Scenario, load_scenario};
 use spinetwin_sim::anatomy::Anatomy;
+use spinetwin_sim::scenario::{SimScenario, load_sim_scenario};
 use std::path::PathBuf;
 
-fn scenarios() -> Vec<(PathBuf, Scenario)> {
+fn scenarios() -> Vec<(PathBuf, SimScenario)> {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios");
     let mut out: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "toml"))
         .map(|p| {
-            let s = load_scenario(&p).unwrap();
+            let s = load_sim_scenario(&p).unwrap();
             (p, s)
         })
         .collect();

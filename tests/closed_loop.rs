@@ -7,20 +7,21 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use spinetwin_core::anatomy::VertebraLevel;
-use spinetwin_core::config::{Fault, FaultKind, Scenario, load_scenario};
 use spinetwin_core::controller::CycleRecord;
 use spinetwin_core::hal::DeviceKind;
-use spinetwin_core::metrics::check_expect;
 use spinetwin_core::procedure::{AbortReason, ScanState};
 use spinetwin_core::scan_loop::ScanObserver;
+use spinetwin_sim::config::{Fault, FaultKind};
+use spinetwin_sim::expect::check_expect;
 use spinetwin_sim::scan::{SimScanResult, run_sim_scan};
+use spinetwin_sim::scenario::{SimScenario, load_sim_scenario};
 use std::path::PathBuf;
 
-fn scenario(name: &str) -> Scenario {
+fn scenario(name: &str) -> SimScenario {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("scenarios")
         .join(format!("{name}.toml"));
-    load_scenario(&path).unwrap()
+    load_sim_scenario(&path).unwrap()
 }
 
 /// Records every control cycle.
@@ -33,7 +34,7 @@ impl ScanObserver for Cycles {
     }
 }
 
-fn scan(s: &Scenario) -> (SimScanResult, Vec<CycleRecord>) {
+fn scan(s: &SimScenario) -> (SimScanResult, Vec<CycleRecord>) {
     let mut cycles = Cycles::default();
     let result = run_sim_scan(s, &mut cycles).unwrap();
     (result, cycles.0)
@@ -50,7 +51,7 @@ fn every_scenario_scans_from_s1_to_the_top_and_meets_its_criteria() {
     files.sort();
     let mut failures = Vec::new();
     for path in &files {
-        let s = load_scenario(path).unwrap();
+        let s = load_sim_scenario(path).unwrap();
         let (result, cycles) = scan(&s);
         let r = &result.report;
         println!(
@@ -127,7 +128,7 @@ fn every_scenario_scans_from_s1_to_the_top_and_meets_its_criteria() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
-fn with_fault(kind: FaultKind, at_s: f64, duration_s: f64, magnitude_n: f64) -> Scenario {
+fn with_fault(kind: FaultKind, at_s: f64, duration_s: f64, magnitude_n: f64) -> SimScenario {
     let mut s = scenario("moderate");
     s.sim.fault.push(Fault {
         kind,

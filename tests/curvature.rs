@@ -3,14 +3,14 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use spinetwin_core::config::load_scenario;
 use spinetwin_sim::scan::run_sim_scan;
+use spinetwin_sim::scenario::load_sim_scenario;
 use std::path::PathBuf;
 
 #[test]
 fn the_measured_spinous_process_angle_is_within_3_deg_and_the_path_within_2_mm() {
     for name in ["mild", "moderate"] {
-        let s = load_scenario(
+        let s = load_sim_scenario(
             &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/{name}.toml")),
         )
         .unwrap();

@@ -16,9 +16,10 @@ use std::time::{Duration, Instant};
 /// The mild patient with the probe well off the skin (at the default 10 mm the
 /// breathing back already touches the probe's edges), so a reading at rest is the
 /// sensor's bias and noise alone.
-fn scenario() -> spinetwin_core::config::Scenario {
+fn scenario() -> spinetwin_sim::scenario::SimScenario {
     let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let mut s = spinetwin_core::config::load_scenario(&root.join("scenarios/mild.toml")).unwrap();
+    let mut s =
+        spinetwin_sim::scenario::load_sim_scenario(&root.join("scenarios/mild.toml")).unwrap();
     s.sim.start_gap_mm = 40.0;
     s
 }

@@ -154,6 +154,20 @@ fn a_hardware_backend_scan_against_the_emulators_agrees_with_the_simulation() {
     // The hardware scan was recorded and streamed like any other: the recording replays
     // to the same perception, the .rrd is there.
     assert!(std::fs::metadata(&rrd).unwrap().len() > 1_000_000);
+    // The scenario file has `[expect]` (and may have `[sim]`); the rig got the core's
+    // part only, and that is what its recording holds.
+    let given = std::fs::read_to_string(&scenario).unwrap();
+    assert!(given.contains("[expect]"), "{given}");
+    let recorded =
+        spinetwin_recording::replay::Recording::read(&std::fs::read(&mcap).unwrap(), "hw.mcap")
+            .unwrap();
+    for table in ["[sim", "[expect", "fault"] {
+        assert!(
+            !recorded.scenario_toml.contains(table),
+            "the rig's recording carries {table}: {}",
+            recorded.scenario_toml
+        );
+    }
     let replay_report = dir.join("replay.json");
     let replay = Command::new(bin)
         .args(["scan", "--backend", "replay", "--recording"])
@@ -203,7 +217,7 @@ impl ScanObserver for Watch {
 /// fault went in (wall clock) and the emulator's summary.
 fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
     let dir = temp(&format!("{fault:?}"));
-    let scenario = spinetwin_core::config::load_scenario(&short_scenario(&dir)).unwrap();
+    let scenario = spinetwin_sim::scenario::load_sim_scenario(&short_scenario(&dir)).unwrap();
     let emu = Emulator::start(
         &scenario,
         &EmulatorConfig {
@@ -413,7 +427,7 @@ fn the_operator_confirms_then_ctrl_c_during_a_hardware_scan_stops_the_arm() {
     let dir = temp("ctrlc");
     let scenario = short_scenario(&dir);
     let emu = Emulator::start(
-        &spinetwin_core::config::load_scenario(&scenario).unwrap(),
+        &spinetwin_sim::scenario::load_sim_scenario(&scenario).unwrap(),
         &EmulatorConfig {
             ft_serial: false,
             ..EmulatorConfig::default()

@@ -5,11 +5,11 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use spinetwin_core::anatomy::SpineRegion;
-use spinetwin_core::config::load_scenario;
 use spinetwin_core::controller::CycleRecord;
 use spinetwin_core::scan_loop::ScanObserver;
 use spinetwin_localizer_onnx::OnnxLocalizer;
 use spinetwin_sim::scan::{run_sim_scan, run_sim_scan_with};
+use spinetwin_sim::scenario::load_sim_scenario;
 use std::path::PathBuf;
 
 fn root() -> PathBuf {
@@ -29,7 +29,7 @@ impl ScanObserver for Regions {
 }
 
 fn compare(name: &str) {
-    let mut s = load_scenario(&root().join(format!("scenarios/{name}.toml"))).unwrap();
+    let mut s = load_sim_scenario(&root().join(format!("scenarios/{name}.toml"))).unwrap();
     let oracle = run_sim_scan(&s, &mut ()).unwrap().report;
     s.sim.render = true;
     let mut model =

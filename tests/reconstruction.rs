@@ -11,11 +11,11 @@ fn scan_out_writes_volume_coronal_images_path_and_report() {
     std::fs::create_dir_all(&dir).unwrap();
     // A short scan (120 mm) keeps the rendered run quick.
     let mut s =
-        spinetwin_core::config::load_scenario(&root.join("scenarios/moderate.toml")).unwrap();
+        spinetwin_sim::scenario::load_sim_scenario(&root.join("scenarios/moderate.toml")).unwrap();
     s.scan.length_mm = Some(120.0);
     s.expect.top_level = None;
     let scenario = dir.join("short.toml");
-    std::fs::write(&scenario, toml::to_string(&s).unwrap()).unwrap();
+    std::fs::write(&scenario, s.to_toml().unwrap()).unwrap();
     let out = dir.join("scan");
     let run = std::process::Command::new(env!("CARGO_BIN_EXE_spinetwin"))
         .args(["scan", "--quiet", "--scenario"])

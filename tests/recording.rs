@@ -3,20 +3,20 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use spinetwin_core::config::{Scenario, load_scenario};
 use spinetwin_recording::record::Recorder;
 use spinetwin_recording::replay::{Recording, replay_scan};
 use spinetwin_sim::scan::{oracle_for, run_sim_scan_recorded};
+use spinetwin_sim::scenario::{SimScenario, load_sim_scenario};
 use std::path::PathBuf;
 
-fn record(name: &str) -> (Scenario, PathBuf, spinetwin_core::report::ScanReport) {
+fn record(name: &str) -> (SimScenario, PathBuf, spinetwin_core::report::ScanReport) {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let mut s = load_scenario(&root.join("scenarios/mild.toml")).unwrap();
+    let mut s = load_sim_scenario(&root.join("scenarios/mild.toml")).unwrap();
     s.scan.length_mm = Some(40.0);
     s.expect.top_level = None;
     let path = std::env::temp_dir().join(format!("spinetwin-{name}-{}.mcap", std::process::id()));
     let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
-    let rec = Recorder::new(file, &toml::to_string(&s).unwrap()).unwrap();
+    let rec = Recorder::new(file, &s.to_toml().unwrap()).unwrap();
     let live = run_sim_scan_recorded(
         &s,
         &mut oracle_for(&s),
@@ -52,8 +52,8 @@ fn a_recorded_scan_replays_to_the_same_perception_metrics() {
         recording.frame_truths.iter().all(Option::is_some),
         "truth recorded"
     );
-    let replayed_scenario: Scenario =
-        Scenario::from_toml_str(&recording.scenario_toml, "recording").unwrap();
+    let replayed_scenario: SimScenario =
+        SimScenario::from_toml_str(&recording.scenario_toml, "recording").unwrap();
     assert_eq!(
         replayed_scenario, s,
         "the config travels with the recording"

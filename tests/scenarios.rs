@@ -3,7 +3,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use spinetwin_core::config::{ConfigError, Scenario, load_scenario};
+use spinetwin_core::config::ConfigError;
+use spinetwin_sim::scenario::{SimScenario, load_sim_scenario};
 use std::path::PathBuf;
 
 #[test]
@@ -13,12 +14,12 @@ fn every_scenario_file_parses_and_validates() {
     for entry in std::fs::read_dir(&dir).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "toml") {
-            let s = load_scenario(&path).unwrap_or_else(|e| panic!("{e}"));
+            let s = load_sim_scenario(&path).unwrap_or_else(|e| panic!("{e}"));
             names.push(path.file_stem().unwrap().to_string_lossy().into_owned());
             // Round trip: the resolved scenario serialises and parses back identically.
-            let text = toml::to_string(&s).unwrap();
+            let text = s.to_toml().unwrap();
             assert_eq!(
-                Scenario::from_toml_str(&text, "round-trip").unwrap(),
+                SimScenario::from_toml_str(&text, "round-trip").unwrap(),
                 s,
                 "{}",
                 path.display()
@@ -36,7 +37,7 @@ fn every_scenario_file_parses_and_validates() {
 
 #[test]
 fn defaults_are_the_papers_and_the_authors_settings() {
-    let s = Scenario::from_toml_str("name = \"x\"\n[patient]\n", "min.toml").unwrap();
+    let s = SimScenario::from_toml_str("name = \"x\"\n[patient]\n", "min.toml").unwrap();
     let g = &s.gains;
     assert_eq!((g.force.kp, g.force.ki, g.force.kd), (3e-4, 3e-5, 3e-5));
     assert_eq!(
@@ -324,7 +325,7 @@ fn broken_files_name_the_file_the_key_and_what_is_allowed() {
         ),
     ];
     for (what, text, kind, key, says) in cases {
-        let err = Scenario::from_toml_str(&text, "broken.toml").expect_err(what);
+        let err = SimScenario::from_toml_str(&text, "broken.toml").expect_err(what);
         let shown = err.to_string();
         assert!(
             shown.starts_with("broken.toml"),
@@ -349,7 +350,7 @@ fn broken_files_name_the_file_the_key_and_what_is_allowed() {
 
 #[test]
 fn a_missing_file_is_a_read_error_naming_it() {
-    let err = load_scenario(std::path::Path::new("scenarios/does-not-exist.toml")).unwrap_err();
+    let err = load_sim_scenario(std::path::Path::new("scenarios/does-not-exist.toml")).unwrap_err();
     assert!(matches!(err, ConfigError::Read { .. }));
     assert!(err.to_string().contains("does-not-exist.toml"));
 }
@@ -371,14 +372,14 @@ fn a_gains_file_cannot_carry_a_safety_limit_and_limits_have_their_own_table() {
     }
     std::fs::remove_dir_all(&dir).ok();
     // In a scenario the limit is `[limits] f_crit_n`, and F_max must stay below it.
-    let s = Scenario::from_toml_str(
+    let s = SimScenario::from_toml_str(
         "name = \"x\"\n[patient]\n[limits]\nf_crit_n = 28\n",
         "l.toml",
     );
     let e = s.unwrap_err();
     assert!(e.to_string().contains("gains.force.f_max_n"), "{e}");
     assert!(e.to_string().contains("limits.f_crit_n (28)"), "{e}");
-    let s = Scenario::from_toml_str(
+    let s = SimScenario::from_toml_str(
         "name = \"x\"\n[patient]\n[limits]\nf_crit_n = 28\n[gains.force]\nf_max_n = 25\n",
         "l.toml",
     )

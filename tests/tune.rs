@@ -4,9 +4,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use spinetwin_core::config::{Scenario, load_scenario};
-use spinetwin_core::metrics::check_expect;
+use spinetwin_sim::expect::check_expect;
 use spinetwin_sim::scan::run_sim_scan;
+use spinetwin_sim::scenario::{SimScenario, load_sim_scenario};
 use spinetwin_sim::tune::{Shard, TuneOutcome, TuneRun, TuneSpace};
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -17,8 +17,8 @@ fn root() -> PathBuf {
 
 /// A shortened copy of a shipped scenario (150 mm of the lumbar spine, 1 mm breathing)
 /// with poor gains: force Kp ten times too small, lateral gains five times too small.
-fn poor(name: &str, length_mm: f64) -> Scenario {
-    let mut s = load_scenario(&root().join("scenarios").join(format!("{name}.toml"))).unwrap();
+fn poor(name: &str, length_mm: f64) -> SimScenario {
+    let mut s = load_sim_scenario(&root().join("scenarios").join(format!("{name}.toml"))).unwrap();
     s.scan.length_mm = Some(length_mm);
     s.expect.top_level = None;
     s.patient.breathing.amplitude_mm = 1.0;
@@ -38,7 +38,7 @@ fn space(text_changes: &[(&str, &str)]) -> TuneSpace {
 
 fn run(
     space: &TuneSpace,
-    scenarios: &[Scenario],
+    scenarios: &[SimScenario],
     budget: usize,
     shard: Option<Shard>,
     recorded: HashMap<String, spinetwin_sim::tune::Evaluation>,
@@ -131,7 +131,7 @@ fn the_cli_writes_gains_that_scan_accepts_and_a_report_and_plot() {
     std::fs::create_dir_all(&dir).unwrap();
     let s = poor("phantom", 30.0);
     let scenario = dir.join("short.toml");
-    std::fs::write(&scenario, toml::to_string(&s).unwrap()).unwrap();
+    std::fs::write(&scenario, s.to_toml().unwrap()).unwrap();
     let space_file = dir.join("space.toml");
     let text = std::fs::read_to_string(root().join("examples/tune/space.toml"))
         .unwrap()

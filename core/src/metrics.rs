@@ -2,11 +2,10 @@
 //! from the image centre, force tracking, contact loss, scanned length, and perception
 //! accuracy against ground truth where the frames carry it.
 
-use crate::config::Expect;
 use crate::controller::CycleRecord;
 use crate::probe::ProbeGeometry;
 use crate::procedure::ScanState;
-use crate::scan_loop::{FrameRecord, ScanObserver, ScanOutcome};
+use crate::scan_loop::{FrameRecord, ScanObserver};
 use serde::Serialize;
 
 /// Mean, mean absolute value and (population) standard deviation of a sample.
@@ -251,90 +250,6 @@ impl ScanObserver for MetricsCollector {
             self.contact_run_s = 0.0;
         }
     }
-}
-
-/// One unmet pass criterion.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct ExpectFailure {
-    /// The `[expect]` key.
-    pub key: &'static str,
-    /// What was measured (text).
-    pub measured: String,
-    /// What was required.
-    pub required: String,
-}
-
-fn at_most(
-    key: &'static str,
-    measured: Option<f64>,
-    bound: Option<f64>,
-    out: &mut Vec<ExpectFailure>,
-) {
-    if let Some(b) = bound {
-        match measured {
-            Some(m) if m <= b => {}
-            m => out.push(ExpectFailure {
-                key,
-                measured: m.map_or("nothing".to_owned(), |m| format!("{m:.3}")),
-                required: format!("at most {b}"),
-            }),
-        }
-    }
-}
-
-/// Check a scan against its scenario's `[expect]` criteria; empty means it passed.
-pub fn check_expect(
-    expect: &Expect,
-    outcome: &ScanOutcome,
-    metrics: &ScanMetrics,
-    top: Option<crate::anatomy::VertebraLevel>,
-) -> Vec<ExpectFailure> {
-    let mut out = Vec::new();
-    if expect.completed && !outcome.completed() {
-        let why = outcome
-            .abort_reason
-            .as_ref()
-            .map_or("not finished".to_owned(), |r| r.to_string());
-        out.push(ExpectFailure {
-            key: "completed",
-            measured: why,
-            required: "a completed scan".into(),
-        });
-    }
-    at_most(
-        "deviation_mean_abs_mm",
-        metrics.deviation_mm.map(|s| s.mean_abs),
-        expect.deviation_mean_abs_mm,
-        &mut out,
-    );
-    at_most(
-        "force_rms_error_n",
-        metrics.force_rms_error_n,
-        expect.force_rms_error_n,
-        &mut out,
-    );
-    at_most(
-        "force_max_n",
-        metrics.force_max_n,
-        expect.force_max_n,
-        &mut out,
-    );
-    at_most(
-        "contact_lost_max_s",
-        Some(metrics.contact_lost_max_s),
-        expect.contact_lost_max_s,
-        &mut out,
-    );
-    if let Some(required) = expect.top_level
-        && top.is_none_or(|t| t < required)
-    {
-        out.push(ExpectFailure {
-            key: "top_level",
-            measured: top.map_or("none".to_owned(), |t| t.to_string()),
-            required: format!("{required} or above"),
-        });
-    }
-    out
 }
 
 #[cfg(test)]

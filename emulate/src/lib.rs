@@ -14,7 +14,6 @@ mod sonoptek;
 use controller::{Controller, Snapshot};
 use net::{Conn, accept_all, listen};
 use serialport::SerialPort;
-use spinetwin_core::config::Scenario;
 use spinetwin_core::hal::Mounting;
 use spinetwin_protocols::ft300::stream::{encode_frame, start_stream_command};
 use spinetwin_protocols::ft300::urcap::format_tuple;
@@ -23,6 +22,7 @@ use spinetwin_protocols::igtl::image;
 use spinetwin_protocols::ur::Generation;
 use spinetwin_sim::error::SimError;
 use spinetwin_sim::rig::SimRig;
+use spinetwin_sim::scenario::SimScenario;
 use std::io::{Read, Write};
 use std::net::{IpAddr, Ipv4Addr, TcpListener};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -160,7 +160,7 @@ struct Listeners {
 
 impl Emulator {
     /// Bind the ports and start the twin of `scenario` in real time.
-    pub fn start(scenario: &Scenario, cfg: &EmulatorConfig) -> Result<Self, SimError> {
+    pub fn start(scenario: &SimScenario, cfg: &EmulatorConfig) -> Result<Self, SimError> {
         let io = |what: &str, e: std::io::Error| SimError::Emulator {
             detail: format!("{what}: {e}"),
         };

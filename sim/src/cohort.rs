@@ -2,10 +2,11 @@
 //! drawn at random from a straight spine (phantom-like) to severe double curves, with
 //! varied height, sagittal profile and tissue. Every image made from them is synthetic.
 
+use crate::scenario::SimScenario;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use spinetwin_core::anatomy::VertebraLevel;
-use spinetwin_core::config::{Curve, Patient, RegionPair, Scenario, Side};
+use spinetwin_core::config::{Curve, Patient, RegionPair, Side};
 
 /// The curve shapes a cohort draws from, as (upper, apex, lower) level indices (S1 = 0,
 /// L5 = 1, ..., L1 = 5, T12 = 6, ..., T1 = 17).
@@ -23,7 +24,7 @@ fn level(index: usize) -> VertebraLevel {
 
 /// Patient `index` of the cohort `seed`: the first of every five is straight with even
 /// tissue (a phantom), the others have one or two curves of 10-65 deg.
-pub fn cohort_patient(seed: u64, index: usize) -> Scenario {
+pub fn cohort_patient(seed: u64, index: usize) -> SimScenario {
     let mut rng =
         ChaCha8Rng::seed_from_u64(seed.wrapping_mul(1_000_003).wrapping_add(index as u64));
     let shape = SHAPES[index % SHAPES.len()];
@@ -78,7 +79,7 @@ pub fn cohort_patient(seed: u64, index: usize) -> Scenario {
         ..Patient::default()
     };
     let name = format!("cohort{seed}-{index:02}");
-    Scenario::new(
+    SimScenario::new(
         &name,
         seed.wrapping_mul(7919).wrapping_add(index as u64),
         patient,
@@ -91,7 +92,7 @@ mod tests {
 
     #[test]
     fn cohorts_span_straight_to_severe_and_are_valid() {
-        let c: Vec<Scenario> = (0..15).map(|i| cohort_patient(1, i)).collect();
+        let c: Vec<SimScenario> = (0..15).map(|i| cohort_patient(1, i)).collect();
         for s in &c {
             s.check(&s.name).unwrap();
         }

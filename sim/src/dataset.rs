@@ -5,12 +5,12 @@ use crate::anatomy::Anatomy;
 use crate::image_truth::rendered_frame_truth;
 use crate::render::{RenderParams, Renderer, Scene, probe_on_skin};
 use crate::rig::sub_seed;
+use crate::scenario::SimScenario;
 use image::GrayImage;
 use nalgebra::Isometry3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use spinetwin_core::config::Scenario;
 use spinetwin_core::probe::ProbeGeometry;
 use std::io::Write;
 use std::path::Path;
@@ -75,7 +75,7 @@ fn pose_array(p: &Isometry3<f64>) -> [f64; 7] {
 /// Write the sweeps of one scenario into `dir` (frames under `frames/`), appending to
 /// `labels`. Frames are `step` metres apart along the spine. Returns the frame count.
 pub fn export_scenario(
-    scenario: &Scenario,
+    scenario: &SimScenario,
     dir: &Path,
     step: f64,
     labels: &mut impl Write,

@@ -1,11 +1,11 @@
 //! The Robotiq FT300 model: sensor frame, bias, noise, 100 Hz sampling and injected
 //! faults; and the driver side that turns raw readings into TCP-frame wrenches.
 
+use crate::config::{Fault, FaultKind, FtConfig};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
-use spinetwin_core::config::{Fault, FaultKind, FtConfig};
 use spinetwin_core::hal::{Wrench, WrenchSample};
 
 /// Distance from the tool flange to the FT300's measuring origin (m): half its 37.5 mm height.

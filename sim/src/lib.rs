@@ -6,9 +6,11 @@
 
 pub mod anatomy;
 pub mod cohort;
+pub mod config;
 pub mod contact;
 pub mod dataset;
 pub mod error;
+pub mod expect;
 pub mod ft300;
 pub mod image_truth;
 pub mod manual;
@@ -18,4 +20,5 @@ pub mod render;
 pub mod rig;
 pub mod robot;
 pub mod scan;
+pub mod scenario;
 pub mod tune;

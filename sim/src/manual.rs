@@ -7,11 +7,11 @@ use crate::oracle::OracleLocalizer;
 use crate::render::probe_on_skin;
 use crate::rig::{SimRig, sub_seed};
 use crate::scan::{SimScanResult, measure};
+use crate::scenario::SimScenario;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use spinetwin_core::anatomy::typical_level_at;
-use spinetwin_core::config::Scenario;
 use spinetwin_core::controller::CycleRecord;
 use spinetwin_core::hal::{ArmState, JointState, Twist, WrenchSample};
 use spinetwin_core::localizer::Localizer;
@@ -57,7 +57,7 @@ impl Default for SonographerModel {
 /// Run the manual sweep of `scenario` (oracle localizer, the same truth and metrics as
 /// the robotic scan); every frame and cycle also goes to `observer`.
 pub fn run_manual_scan(
-    scenario: &Scenario,
+    scenario: &SimScenario,
     model: &SonographerModel,
     observer: &mut dyn ScanObserver,
 ) -> Result<SimScanResult, SimError> {

@@ -1,11 +1,11 @@
 //! The oracle localizer: the simulation's truth beside a frame, with noise and outliers,
 //! as a network would report it. For control-only tests; it never looks at the pixels.
 
+use crate::config::OracleConfig;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use spinetwin_core::anatomy::RegionClass;
-use spinetwin_core::config::OracleConfig;
 use spinetwin_core::hal::UltrasoundFrame;
 use spinetwin_core::localizer::{Detection, LocalizeError, Localizer, RegionProbabilities};
 use spinetwin_core::truth::FrameTruth;

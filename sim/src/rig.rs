@@ -8,8 +8,8 @@ use crate::ft300::Ft300;
 use crate::image_truth::{frame_truth, rendered_frame_truth};
 use crate::render::{RenderParams, Renderer, Scene};
 use crate::robot::{TCP_OFFSET, Ur5};
+use crate::scenario::SimScenario;
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use spinetwin_core::config::Scenario;
 use spinetwin_core::hal::{
     Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, ImagingSettings,
     SpeedCommand, Twist, UltrasoundFrame, WrenchSample,
@@ -100,7 +100,7 @@ pub fn start_pose(
 
 impl SimRig {
     /// Build the rig for a scenario: anatomy, patient placement, arm at the start pose.
-    pub fn new(scenario: &Scenario) -> Result<Self, SimError> {
+    pub fn new(scenario: &SimScenario) -> Result<Self, SimError> {
         let anatomy = Anatomy::generate(&scenario.patient);
         let base_from_patient0 = base_from_patient_rest(&anatomy);
         let sim = &scenario.sim;

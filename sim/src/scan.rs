@@ -5,8 +5,8 @@ use crate::error::SimError;
 use crate::oracle::OracleLocalizer;
 use crate::rig::{FrameContact, SimHandles, SimRig, sub_seed};
 use crate::robot::ArmDiagnostics;
+use crate::scenario::SimScenario;
 use spinetwin_core::anatomy::{VertebraLevel, typical_level_at};
-use spinetwin_core::config::Scenario;
 use spinetwin_core::controller::CycleRecord;
 use spinetwin_core::localizer::Localizer;
 use spinetwin_core::probe::ProbeGeometry;
@@ -130,14 +130,14 @@ pub(crate) fn measure(
 }
 
 /// The scenario's oracle localizer (ground truth with the noise of `[sim.oracle]`).
-pub fn oracle_for(scenario: &Scenario) -> OracleLocalizer {
+pub fn oracle_for(scenario: &SimScenario) -> OracleLocalizer {
     OracleLocalizer::new(scenario.sim.oracle, sub_seed(scenario.seed, 2))
 }
 
 /// Run one scan of `scenario` with the oracle localizer; every event also goes to
 /// `observer` (progress, logging).
 pub fn run_sim_scan(
-    scenario: &Scenario,
+    scenario: &SimScenario,
     observer: &mut dyn ScanObserver,
 ) -> Result<SimScanResult, SimError> {
     run_sim_scan_with(scenario, &mut oracle_for(scenario), observer)
@@ -145,7 +145,7 @@ pub fn run_sim_scan(
 
 /// Run one scan with any localizer.
 pub fn run_sim_scan_with(
-    scenario: &Scenario,
+    scenario: &SimScenario,
     localizer: &mut dyn Localizer,
     observer: &mut dyn ScanObserver,
 ) -> Result<SimScanResult, SimError> {
@@ -154,7 +154,7 @@ pub fn run_sim_scan_with(
 
 /// Run one scan with any localizer, through a device layer (a recorder) when one is given.
 pub fn run_sim_scan_recorded(
-    scenario: &Scenario,
+    scenario: &SimScenario,
     localizer: &mut dyn Localizer,
     observer: &mut dyn ScanObserver,
     layer: Option<&dyn DeviceLayer>,

@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use clap::Args;
-use spinetwin_core::config::load_scenario;
+use spinetwin_sim::scenario::load_sim_scenario;
 use std::path::PathBuf;
 
 /// Arguments of `spinetwin check`.
@@ -21,11 +21,11 @@ pub struct CheckArgs {
 pub fn run(args: CheckArgs) -> Result<()> {
     let mut failed = 0usize;
     for f in &args.files {
-        match load_scenario(f) {
+        match load_sim_scenario(f) {
             Ok(s) => {
                 println!("ok   {} ({})", f.display(), s.name);
                 if args.resolved {
-                    println!("{}", toml::to_string_pretty(&s)?);
+                    println!("{}", s.to_toml()?);
                 }
             }
             Err(e) => {

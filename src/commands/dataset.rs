@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use spinetwin_core::config::load_scenario;
+use spinetwin_sim::scenario::load_sim_scenario;
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -42,7 +42,7 @@ pub fn run(args: DatasetArgs) -> Result<()> {
     let mut total = 0;
     let mut scenarios = Vec::new();
     for path in &args.scenarios {
-        scenarios.push(load_scenario(path)?);
+        scenarios.push(load_sim_scenario(path)?);
     }
     if let Some(n) = args.cohort {
         let dir = args.out.join("patients");
@@ -50,7 +50,7 @@ pub fn run(args: DatasetArgs) -> Result<()> {
         for i in 0..n {
             let s = spinetwin_sim::cohort::cohort_patient(args.cohort_seed, i);
             let path = dir.join(format!("{}.toml", s.name));
-            std::fs::write(&path, toml::to_string(&s)?)
+            std::fs::write(&path, s.to_toml()?)
                 .with_context(|| format!("writing {}", path.display()))?;
             scenarios.push(s);
         }

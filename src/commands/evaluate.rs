@@ -4,12 +4,12 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use image::{Rgb, RgbImage};
-use spinetwin_core::config::load_scenario;
 use spinetwin_core::procedure::ScanState;
 use spinetwin_core::report::ScanReport;
 use spinetwin_core::scan_loop::{FrameRecord, ScanObserver};
 use spinetwin_sim::manual::run_manual_scan;
 use spinetwin_sim::scan::run_sim_scan;
+use spinetwin_sim::scenario::load_sim_scenario;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -84,7 +84,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         "scenario,operator,deviation_mean_px,deviation_mean_abs_mm,deviation_std_px,deviation_std_mm,force_rms_error_n,force_max_n,spa_measured_deg,spa_true_deg\n",
     );
     for path in &args.scenarios {
-        let s = load_scenario(path)?;
+        let s = load_sim_scenario(path)?;
         let (mut cr, mut cm) = (Columns::default(), Columns::default());
         let robot = run_sim_scan(&s, &mut cr).context("robotic scan")?.report;
         let manual = run_manual_scan(&s, &Default::default(), &mut cm)

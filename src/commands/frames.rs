@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use spinetwin_core::config::load_scenario;
+use spinetwin_sim::scenario::load_sim_scenario;
 use std::path::PathBuf;
 
 /// Arguments of `spinetwin frames`.
@@ -18,8 +18,8 @@ pub struct FramesArgs {
 
 /// Run the subcommand.
 pub fn run(args: FramesArgs) -> Result<()> {
-    let phantom = load_scenario(&args.scenarios.join("phantom.toml"))?;
-    let moderate = load_scenario(&args.scenarios.join("moderate.toml"))?;
+    let phantom = load_sim_scenario(&args.scenarios.join("phantom.toml"))?;
+    let moderate = load_sim_scenario(&args.scenarios.join("moderate.toml"))?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     for e in spinetwin_sim::render::examples(&phantom, &moderate) {

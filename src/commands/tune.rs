@@ -4,7 +4,8 @@
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use spinetwin_core::config::{Gains, load_gains, load_scenario};
+use spinetwin_core::config::{Gains, load_gains};
+use spinetwin_sim::scenario::load_sim_scenario;
 use spinetwin_sim::tune::{
     Shard, TuneRun, TuneSpace, convergence_png, read_results, report_markdown, write_results,
 };
@@ -106,7 +107,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
     let scenarios = a
         .scenarios
         .iter()
-        .map(|p| load_scenario(p))
+        .map(|p| load_sim_scenario(p))
         .collect::<Result<Vec<_>, _>>()?;
     let start: Gains = match &a.start {
         Some(p) => load_gains(p)?,

@@ -8,8 +8,7 @@ mod limits;
 mod localizer;
 mod patient;
 mod scan;
-mod sim;
-mod validate;
+pub mod validate;
 
 pub use error::ConfigError;
 pub use gains::{
@@ -18,8 +17,7 @@ pub use gains::{
 pub use limits::Limits;
 pub use localizer::{LocalizerConfig, LocalizerKind};
 pub use patient::{Breathing, Curve, Patient, RegionPair, Side};
-pub use scan::{Expect, ProbeConfig, ScanConfig, Workspace};
-pub use sim::{Fault, FaultKind, FtConfig, OracleConfig, SimConfig};
+pub use scan::{ProbeConfig, ScanConfig, Workspace};
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -50,15 +48,36 @@ pub struct Scenario {
     /// Safety limits (F_crit).
     #[serde(default)]
     pub limits: Limits,
-    /// Pass criteria for tests and tuning.
-    #[serde(default)]
-    pub expect: Expect,
-    /// Simulation backend settings.
-    #[serde(default)]
-    pub sim: SimConfig,
     /// Which localizer the scan uses.
     #[serde(default)]
     pub localizer: LocalizerConfig,
+    /// A scenario file's `[sim]` table: the simulation backend's own settings, parsed
+    /// and checked by `spinetwin-sim` (`SimScenario`). The core keeps nothing of it, so a
+    /// real-rig scan never carries the simulator's settings or fault injections.
+    #[serde(default, rename = "sim", skip_serializing)]
+    sim_table: NotTheCores,
+    /// A scenario file's `[expect]` table: pass criteria for tests and tuning, parsed by
+    /// `spinetwin-sim`; the core keeps nothing of it.
+    #[serde(default, rename = "expect", skip_serializing)]
+    expect_table: NotTheCores,
+}
+
+/// A table of a scenario file that the core does not read: accepted, and nothing of it
+/// kept (so two scenarios are equal whatever such tables their files had).
+#[derive(Clone, Copy, Debug, Default)]
+struct NotTheCores;
+
+impl PartialEq for NotTheCores {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl<'de> Deserialize<'de> for NotTheCores {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        serde::de::IgnoredAny::deserialize(d)?;
+        Ok(Self)
+    }
 }
 
 impl Scenario {
@@ -73,9 +92,9 @@ impl Scenario {
             probe: ProbeConfig::default(),
             gains: Gains::default(),
             limits: Limits::default(),
-            expect: Expect::default(),
-            sim: SimConfig::default(),
             localizer: LocalizerConfig::default(),
+            sim_table: NotTheCores,
+            expect_table: NotTheCores,
         }
     }
 

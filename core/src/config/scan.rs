@@ -144,35 +144,3 @@ impl Default for ProbeConfig {
         }
     }
 }
-
-/// Pass criteria a scan of this scenario must meet (used by tests and tuning).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Expect {
-    /// The scan must complete (reach its top and retract) rather than abort.
-    pub completed: bool,
-    /// Upper bound on the mean absolute deviation of the spinous process from the image
-    /// centre (mm), from ground truth.
-    pub deviation_mean_abs_mm: Option<f64>,
-    /// Upper bound on the force RMS error during the climb (N).
-    pub force_rms_error_n: Option<f64>,
-    /// Upper bound on the largest contact force (N).
-    pub force_max_n: Option<f64>,
-    /// Upper bound on the longest contact loss during the climb (s).
-    pub contact_lost_max_s: Option<f64>,
-    /// The level the scan must reach.
-    pub top_level: Option<VertebraLevel>,
-}
-
-impl Default for Expect {
-    fn default() -> Self {
-        Self {
-            completed: true,
-            deviation_mean_abs_mm: None,
-            force_rms_error_n: None,
-            force_max_n: None,
-            contact_lost_max_s: None,
-            top_level: None,
-        }
-    }
-}

@@ -5,14 +5,15 @@ use crate::anatomy::VertebraLevel;
 
 /// One value outside its allowed range.
 #[derive(Debug, Clone, PartialEq)]
-pub(crate) struct Violation {
+pub struct Violation {
     key: String,
     value: String,
     allowed: String,
 }
 
 impl Violation {
-    pub(crate) fn into_error(self, file: &str) -> ConfigError {
+    /// As the error of the file `file`.
+    pub fn into_error(self, file: &str) -> ConfigError {
         ConfigError::Invalid {
             file: file.to_owned(),
             key: self.key,
@@ -22,9 +23,11 @@ impl Violation {
     }
 }
 
-type Check = Result<(), Violation>;
+/// A range check's result.
+pub type Check = Result<(), Violation>;
 
-fn violation(key: &str, value: impl ToString, allowed: impl ToString) -> Violation {
+/// `key` = `value` is not allowed; `allowed` says what is.
+pub fn violation(key: &str, value: impl ToString, allowed: impl ToString) -> Violation {
     Violation {
         key: key.to_owned(),
         value: value.to_string(),
@@ -33,7 +36,7 @@ fn violation(key: &str, value: impl ToString, allowed: impl ToString) -> Violati
 }
 
 /// `lo <= v <= hi`, finite.
-fn within(key: &str, v: f64, lo: f64, hi: f64) -> Check {
+pub fn within(key: &str, v: f64, lo: f64, hi: f64) -> Check {
     if v.is_finite() && (lo..=hi).contains(&v) {
         Ok(())
     } else {
@@ -42,7 +45,7 @@ fn within(key: &str, v: f64, lo: f64, hi: f64) -> Check {
 }
 
 /// `lo < v <= hi`, finite.
-fn above(key: &str, v: f64, lo: f64, hi: f64) -> Check {
+pub fn above(key: &str, v: f64, lo: f64, hi: f64) -> Check {
     if v.is_finite() && v > lo && v <= hi {
         Ok(())
     } else {
@@ -98,8 +101,7 @@ impl Scenario {
         self.validate_patient()?;
         self.validate_gains()?;
         self.validate_scan()?;
-        self.validate_limits()?;
-        self.validate_sim()
+        self.validate_limits()
     }
 
     /// The command-boundary limits, and the scan's own settings against them, so a
@@ -360,55 +362,5 @@ impl Scenario {
             0.0,
             100.0,
         )
-    }
-
-    fn validate_sim(&self) -> Check {
-        let s = &self.sim;
-        within("sim.physics_hz", s.physics_hz, 500.0, 10000.0)?;
-        within("sim.start_gap_mm", s.start_gap_mm, 1.0, 100.0)?;
-        within("sim.friction_mu", s.friction_mu, 0.0, 1.0)?;
-        within(
-            "sim.contact_damping_s_per_m",
-            s.contact_damping_s_per_m,
-            0.0,
-            100.0,
-        )?;
-        within("sim.ft.rate_hz", s.ft.rate_hz, 1.0, s.physics_hz)?;
-        within("sim.ft.noise_n", s.ft.noise_n, 0.0, 10.0)?;
-        within("sim.ft.noise_nm", s.ft.noise_nm, 0.0, 1.0)?;
-        within("sim.ft.bias_n", s.ft.bias_n, 0.0, 50.0)?;
-        within("sim.ft.bias_nm", s.ft.bias_nm, 0.0, 5.0)?;
-        within("sim.ft.mount_yaw_deg", s.ft.mount_yaw_deg, -360.0, 360.0)?;
-        within("sim.oracle.noise_px", s.oracle.noise_px, 0.0, 200.0)?;
-        within("sim.oracle.outlier_rate", s.oracle.outlier_rate, 0.0, 1.0)?;
-        for (key, r) in [
-            ("sim.oracle.confidence", s.oracle.confidence),
-            ("sim.oracle.gap_confidence", s.oracle.gap_confidence),
-        ] {
-            if !(r.iter().all(|v| (0.0..=1.0).contains(v)) && r[0] <= r[1]) {
-                return Err(violation(
-                    key,
-                    format!("[{}, {}]", r[0], r[1]),
-                    "[min, max] with 0 <= min <= max <= 1",
-                ));
-            }
-        }
-        above("sim.oracle.slab_mm", s.oracle.slab_mm, 0.0, 20.0)?;
-        for (i, f) in s.fault.iter().enumerate() {
-            within(&format!("sim.fault[{i}].at_s"), f.at_s, 0.0, 1e5)?;
-            within(
-                &format!("sim.fault[{i}].duration_s"),
-                f.duration_s,
-                0.0,
-                1e5,
-            )?;
-            within(
-                &format!("sim.fault[{i}].magnitude_n"),
-                f.magnitude_n,
-                -1000.0,
-                1000.0,
-            )?;
-        }
-        Ok(())
     }
 }

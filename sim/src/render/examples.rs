@@ -3,8 +3,8 @@
 use super::{RenderParams, Renderer, Scene};
 use crate::anatomy::Anatomy;
 use crate::contact::probe_on_skin;
+use crate::scenario::SimScenario;
 use nalgebra::Isometry3;
-use spinetwin_core::config::Scenario;
 
 /// One example: a file stem, a caption and the frame (640x480 grey).
 pub struct Example {
@@ -32,7 +32,7 @@ fn frame(a: &Anatomy, pose: &Isometry3<f64>, seed: u64) -> Vec<u8> {
 }
 
 /// The five README examples, from the phantom and moderate scenarios.
-pub fn examples(phantom: &Scenario, moderate: &Scenario) -> Vec<Example> {
+pub fn examples(phantom: &SimScenario, moderate: &SimScenario) -> Vec<Example> {
     let p = Anatomy::generate(&phantom.patient);
     let m = Anatomy::generate(&moderate.patient);
     let at = |a: &Anatomy, i: usize| a.vertebrae[i].sp_tip;

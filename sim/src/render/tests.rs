@@ -3,8 +3,9 @@
 use super::*;
 use crate::anatomy::Anatomy;
 use crate::image_truth::{frame_truth, rendered_frame_truth};
+use crate::scenario::SimScenario;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
-use spinetwin_core::config::{Patient, Scenario};
+use spinetwin_core::config::Patient;
 use spinetwin_core::probe::ProbeGeometry;
 use std::sync::OnceLock;
 
@@ -17,7 +18,7 @@ fn fixture() -> &'static Fixture {
     static F: OnceLock<Fixture> = OnceLock::new();
     F.get_or_init(|| {
         let text = include_str!("../../../scenarios/moderate.toml");
-        let sc = Scenario::from_toml_str(text, "moderate.toml").unwrap();
+        let sc = SimScenario::from_toml_str(text, "moderate.toml").unwrap();
         let anatomy = Anatomy::generate(&sc.patient);
         let renderer = Renderer::new(
             Scene::new(&anatomy).unwrap(),

@@ -3,9 +3,10 @@
 use super::objective::{INFEASIBLE, ScenarioResult, aggregate, scenario_result};
 use super::space::{TuneSpace, set_param};
 use crate::scan::run_sim_scan;
+use crate::scenario::SimScenario;
 use cmaes::{CMAESOptions, DVector};
 use serde::{Deserialize, Serialize};
-use spinetwin_core::config::{Gains, Scenario};
+use spinetwin_core::config::Gains;
 use std::collections::HashMap;
 use std::io::{BufRead, Write};
 use std::path::Path;
@@ -97,7 +98,7 @@ pub struct TuneRun<'a> {
     /// The search space.
     pub space: &'a TuneSpace,
     /// The cohort.
-    pub scenarios: &'a [Scenario],
+    pub scenarios: &'a [SimScenario],
     /// The gains the search starts from (and every unlisted gain keeps).
     pub start: Gains,
     /// Maximum number of candidate evaluations (besides the start).
@@ -122,7 +123,7 @@ impl TuneRun<'_> {
         for (p, v) in self.space.param.iter().zip(&values) {
             set_param(&mut s, &p.name, *v);
         }
-        (values, s.gains)
+        (values, s.scenario.gains)
     }
 
     /// Evaluate gains (with the candidate's scan settings) on every scenario.

@@ -89,18 +89,20 @@ pub struct ScanArgs {
     pub connect: Option<String>,
 }
 
-/// The MCAP recorder `--record FILE` asks for, with the scenario stored in it.
+/// The MCAP recorder `--record FILE` asks for, with the scenario (TOML) stored in it.
 pub fn open_recorder(
     args: &ScanArgs,
-    scenario: &spinetwin_core::config::Scenario,
+    scenario_toml: &str,
 ) -> Result<Option<Recorder<std::io::BufWriter<std::fs::File>>>> {
     let Some(path) = &args.record else {
         return Ok(None);
     };
     let file =
         std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let text = toml::to_string(scenario).context("the scenario as TOML")?;
-    Ok(Some(Recorder::new(std::io::BufWriter::new(file), &text)?))
+    Ok(Some(Recorder::new(
+        std::io::BufWriter::new(file),
+        scenario_toml,
+    )?))
 }
 
 /// Where `--rrd`, `--spawn` or `--connect` send the Rerun stream, if anywhere.

@@ -42,11 +42,7 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
             "the oracle reads the simulation's truth; real frames have none: use --localizer model"
         );
     }
-    let mut localizer = localizer_arg::build(
-        Some(LocalizerChoice::Model),
-        args.model.as_deref(),
-        &mut scenario,
-    )?;
+    let mut localizer = localizer_arg::network(args.model.as_deref(), &scenario)?;
     println!("connecting to rig `{}` ({})", rig.name, rig_path.display());
     let mut hw = HwRig::connect(&rig, WallClock::new())
         .context("connecting to the rig; nothing was moved")?;
@@ -95,7 +91,10 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
     let mut viz = rerun_sink(args)
         .map(|s| crate::viz::RerunLogger::new(&s, geometry, None, true))
         .transpose()?;
-    let recorder = open_recorder(args, &scenario)?;
+    let recorder = open_recorder(
+        args,
+        &toml::to_string(&scenario).context("the scenario as TOML")?,
+    )?;
     let mut clock = hw.clock;
     let wall = Instant::now();
     let session = {

@@ -24,7 +24,15 @@ pub fn run(args: ScanArgs) -> Result<()> {
     }
     match args.backend {
         Backend::Replay => replay::run(&args),
-        Backend::Hw => hw::run(&args, scenario),
+        Backend::Hw => {
+            if !scenario.sim.fault.is_empty() {
+                eprintln!(
+                    "  note: the scenario's [[sim.fault]] entries are the simulator's; a real rig gets none of them"
+                );
+            }
+            // The rig gets the core's scenario only: no `[sim]`, no `[expect]`.
+            hw::run(&args, scenario.scenario)
+        }
         Backend::Sim => sim::run(&args, scenario),
     }
 }

@@ -5,9 +5,9 @@ use super::args::{ScanArgs, rerun_sink};
 use super::summary::{print_summary, write_report};
 use crate::localizer_arg;
 use anyhow::{Context, Result};
-use spinetwin_core::config::Scenario;
 use spinetwin_core::report::{ReportContext, ScanReport};
 use spinetwin_recording::replay::{Recording, replay_scan};
+use spinetwin_sim::scenario::{SimScenario, load_sim_scenario};
 use std::time::Instant;
 
 /// Run the replay.
@@ -20,8 +20,8 @@ pub fn run(args: &ScanArgs) -> Result<()> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {shown}"))?;
     let recording = Recording::read(&bytes, &shown)?;
     let mut scenario = match &args.scenario {
-        Some(p) => spinetwin_core::config::load_scenario(p)?,
-        None => Scenario::from_toml_str(&recording.scenario_toml, &format!("{shown} (config)"))?,
+        Some(p) => load_sim_scenario(p)?,
+        None => SimScenario::from_toml_str(&recording.scenario_toml, &format!("{shown} (config)"))?,
     };
     if let Some(g) = &args.gains {
         scenario.gains = spinetwin_core::config::load_gains(g)?;

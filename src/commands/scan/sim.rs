@@ -6,12 +6,12 @@ use super::summary::{angles_text, print_summary, write_report};
 use crate::localizer_arg;
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use spinetwin_core::config::Scenario;
 use spinetwin_core::controller::CycleRecord;
 use spinetwin_core::procedure::Transition;
 use spinetwin_core::scan_loop::{DeviceLayer, ScanObserver};
 use spinetwin_sim::anatomy::Anatomy;
 use spinetwin_sim::scan::run_sim_scan_recorded;
+use spinetwin_sim::scenario::SimScenario;
 
 /// Drives the progress bar from the control loop's records.
 struct Progress {
@@ -92,7 +92,7 @@ fn patient_scene(anatomy: &Anatomy) -> crate::viz::PatientScene {
 }
 
 /// Run a simulated scan (robot or manual operator).
-pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
+pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<()> {
     let mut localizer = if args.operator == Operator::Robot {
         Some(localizer_arg::build(
             args.localizer,
@@ -145,7 +145,7 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
         truth_u: None,
     };
     let mut report_path = args.report.clone();
-    let recorder = open_recorder(args, &scenario)?;
+    let recorder = open_recorder(args, &scenario.to_toml().context("the scenario as TOML")?)?;
     if recorder.is_some() && args.operator == Operator::Manual {
         bail!("--record records the robot's devices; the manual sweep has none");
     }

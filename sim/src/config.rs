@@ -1,4 +1,9 @@
+//! The simulation backend's own settings (`[sim]` in a scenario file): physics, contact,
+//! the simulated FT300 and its injected faults, the oracle, rendering. The core never
+//! reads them; [`crate::scenario::SimScenario`] parses them beside the core's scenario.
+
 use serde::{Deserialize, Serialize};
+use spinetwin_core::config::validate::{Check, above, violation, within};
 
 /// A fault injected into the simulated force/torque sensor.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -127,4 +132,54 @@ impl Default for SimConfig {
             render: false,
         }
     }
+}
+
+/// Range checks on the `[sim]` table.
+pub(crate) fn validate(s: &SimConfig) -> Check {
+    within("sim.physics_hz", s.physics_hz, 500.0, 10000.0)?;
+    within("sim.start_gap_mm", s.start_gap_mm, 1.0, 100.0)?;
+    within("sim.friction_mu", s.friction_mu, 0.0, 1.0)?;
+    within(
+        "sim.contact_damping_s_per_m",
+        s.contact_damping_s_per_m,
+        0.0,
+        100.0,
+    )?;
+    within("sim.ft.rate_hz", s.ft.rate_hz, 1.0, s.physics_hz)?;
+    within("sim.ft.noise_n", s.ft.noise_n, 0.0, 10.0)?;
+    within("sim.ft.noise_nm", s.ft.noise_nm, 0.0, 1.0)?;
+    within("sim.ft.bias_n", s.ft.bias_n, 0.0, 50.0)?;
+    within("sim.ft.bias_nm", s.ft.bias_nm, 0.0, 5.0)?;
+    within("sim.ft.mount_yaw_deg", s.ft.mount_yaw_deg, -360.0, 360.0)?;
+    within("sim.oracle.noise_px", s.oracle.noise_px, 0.0, 200.0)?;
+    within("sim.oracle.outlier_rate", s.oracle.outlier_rate, 0.0, 1.0)?;
+    for (key, r) in [
+        ("sim.oracle.confidence", s.oracle.confidence),
+        ("sim.oracle.gap_confidence", s.oracle.gap_confidence),
+    ] {
+        if !(r.iter().all(|v| (0.0..=1.0).contains(v)) && r[0] <= r[1]) {
+            return Err(violation(
+                key,
+                format!("[{}, {}]", r[0], r[1]),
+                "[min, max] with 0 <= min <= max <= 1",
+            ));
+        }
+    }
+    above("sim.oracle.slab_mm", s.oracle.slab_mm, 0.0, 20.0)?;
+    for (i, f) in s.fault.iter().enumerate() {
+        within(&format!("sim.fault[{i}].at_s"), f.at_s, 0.0, 1e5)?;
+        within(
+            &format!("sim.fault[{i}].duration_s"),
+            f.duration_s,
+            0.0,
+            1e5,
+        )?;
+        within(
+            &format!("sim.fault[{i}].magnitude_n"),
+            f.magnitude_n,
+            -1000.0,
+            1000.0,
+        )?;
+    }
+    Ok(())
 }

@@ -1,0 +1,155 @@
+//! A scenario file as the simulation reads it: the core's [`Scenario`] (patient, scan,
+//! probe, gains, limits, localizer) and, beside it, the simulation's own `[sim]` table
+//! and the tests' `[expect]` criteria. One file holds all three; the core parses its
+//! part and ignores the other two tables, this crate parses those, each strict about
+//! its own keys, so a real-rig scan of the same file carries nothing of the simulator.
+
+use crate::config::{self, SimConfig};
+use crate::expect::Expect;
+use serde::{Deserialize, Serialize};
+use spinetwin_core::config::{ConfigError, Patient, Scenario, parse_toml};
+use std::ops::{Deref, DerefMut};
+use std::path::Path;
+
+/// A scenario with the simulation's settings and pass criteria beside it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimScenario {
+    /// What every backend reads.
+    pub scenario: Scenario,
+    /// The simulation backend's settings (`[sim]`).
+    pub sim: SimConfig,
+    /// Pass criteria for tests and tuning (`[expect]`).
+    pub expect: Expect,
+}
+
+/// The two tables of a scenario file the simulation owns; every other key is the
+/// core's (and checked by it).
+#[derive(Deserialize)]
+struct SimTables {
+    #[serde(default)]
+    sim: SimConfig,
+    #[serde(default)]
+    expect: Expect,
+}
+
+/// How a sim scenario is written: the core's keys, then `[sim]` and `[expect]`.
+#[derive(Serialize)]
+struct Written<'a> {
+    #[serde(flatten)]
+    scenario: &'a Scenario,
+    sim: &'a SimConfig,
+    expect: &'a Expect,
+}
+
+impl SimScenario {
+    /// A scenario for `patient` with every other setting at its default.
+    pub fn new(name: &str, seed: u64, patient: Patient) -> Self {
+        Self::from(Scenario::new(name, seed, patient))
+    }
+
+    /// Parse and validate scenario text; `origin` names it in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let scenario = Scenario::from_toml_str(text, origin)?;
+        let tables: SimTables = parse_toml(text, origin)?;
+        let s = Self {
+            scenario,
+            sim: tables.sim,
+            expect: tables.expect,
+        };
+        s.check(origin)?;
+        Ok(s)
+    }
+
+    /// Check every value, the core's and the simulation's; `origin` names the source.
+    pub fn check(&self, origin: &str) -> Result<(), ConfigError> {
+        self.scenario.check(origin)?;
+        config::validate(&self.sim).map_err(|v| v.into_error(origin))
+    }
+
+    /// The scenario as TOML, `[sim]` and `[expect]` included.
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(&Written {
+            scenario: &self.scenario,
+            sim: &self.sim,
+            expect: &self.expect,
+        })
+    }
+}
+
+impl From<Scenario> for SimScenario {
+    /// The core's scenario with the simulation's defaults beside it.
+    fn from(scenario: Scenario) -> Self {
+        Self {
+            scenario,
+            sim: SimConfig::default(),
+            expect: Expect::default(),
+        }
+    }
+}
+
+impl Deref for SimScenario {
+    type Target = Scenario;
+    fn deref(&self) -> &Scenario {
+        &self.scenario
+    }
+}
+
+impl DerefMut for SimScenario {
+    fn deref_mut(&mut self) -> &mut Scenario {
+        &mut self.scenario
+    }
+}
+
+/// Read, parse and validate a scenario file with its simulation tables.
+pub fn load_sim_scenario(path: &Path) -> Result<SimScenario, ConfigError> {
+    let origin = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        file: origin.clone(),
+        source,
+    })?;
+    SimScenario::from_toml_str(&text, &origin)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    const FILE: &str = "name = \"x\"\n[patient]\nheight_m = 1.7\n[sim]\nphysics_hz = 1000\n\
+                        [[sim.fault]]\nkind = \"spike\"\nat_s = 3.0\nmagnitude_n = 30\n\
+                        [expect]\nforce_max_n = 20\n";
+
+    #[test]
+    fn one_file_three_parts_and_the_core_keeps_nothing_of_the_simulator() {
+        let s = SimScenario::from_toml_str(FILE, "f.toml").unwrap();
+        assert_eq!(s.sim.physics_hz, 1000.0);
+        assert_eq!(s.sim.fault.len(), 1);
+        assert_eq!(s.expect.force_max_n, Some(20.0));
+        assert_eq!(s.patient.height_m, 1.7);
+        // The core's own parse of the same file: accepted, with no trace of the tables.
+        let core = Scenario::from_toml_str(FILE, "f.toml").unwrap();
+        let text = toml::to_string(&core).unwrap();
+        assert!(
+            !text.contains("sim") && !text.contains("fault") && !text.contains("expect"),
+            "{text}"
+        );
+        assert_eq!(core, s.scenario);
+        // Written whole, read back the same.
+        let again = SimScenario::from_toml_str(&s.to_toml().unwrap(), "again.toml").unwrap();
+        assert_eq!(again, s);
+    }
+
+    #[test]
+    fn each_part_is_strict_about_its_keys_and_ranges() {
+        let bad = |text: &str| SimScenario::from_toml_str(text, "b.toml").unwrap_err();
+        let e = bad("name = \"x\"\n[patient]\n[sim]\nphysics = 1\n");
+        assert_eq!(e.key(), Some("sim.physics"), "{e}");
+        let e = bad("name = \"x\"\n[patient]\n[expect]\nforce_max = 1\n");
+        assert_eq!(e.key(), Some("expect.force_max"), "{e}");
+        let e = bad("name = \"x\"\n[patient]\n[sim]\nphysics_hz = 10\n");
+        assert_eq!(e.key(), Some("sim.physics_hz"), "{e}");
+        let e = bad("name = \"x\"\nunknown = 1\n[patient]\n");
+        assert_eq!(e.key(), Some("unknown"), "{e}");
+        assert!(e.to_string().starts_with("b.toml"), "{e}");
+    }
+}
