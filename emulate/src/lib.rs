@@ -7,11 +7,13 @@
 //! its own thread, so the hardware backend can drive it as it would drive the rig.
 
 mod controller;
+mod error;
 mod net;
 mod rtde;
 mod sonoptek;
 
 use controller::{Controller, Snapshot};
+pub use error::EmulateError;
 use net::{Conn, accept_all, listen};
 use serialport::SerialPort;
 use spinetwin_core::hal::Mounting;
@@ -20,7 +22,6 @@ use spinetwin_protocols::ft300::urcap::format_tuple;
 use spinetwin_protocols::igtl::header::Header;
 use spinetwin_protocols::igtl::image;
 use spinetwin_protocols::ur::Generation;
-use spinetwin_sim::error::SimError;
 use spinetwin_sim::rig::SimRig;
 use spinetwin_sim::scenario::SimScenario;
 use std::io::{Read, Write};
@@ -147,7 +148,7 @@ pub struct Emulator {
     ports: Ports,
     faults: Arc<Mutex<FaultState>>,
     quit: Arc<AtomicBool>,
-    handle: Option<JoinHandle<Result<Summary, SimError>>>,
+    handle: Option<JoinHandle<Result<Summary, EmulateError>>>,
 }
 
 struct Listeners {
@@ -160,9 +161,10 @@ struct Listeners {
 
 impl Emulator {
     /// Bind the ports and start the twin of `scenario` in real time.
-    pub fn start(scenario: &SimScenario, cfg: &EmulatorConfig) -> Result<Self, SimError> {
-        let io = |what: &str, e: std::io::Error| SimError::Emulator {
-            detail: format!("{what}: {e}"),
+    pub fn start(scenario: &SimScenario, cfg: &EmulatorConfig) -> Result<Self, EmulateError> {
+        let io = |what: &str, source: std::io::Error| EmulateError::Io {
+            what: format!("binding the {what}"),
+            source,
         };
         let (rtde, rtde_port) = listen(cfg.host, cfg.rtde_port).map_err(|e| io("RTDE port", e))?;
         let (script, script_port) =
@@ -175,14 +177,16 @@ impl Emulator {
             listen(cfg.host, cfg.sonoptek_port).map_err(|e| io("Sonoptek port", e))?;
         let (pty, ft_serial) = if cfg.ft_serial {
             let (mut master, slave) =
-                serialport::TTYPort::pair().map_err(|e| SimError::Emulator {
-                    detail: format!("creating the FT300 pseudo-terminal: {e}"),
+                serialport::TTYPort::pair().map_err(|source| EmulateError::Serial {
+                    what: "creating the FT300 pseudo-terminal".into(),
+                    source,
                 })?;
             // The loop polls the line: reads return at once.
             master
                 .set_timeout(Duration::ZERO)
-                .map_err(|e| SimError::Emulator {
-                    detail: format!("FT300 pseudo-terminal: {e}"),
+                .map_err(|source| EmulateError::Serial {
+                    what: "setting up the FT300 pseudo-terminal".into(),
+                    source,
                 })?;
             let name = slave.name();
             (Some((master, slave)), name)
@@ -201,7 +205,7 @@ impl Emulator {
         scenario.sim.render = cfg.render;
         let faults = Arc::new(Mutex::new(FaultState::default()));
         let quit = Arc::new(AtomicBool::new(false));
-        let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), SimError>>(1);
+        let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<(), EmulateError>>(1);
         let handle = {
             let (faults, quit, cfg) = (Arc::clone(&faults), Arc::clone(&quit), cfg.clone());
             let listeners = Listeners {
@@ -220,7 +224,7 @@ impl Emulator {
                             r
                         }
                         Err(e) => {
-                            let _ = ready_tx.send(Err(e));
+                            let _ = ready_tx.send(Err(EmulateError::from(e)));
                             return Ok(Summary::default());
                         }
                     };
@@ -237,7 +241,7 @@ impl Emulator {
             Ok(Ok(())) => {}
             Ok(Err(e)) => return Err(e),
             Err(_) => {
-                return Err(SimError::Emulator {
+                return Err(EmulateError::Thread {
                     detail: "the emulator thread stopped while building the twin".into(),
                 });
             }
@@ -276,11 +280,11 @@ impl Emulator {
     }
 
     /// Stop and say what it did.
-    pub fn stop(mut self) -> Result<Summary, SimError> {
+    pub fn stop(mut self) -> Result<Summary, EmulateError> {
         self.quit.store(true, Ordering::Relaxed);
         match self.handle.take().map(JoinHandle::join) {
             Some(Ok(r)) => r,
-            Some(Err(_)) => Err(SimError::Emulator {
+            Some(Err(_)) => Err(EmulateError::Thread {
                 detail: "the emulator thread panicked".into(),
             }),
             None => Ok(Summary::default()),
@@ -338,7 +342,7 @@ fn run(
     cfg: &EmulatorConfig,
     faults: &Mutex<FaultState>,
     quit: &AtomicBool,
-) -> Result<Summary, SimError> {
+) -> Result<Summary, EmulateError> {
     let version = match cfg.generation {
         Generation::Cb3 => [3, 15, 8, 0],
         Generation::ESeries => [5, 11, 6, 0],

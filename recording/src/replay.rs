@@ -13,7 +13,16 @@ use spinetwin_core::truth::{FrameTruth, TruthSource};
 /// A recording could not be read at all.
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
-    /// Not an MCAP file (or not one of ours).
+    /// Not an MCAP file at all.
+    #[error("recording {path}: not an MCAP file")]
+    NotMcap {
+        /// The file.
+        path: String,
+        /// The MCAP reader's error.
+        #[source]
+        source: mcap::McapError,
+    },
+    /// An MCAP file, but not one of ours.
     #[error("recording {path}: {detail}")]
     Format {
         /// The file.
@@ -74,7 +83,10 @@ impl Recording {
             path: path.to_owned(),
             detail,
         };
-        let stream = mcap::MessageStream::new(bytes).map_err(|e| format(e.to_string()))?;
+        let stream = mcap::MessageStream::new(bytes).map_err(|source| ReplayError::NotMcap {
+            path: path.to_owned(),
+            source,
+        })?;
         let mut r = Recording {
             scenario_toml: String::new(),
             arm: Vec::new(),

@@ -25,10 +25,4 @@ pub enum SimError {
         /// Remaining orientation error (deg).
         angle_error_deg: f64,
     },
-    /// The protocol emulators could not start or failed.
-    #[error("emulator: {detail}")]
-    Emulator {
-        /// What went wrong.
-        detail: String,
-    },
 }
