@@ -346,7 +346,7 @@ pub fn run_scan(
         stop,
         truth,
     } = devices;
-    let mut limited = LimitedArm::new(arm, scenario.limits.arm());
+    let mut limited = LimitedArm::new(arm, scenario.limits.arm(&scenario.scan.workspace));
     let mut lp = Loop {
         devices: Devices {
             arm: &mut limited,

@@ -1,4 +1,5 @@
-use crate::hal::ArmLimits;
+use super::Workspace;
+use crate::hal::{ArmLimits, WorkspaceBox};
 use serde::{Deserialize, Serialize};
 
 /// Safety limits of a scan (`[limits]`): what aborts it and what no command may ask
@@ -37,9 +38,16 @@ impl Default for Limits {
 }
 
 impl Limits {
-    /// The command-boundary bounds, in SI units.
-    pub fn arm(&self) -> ArmLimits {
+    /// The command-boundary bounds, in SI units, with the scan's workspace box (mm, init
+    /// frame).
+    pub fn arm(&self, workspace: &Workspace) -> ArmLimits {
+        let m = |r: [f64; 2]| [r[0] * 1e-3, r[1] * 1e-3];
         ArmLimits {
+            workspace: Some(WorkspaceBox {
+                x: m(workspace.x_mm),
+                y: m(workspace.y_mm),
+                z: m(workspace.z_mm),
+            }),
             max_linear_m_s: self.max_tcp_speed_mm_s * 1e-3,
             max_angular_rad_s: self.max_tcp_rotation_deg_s.to_radians(),
             max_linear_accel: self.max_linear_accel_mm_s2 * 1e-3,

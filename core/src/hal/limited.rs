@@ -3,6 +3,7 @@
 //! loop wraps the arm it is given; nothing else checks commands).
 
 use super::{Arm, ArmState, DeviceError, DeviceKind, SpeedCommand};
+use nalgebra::{Isometry3, Vector3};
 
 /// The bounds a speed command must keep, in SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -17,6 +18,28 @@ pub struct ArmLimits {
     pub max_angular_accel: f64,
     /// Longest a command may stay valid (s): a stalled loop stops the arm this soon.
     pub max_hold_s: f64,
+    /// The box the TCP must stay in, in the frame of its first reported pose (the scan's
+    /// init frame); no motion is commanded once the TCP is outside it.
+    pub workspace: Option<WorkspaceBox>,
+}
+
+/// An axis-aligned box (m) in the init frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorkspaceBox {
+    /// x range (m).
+    pub x: [f64; 2],
+    /// y range (m).
+    pub y: [f64; 2],
+    /// z range (m).
+    pub z: [f64; 2],
+}
+
+impl WorkspaceBox {
+    /// Whether `p` (m, init frame) is inside.
+    pub fn contains(&self, p: &Vector3<f64>) -> bool {
+        let inside = |v: f64, r: [f64; 2]| v >= r[0] && v <= r[1];
+        inside(p.x, self.x) && inside(p.y, self.y) && inside(p.z, self.z)
+    }
 }
 
 /// Deceleration used when a refused command stops the arm (m/s^2).
@@ -31,6 +54,8 @@ pub struct LimitedArm<A: Arm> {
     inner: A,
     limits: ArmLimits,
     latched: Option<String>,
+    init_from_base: Option<Isometry3<f64>>,
+    position_init: Option<Vector3<f64>>,
 }
 
 impl<A: Arm> LimitedArm<A> {
@@ -40,7 +65,14 @@ impl<A: Arm> LimitedArm<A> {
             inner,
             limits,
             latched: None,
+            init_from_base: None,
+            position_init: None,
         }
+    }
+
+    /// The wrapped arm, to change it (a test's dummy).
+    pub fn inner_mut(&mut self) -> &mut A {
+        &mut self.inner
     }
 
     /// Why motion is refused, once a command was.
@@ -93,6 +125,16 @@ impl<A: Arm> LimitedArm<A> {
                 l.max_angular_accel.to_degrees()
             ));
         }
+        if let (Some(w), Some(p)) = (&l.workspace, &self.position_init)
+            && !w.contains(p)
+        {
+            return Some(format!(
+                "the TCP is outside the workspace box at ({:.1}, {:.1}, {:.1}) mm",
+                p.x * 1e3,
+                p.y * 1e3,
+                p.z * 1e3
+            ));
+        }
         if !(c.hold > 0.0 && c.hold <= l.max_hold_s) {
             return Some(format!(
                 "hold {:.3} s outside (0, {:.3}] s",
@@ -105,7 +147,12 @@ impl<A: Arm> LimitedArm<A> {
 
 impl<A: Arm> Arm for LimitedArm<A> {
     fn state(&mut self) -> Result<ArmState, DeviceError> {
-        self.inner.state()
+        let s = self.inner.state()?;
+        let init_from_base = *self
+            .init_from_base
+            .get_or_insert_with(|| s.base_from_tcp.inverse());
+        self.position_init = Some((init_from_base * s.base_from_tcp).translation.vector);
+        Ok(s)
     }
 
     fn speed_tcp(&mut self, c: &SpeedCommand) -> Result<(), DeviceError> {
@@ -164,6 +211,11 @@ mod tests {
             max_linear_accel: 0.5,
             max_angular_accel: 3.0,
             max_hold_s: 0.5,
+            workspace: Some(WorkspaceBox {
+                x: [-0.1, 0.1],
+                y: [-0.1, 0.1],
+                z: [-0.1, 0.1],
+            }),
         }
     }
 
@@ -238,6 +290,23 @@ mod tests {
             assert!(inner.commands.is_empty(), "{what}");
             assert_eq!(inner.stops, vec![REFUSAL_STOP_DECEL; 2], "{what}");
         }
+    }
+
+    #[test]
+    fn once_the_tcp_leaves_the_workspace_box_no_motion_is_commanded() {
+        let mut a = LimitedArm::new(DummyArm::default(), limits());
+        a.state().unwrap();
+        a.speed_tcp(&command(0.01)).unwrap();
+        // 150 mm along x from where it started: outside the +-100 mm box.
+        a.inner_mut().pose = nalgebra::Isometry3::translation(0.15, 0.0, 0.0);
+        a.state().unwrap();
+        let e = a.speed_tcp(&command(0.01)).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("outside the workspace box at (150.0, 0.0, 0.0) mm"),
+            "{e}"
+        );
+        assert_eq!(a.into_inner().commands.len(), 1);
     }
 
     #[test]

@@ -18,12 +18,12 @@ mod spatial;
 mod stop;
 
 pub use arm::{Arm, ArmState, JointState, SpeedCommand};
-pub use clock::{Clock, ManualClock};
+pub use clock::{Clock, ManualClock, MockClock, MockClockHandle};
 pub use dummy::{DummyArm, DummyForceSensor, DummyFrames};
 pub use error::{DeviceError, DeviceKind, error_chain};
 pub use force::{ForceTorqueSensor, WrenchSample};
 pub use frames::{FrameError, FrameSource, ImagingSettings, UltrasoundFrame};
-pub use limited::{ArmLimits, LimitedArm, REFUSAL_STOP_DECEL};
+pub use limited::{ArmLimits, LimitedArm, REFUSAL_STOP_DECEL, WorkspaceBox};
 pub use mounting::Mounting;
 pub use spatial::{Twist, Wrench};
 pub use stop::{StopFlag, StopRequest};
