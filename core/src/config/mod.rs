@@ -145,7 +145,12 @@ pub fn parse_toml<T: for<'de> Deserialize<'de>>(
     })?;
     serde_path_to_error::deserialize(de).map_err(|e| {
         let key = e.path().to_string();
-        let message = e.into_inner().to_string().trim().to_owned();
+        let mut message = e.into_inner().to_string().trim().to_owned();
+        if key.ends_with("force.f_crit_n") {
+            message.push_str(
+                "\nF_crit is a safety limit, not a gain: set `f_crit_n` under `[limits]` in the scenario (a rig file's `[limits]` can only tighten it)",
+            );
+        }
         ConfigError::Key {
             file: origin.to_owned(),
             key,
