@@ -367,7 +367,10 @@ fn a_gains_file_cannot_carry_a_safety_limit_and_limits_have_their_own_table() {
         ConfigError::Key { key, message, .. } => {
             assert_eq!(key, "force.f_crit_n", "{e}");
             assert!(message.contains("f_crit_n"), "{e}");
-            assert!(message.contains("under `[limits]`"), "says where it went: {e}");
+            assert!(
+                message.contains("under `[limits]`"),
+                "says where it went: {e}"
+            );
         }
         other => panic!("{other}"),
     }
