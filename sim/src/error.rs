@@ -3,10 +3,17 @@
 /// Building or running the simulation failed.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
-    /// The robot description could not be loaded.
-    #[error("cannot load the robot description: {detail}")]
+    /// The robot description could not be parsed.
+    #[error("cannot load the robot description")]
     Urdf {
-        /// What went wrong.
+        /// The parser's error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// The robot description has a joint the simulation cannot use.
+    #[error("robot description: {detail}")]
+    UnusableJoint {
+        /// What is wrong.
         detail: String,
     },
     /// The robot description lacks a link or joint the simulation needs.

@@ -71,7 +71,7 @@ impl JointLimits {
         for (k, j) in revolute.iter().enumerate() {
             let lim = &j.limit;
             if !(lim.lower < lim.upper && lim.velocity > 0.0) {
-                return Err(SimError::Urdf {
+                return Err(SimError::UnusableJoint {
                     detail: format!("joint `{}` has no usable limits", j.name),
                 });
             }
@@ -152,9 +152,7 @@ impl Ur5 {
             ..Default::default()
         };
         let (robot, urdf) = UrdfRobot::from_str(UR5_URDF, options, std::path::Path::new("."))
-            .map_err(|e| SimError::Urdf {
-                detail: e.to_string(),
-            })?;
+            .map_err(|e| SimError::Urdf { source: e.into() })?;
         let link_index = |name: &str| {
             robot
                 .links
