@@ -41,6 +41,11 @@ pub struct Controller {
     pub stop_reason: Option<String>,
     /// Scripts received that were not spinetwin's program.
     pub foreign_scripts: u64,
+    /// Scripts the script interface discarded (they break UR's program rules), and why
+    /// the last one was.
+    pub rejected_scripts: u64,
+    /// Why the last discarded script was.
+    pub last_rejection: Option<String>,
 }
 
 impl Default for Controller {
@@ -56,8 +61,36 @@ impl Default for Controller {
             counter_changed_at: 0.0,
             stop_reason: None,
             foreign_scripts: 0,
+            rejected_scripts: 0,
+            last_rejection: None,
         }
     }
+}
+
+/// Whether UR's script interface takes `text` as a program, by the rules of UR's script
+/// manual (not by what our driver sends): the first line starts in column 1 with `def `
+/// or `sec `, every line after it but the last is indented (blank lines aside), and the
+/// last line is `end`. A text that breaks them is discarded, and whatever program was
+/// running keeps running.
+pub fn script_interface_accepts(text: &str) -> Result<(), String> {
+    let lines: Vec<&str> = text.trim_end_matches(['\n', '\r']).lines().collect();
+    let (Some(first), Some(last)) = (lines.first(), lines.last()) else {
+        return Err("an empty script".into());
+    };
+    if !(first.starts_with("def ") || first.starts_with("sec ")) {
+        return Err(format!(
+            "the first line does not start with `def` or `sec`: {first:?}"
+        ));
+    }
+    if last.trim_end() != "end" || lines.len() < 2 {
+        return Err(format!("the last line is not `end`: {last:?}"));
+    }
+    for (i, l) in lines[1..lines.len() - 1].iter().enumerate() {
+        if !l.trim().is_empty() && !l.starts_with([' ', '\t']) {
+            return Err(format!("line {} is not indented: {l:?}", i + 2));
+        }
+    }
+    Ok(())
 }
 
 /// The watchdog rate a script asks for: the second argument of `rtde_set_watchdog(`.
@@ -69,6 +102,11 @@ fn watchdog_of(script: &str) -> Option<f64> {
 impl Controller {
     /// A script arrived on the script interface at wall time `wall` (s).
     pub fn script(&mut self, text: &str, wall: f64) {
+        if let Err(why) = script_interface_accepts(text) {
+            self.rejected_scripts += 1;
+            self.last_rejection = Some(why);
+            return;
+        }
         if !text.contains(program::MARKER) {
             self.foreign_scripts += 1;
             return;
@@ -248,6 +286,37 @@ pub fn output(name: &str, s: &Snapshot) -> Option<Value> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_script_interface_takes_one_def_end_program_and_discards_the_rest() {
+        let ours = program::script(0.002, 10.0, [0.0, 0.0, 0.315, 0.0, 0.0, 0.0]);
+        assert_eq!(script_interface_accepts(&ours), Ok(()));
+        let mut c = Controller::default();
+        c.script(&ours, 0.0);
+        assert_eq!((c.runtime_state, c.rejected_scripts), (RUNTIME_PLAYING, 0));
+        // What the driver once sent: the program, then a call after `end`. UR discards
+        // it; the emulator now does too, and nothing runs.
+        let old = format!("{ours}spinetwin_control()\n");
+        let e = script_interface_accepts(&old).unwrap_err();
+        assert!(e.contains("last line is not `end`"), "{e}");
+        let mut c = Controller::default();
+        c.script(&old, 0.0);
+        assert_eq!((c.runtime_state, c.rejected_scripts), (RUNTIME_STOPPED, 1));
+        // The other rules: column 1 `def`/`sec`, indented body.
+        for (bad, says) in [
+            ("  def f():\n  x = 1\nend\n", "first line"),
+            ("def f():\nx = 1\nend\n", "line 2 is not indented"),
+            ("def f():\n  x = 1\n", "last line"),
+            ("", "empty"),
+        ] {
+            let e = script_interface_accepts(bad).unwrap_err();
+            assert!(e.contains(says), "{bad:?}: {e}");
+        }
+        assert_eq!(
+            script_interface_accepts("sec s():\n  x = 1\n\n  y = 2\nend"),
+            Ok(())
+        );
+    }
 
     #[test]
     fn the_watchdog_rate_is_read_from_the_program() {

@@ -139,6 +139,8 @@ pub struct Summary {
     pub program_stop: Option<String>,
     /// Scripts that were not spinetwin's program (not run).
     pub foreign_scripts: u64,
+    /// Scripts the script interface discarded for breaking UR's program rules.
+    pub rejected_scripts: u64,
     /// The TCP speed the controller commanded when the emulator stopped (m/s).
     pub final_command_speed_m_s: f64,
 }
@@ -529,6 +531,7 @@ fn run(
     summary.seconds = rig.time() - t_rig0;
     summary.program_stop = ctl.stop_reason.clone();
     summary.foreign_scripts = ctl.foreign_scripts;
+    summary.rejected_scripts = ctl.rejected_scripts;
     summary.final_command_speed_m_s = rig.arm.commanded_twist().linear.norm();
     Ok(summary)
 }

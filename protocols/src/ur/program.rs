@@ -40,7 +40,8 @@ pub fn input_names() -> Vec<String> {
     v
 }
 
-/// The program text. `period_s`: one control period of the controller (0.008 s on
+/// The program text: one `def ... end` program (the controller runs it as it arrives).
+/// `period_s`: one control period of the controller (0.008 s on
 /// CB3, 0.002 s on e-Series); `watchdog_hz`: the least rate of driver commands;
 /// `tcp`: the TCP offset from the flange (x, y, z m; rx, ry, rz rotation vector).
 pub fn script(period_s: f64, watchdog_hz: f64, tcp: [f64; 6]) -> String {
@@ -60,7 +61,6 @@ pub fn script(period_s: f64, watchdog_hz: f64, tcp: [f64; 6]) -> String {
     end
   end
 end
-spinetwin_control()
 ",
         tx = tcp[0],
         ty = tcp[1],
@@ -86,6 +86,10 @@ mod tests {
         }
         assert!(s.contains("set_tcp(p[0.000000, 0.000000, 0.315000"));
         assert_eq!(input_names().len(), 10);
-        assert!(s.trim_end().ends_with("spinetwin_control()"));
+        // One `def ... end` program: the controller runs the definition itself, so there
+        // is no call after `end` (UR's script interface discards such a text).
+        assert!(s.starts_with("def spinetwin_control():\n"));
+        assert!(s.ends_with("\nend\n"), "{s}");
+        assert_eq!(s.matches("\nend\n").count(), 1);
     }
 }
