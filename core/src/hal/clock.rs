@@ -11,29 +11,6 @@ pub trait Clock {
     fn sleep_until(&mut self, t: f64) -> Result<(), DeviceError>;
 }
 
-/// A clock that only moves when told: for unit tests and offline replay.
-#[derive(Clone, Debug, Default)]
-pub struct ManualClock {
-    now: f64,
-}
-
-impl ManualClock {
-    /// A clock at `t` seconds.
-    pub fn at(t: f64) -> Self {
-        Self { now: t }
-    }
-}
-
-impl Clock for ManualClock {
-    fn now(&self) -> f64 {
-        self.now
-    }
-    fn sleep_until(&mut self, t: f64) -> Result<(), DeviceError> {
-        self.now = self.now.max(t);
-        Ok(())
-    }
-}
-
 /// A clock that tests move from outside through a [`MockClockHandle`] (as a test holds
 /// a hand on time while the code under test holds the clock): `now` is what the handle
 /// last set; `sleep_until` moves time forward to its target, as a simulated clock does.

@@ -18,7 +18,7 @@ mod spatial;
 mod stop;
 
 pub use arm::{Arm, ArmState, JointState, SpeedCommand};
-pub use clock::{Clock, ManualClock, MockClock, MockClockHandle};
+pub use clock::{Clock, MockClock, MockClockHandle};
 pub use dummy::{DummyArm, DummyForceSensor, DummyFrames};
 pub use error::{DeviceError, DeviceKind, error_chain};
 pub use force::{ForceTorqueSensor, WrenchSample};
