@@ -325,8 +325,9 @@ impl RestDetector {
 
 /// Run one scan: bias the sensor, approach, climb, retract, and stop the arm, with every
 /// event going to `observer`. The arm is driven through a [`LimitedArm`] with the
-/// scenario's `[limits]`: a refused command aborts the scan as a device error. Device errors abort the scan (the arm is told to stop) and
-/// are reported in the outcome; the loop is bounded by the scenario's duration limit.
+/// scenario's `[limits]`: a refused command aborts the scan as a device error. Device
+/// errors abort the scan (the arm is told to stop) and are reported in the outcome; the
+/// loop is bounded by the scenario's duration limit.
 pub fn run_scan(
     devices: Devices<'_>,
     localizer: &mut dyn Localizer,

@@ -15,7 +15,6 @@ use spinetwin_core::anatomy::typical_level_at;
 use spinetwin_core::controller::CycleRecord;
 use spinetwin_core::hal::{ArmState, JointState, Twist, WrenchSample};
 use spinetwin_core::localizer::Localizer;
-use spinetwin_core::metrics::MetricsCollector;
 use spinetwin_core::probe::ProbeGeometry;
 use spinetwin_core::procedure::ScanState;
 use spinetwin_core::reconstruction::PathRecorder;
@@ -66,8 +65,8 @@ pub fn run_manual_scan(
     let geometry = ProbeGeometry::from(&scenario.probe);
     let mut oracle = OracleLocalizer::new(scenario.sim.oracle, sub_seed(scenario.seed, 2));
     let mut kalman = Kalman1d::new(scenario.gains.kalman, geometry.centre_u_px());
-    let mut metrics = MetricsCollector::new(geometry, scenario.scan.contact_threshold_n)
-        .with_detection_threshold(scenario.gains.kalman.threshold);
+    // Counted as every session counts (the same thresholds as the robotic scan).
+    let mut metrics = spinetwin_core::session::metrics_for(scenario);
     let mut path = PathRecorder::new(geometry);
     let mut rng = ChaCha8Rng::seed_from_u64(sub_seed(scenario.seed, 20));
     let base_from_patient = rig.base_from_patient_rest();
