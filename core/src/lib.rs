@@ -28,6 +28,7 @@ pub mod curvature;
 pub mod hal;
 pub mod localizer;
 pub mod metrics;
+pub mod pilot;
 pub mod probe;
 pub mod procedure;
 pub mod reconstruction;

@@ -8,6 +8,7 @@ use crate::hal::{
     UltrasoundFrame, WrenchSample, error_chain,
 };
 use crate::localizer::{Detection, Heatmap, Localizer};
+use crate::pilot::Pilot;
 use crate::procedure::{AbortReason, ScanState, Transition};
 use crate::tracking::KalmanStep;
 use crate::truth::{FrameTruth, TruthSource};
@@ -194,7 +195,7 @@ struct Loop<'a, 'd> {
     devices: Devices<'d>,
     localizer: &'a mut dyn Localizer,
     observer: &'a mut dyn ScanObserver,
-    controller: ScanController,
+    pilot: &'a mut dyn Pilot,
     outcome: ScanOutcome,
     wrenches: Vec<WrenchSample>,
     frames: Vec<UltrasoundFrame>,
@@ -212,12 +213,12 @@ impl Loop<'_, '_> {
             device: e.device(),
             detail: error_chain(e),
         };
-        let tr = self.controller.abort(t, reason);
+        let tr = self.pilot.abort(t, reason);
         self.note(tr);
     }
 
     fn process_frames(&mut self, arm: &ArmState) {
-        let g = *self.controller.geometry();
+        let g = *self.pilot.geometry();
         let frames = std::mem::take(&mut self.frames);
         for frame in &frames {
             self.outcome.frames += 1;
@@ -246,10 +247,8 @@ impl Loop<'_, '_> {
                     None
                 }
             };
-            let track = self
-                .controller
-                .observe_frame(frame.t, detection.as_ref(), arm);
-            let state = self.controller.procedure().state();
+            let track = self.pilot.observe_frame(frame.t, detection.as_ref(), arm);
+            let state = self.pilot.state();
             let heatmap = detection.and(self.localizer.heatmap());
             self.observer.on_frame(&FrameRecord {
                 frame,
@@ -272,7 +271,7 @@ impl Loop<'_, '_> {
             Err(e) => {
                 self.device_abort(t, &e);
                 // Without a state there is no cycle, but the arm is still told to stop.
-                if let Err(e) = self.devices.arm.stop(self.controller.stop_decel()) {
+                if let Err(e) = self.devices.arm.stop(self.pilot.stop_decel()) {
                     self.outcome.stop_errors.push(error_chain(&e));
                 }
                 return None;
@@ -286,7 +285,7 @@ impl Loop<'_, '_> {
             self.device_abort(t, &e);
         }
         self.process_frames(&arm);
-        let out = self.controller.cycle(t, &arm, &self.wrenches);
+        let out = self.pilot.cycle(t, &arm, &self.wrenches);
         self.outcome.cycles += 1;
         self.note(out.transition);
         self.observer.on_cycle(&out.record);
@@ -324,18 +323,31 @@ impl RestDetector {
 }
 
 /// Run one scan: bias the sensor, approach, climb, retract, and stop the arm, with every
-/// event going to `observer`. The arm is driven through a [`LimitedArm`] with the
-/// scenario's `[limits]`: a refused command aborts the scan as a device error. Device
-/// errors abort the scan (the arm is told to stop) and are reported in the outcome; the
-/// loop is bounded by the scenario's duration limit.
+/// event going to `observer`, piloted by the scenario's [`ScanController`]. See
+/// [`run_piloted`].
 pub fn run_scan(
     devices: Devices<'_>,
     localizer: &mut dyn Localizer,
     scenario: &Scenario,
     observer: &mut dyn ScanObserver,
 ) -> ScanOutcome {
-    let controller = ScanController::new(scenario);
-    let dt = controller.control_dt();
+    let mut controller = ScanController::new(scenario);
+    run_piloted(devices, localizer, &mut controller, scenario, observer)
+}
+
+/// Run one scan with any [`Pilot`], with every event going to `observer`. The arm is
+/// driven through a [`LimitedArm`] with the scenario's `[limits]`: a refused command
+/// aborts the scan as a device error. Device errors abort the scan (the arm is told to
+/// stop) and are reported in the outcome; the loop is bounded by the scenario's duration
+/// limit.
+pub fn run_piloted(
+    devices: Devices<'_>,
+    localizer: &mut dyn Localizer,
+    pilot: &mut dyn Pilot,
+    scenario: &Scenario,
+    observer: &mut dyn ScanObserver,
+) -> ScanOutcome {
+    let dt = pilot.control_dt();
     let t0 = devices.clock.now();
     // The one command-boundary check: whatever the backend, the loop drives its arm
     // through the scenario's limits.
@@ -359,7 +371,7 @@ pub fn run_scan(
         },
         localizer,
         observer,
-        controller,
+        pilot,
         outcome: ScanOutcome {
             final_state: ScanState::Idle,
             abort_reason: None,
@@ -377,12 +389,12 @@ pub fn run_scan(
     };
     match lp.devices.arm.state() {
         Ok(arm) => {
-            let tr = lp.controller.start(t0, &arm);
+            let tr = lp.pilot.start(t0, &arm);
             lp.note(tr);
         }
         Err(e) => {
             // Abort before starting: mark started so the abort is logged.
-            let tr = lp.controller.abort(
+            let tr = lp.pilot.abort(
                 t0,
                 AbortReason::Device {
                     device: e.device(),
@@ -402,10 +414,10 @@ pub fn run_scan(
         let t = t0 + k as f64 * dt;
         if lp.devices.stop.is_some_and(|s| s.requested()) {
             let tr = lp
-                .controller
+                .pilot
                 .abort(lp.devices.clock.now(), AbortReason::Operator);
             lp.note(tr);
-            if let Err(e) = lp.devices.arm.stop(lp.controller.stop_decel()) {
+            if let Err(e) = lp.devices.arm.stop(lp.pilot.stop_decel()) {
                 lp.outcome.stop_errors.push(error_chain(&e));
             }
             lp.outcome.ended_at = lp.devices.clock.now();
@@ -413,7 +425,7 @@ pub fn run_scan(
         }
         if let Err(e) = lp.devices.clock.sleep_until(t) {
             lp.device_abort(t, &e);
-            if let Err(e) = lp.devices.arm.stop(lp.controller.stop_decel()) {
+            if let Err(e) = lp.devices.arm.stop(lp.pilot.stop_decel()) {
                 lp.outcome.stop_errors.push(error_chain(&e));
             }
             lp.outcome.ended_at = lp.devices.clock.now();
@@ -421,7 +433,7 @@ pub fn run_scan(
         }
         let arm = lp.cycle(t);
         lp.outcome.ended_at = t;
-        if lp.controller.procedure().state().is_terminal() {
+        if lp.pilot.state().is_terminal() {
             let end = *ended_at_cycle.get_or_insert(k);
             let at_rest = arm.as_ref().is_some_and(|a| rest.at_rest(t, a));
             if at_rest || (k - end) as f64 * dt > SETTLE_S || arm.is_none() {
@@ -430,20 +442,20 @@ pub fn run_scan(
             }
         }
     }
-    if !lp.controller.procedure().state().is_terminal() {
+    if !lp.pilot.state().is_terminal() {
         let t = lp.outcome.ended_at;
-        let tr = lp.controller.abort(
+        let tr = lp.pilot.abort(
             t,
             AbortReason::Timeout {
                 limit_s: scenario.scan.duration_limit_s(),
             },
         );
         lp.note(tr);
-        if let Err(e) = lp.devices.arm.stop(lp.controller.stop_decel()) {
+        if let Err(e) = lp.devices.arm.stop(lp.pilot.stop_decel()) {
             lp.outcome.stop_errors.push(error_chain(&e));
         }
     }
-    let p = lp.controller.procedure();
+    let p = &*lp.pilot;
     lp.outcome.final_state = p.state();
     lp.outcome.abort_reason = p.abort_reason().cloned();
     lp.outcome.transitions = p.transitions().to_vec();

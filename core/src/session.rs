@@ -5,12 +5,14 @@
 //! wall time it measured) as a [`ReportContext`] to make the report.
 
 use crate::config::Scenario;
+use crate::controller::ScanController;
 use crate::localizer::Localizer;
 use crate::metrics::{MetricsCollector, ScanMetrics};
+use crate::pilot::Pilot;
 use crate::probe::ProbeGeometry;
 use crate::report::{ReportContext, ScanReport};
 use crate::scan_loop::{
-    DeviceLayer, Devices, Fanout, ScanObserver, ScanOutcome, run_layered, run_scan,
+    DeviceLayer, Devices, Fanout, ScanObserver, ScanOutcome, run_layered, run_piloted,
 };
 
 /// What a session produced.
@@ -39,11 +41,32 @@ pub fn metrics_for(scenario: &Scenario) -> MetricsCollector {
     .with_detection_threshold(scenario.gains.kalman.threshold)
 }
 
-/// Run one scan of `scenario` on `devices` (through `layer` when given), with every
-/// event also going to `observer`.
+/// Run one scan of `scenario` on `devices` (through `layer` when given), piloted by the
+/// scenario's [`ScanController`], with every event also going to `observer`.
 pub fn run_session<'a>(
     devices: Devices<'a>,
     localizer: &mut dyn Localizer,
+    scenario: &Scenario,
+    layer: Option<&'a dyn DeviceLayer>,
+    observer: &mut dyn ScanObserver,
+) -> SessionResult {
+    let mut controller = ScanController::new(scenario);
+    run_piloted_session(
+        devices,
+        localizer,
+        &mut controller,
+        scenario,
+        layer,
+        observer,
+    )
+}
+
+/// Run one session with any [`Pilot`] (the manual baseline's sonographer is one): the
+/// same loop, limits, metrics and observers as [`run_session`].
+pub fn run_piloted_session<'a>(
+    devices: Devices<'a>,
+    localizer: &mut dyn Localizer,
+    pilot: &mut dyn Pilot,
     scenario: &Scenario,
     layer: Option<&'a dyn DeviceLayer>,
     observer: &mut dyn ScanObserver,
@@ -52,7 +75,7 @@ pub fn run_session<'a>(
     let outcome = {
         let observers: &mut [&mut dyn ScanObserver] = &mut [&mut metrics, observer];
         run_layered(layer, devices, &mut |d| {
-            run_scan(d, localizer, scenario, &mut Fanout(&mut *observers))
+            run_piloted(d, localizer, pilot, scenario, &mut Fanout(&mut *observers))
         })
     };
     SessionResult {

@@ -89,6 +89,21 @@ pub fn skin_normal(back: &BackSurface, x: f64, y: f64) -> Vector3<f64> {
     Vector3::new(-dzdx, -dzdy, 1.0).normalize()
 }
 
+/// The skin's mean normal over a face of half-widths `half_x` and `half_y` (m) centred
+/// on (x, y): the normal of the skin's slope across the face, as a hand holding a probe
+/// flat on the back feels it (the local normal turns sharply over the midline's groove).
+pub fn skin_normal_over(
+    back: &BackSurface,
+    x: f64,
+    y: f64,
+    half_x: f64,
+    half_y: f64,
+) -> Vector3<f64> {
+    let dzdx = (back.skin_z(x + half_x, y) - back.skin_z(x - half_x, y)) / (2.0 * half_x);
+    let dzdy = (back.skin_z(x, y + half_y) - back.skin_z(x, y - half_y)) / (2.0 * half_y);
+    Vector3::new(-dzdx, -dzdy, 1.0).normalize()
+}
+
 /// A probe over (x, y) on the skin, along its normal, pressed `press` (m) and rolled
 /// `roll` (rad) about the along-spine axis.
 pub fn probe_on_skin(
@@ -98,7 +113,20 @@ pub fn probe_on_skin(
     press: f64,
     roll: f64,
 ) -> Isometry3<f64> {
-    let n = skin_normal(&a.back, x, y);
+    probe_along_normal(a, skin_normal(&a.back, x, y), x, y, press, roll)
+}
+
+/// A probe over (x, y) on the skin with its axis along `-n` (`n` the outward normal
+/// it is held to), pressed `press` (m) and rolled `roll` (rad) about the along-spine
+/// axis.
+pub fn probe_along_normal(
+    a: &crate::anatomy::Anatomy,
+    n: Vector3<f64>,
+    x: f64,
+    y: f64,
+    press: f64,
+    roll: f64,
+) -> Isometry3<f64> {
     let z = -n;
     let yy = (Vector3::y() - n * n.y).normalize();
     let xx = yy.cross(&z);

@@ -1,27 +1,30 @@
 //! The manual baseline: a simulated sonographer sweeping the probe by hand along the
 //! palpated midline, with human-like lateral wander and pressure variation and no image
-//! feedback, through the same simulated patient, sensor, frames and metrics.
+//! feedback. The sonographer is a [`Pilot`] and the hand an [`Arm`], so the sweep runs
+//! through the same loop, command-boundary limits, localizer, detection threshold,
+//! metrics and report as the robotic scan (see [`crate::scan`]).
 
+use crate::anatomy::Anatomy;
+use crate::contact::{probe_along_normal, skin_normal_over};
 use crate::error::SimError;
-use crate::oracle::OracleLocalizer;
-use crate::render::probe_on_skin;
-use crate::rig::{SimRig, sub_seed};
-use crate::scan::{SimScanResult, measure};
+use crate::rig::{SimHandles, SimRig, sub_seed};
+use crate::scan::{Operator, SimScanResult, oracle_for, run_on_rig};
 use crate::scenario::SimScenario;
+use nalgebra::{Isometry3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use spinetwin_core::anatomy::typical_level_at;
-use spinetwin_core::controller::CycleRecord;
-use spinetwin_core::hal::{ArmState, JointState, Twist, WrenchSample};
-use spinetwin_core::localizer::Localizer;
+use spinetwin_core::controller::{Command, CycleOutput, CycleRecord};
+use spinetwin_core::hal::{
+    Arm, ArmState, DeviceError, JointState, SpeedCommand, Twist, WrenchSample,
+};
+use spinetwin_core::localizer::Detection;
+use spinetwin_core::pilot::Pilot;
 use spinetwin_core::probe::ProbeGeometry;
-use spinetwin_core::procedure::ScanState;
-use spinetwin_core::reconstruction::PathRecorder;
-use spinetwin_core::report::{ReportContext, ReportTruth, ScanReport};
-use spinetwin_core::scan_loop::{Fanout, FrameRecord, ScanObserver, ScanOutcome};
-use spinetwin_core::tracking::Kalman1d;
-use std::time::Instant;
+use spinetwin_core::procedure::{AbortReason, ScanState, Transition, TransitionReason};
+use spinetwin_core::scan_loop::ScanObserver;
+use spinetwin_core::tracking::{Kalman1d, KalmanStep};
 
 /// How the simulated sonographer moves.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -38,6 +41,12 @@ pub struct SonographerModel {
     pub pressure_gain: f64,
     /// Random pressure variation (m/sqrt(s)).
     pub pressure_noise: f64,
+    /// How closely the hand follows what the sonographer intends: the time constant of
+    /// the hand's motion toward the intended pose (s). A hand moves smoothly; it does not
+    /// jump with every change of intention.
+    pub hand_time: f64,
+    /// Height above the skin the probe is held at before it is placed (m).
+    pub hover: f64,
 }
 
 impl Default for SonographerModel {
@@ -49,154 +58,350 @@ impl Default for SonographerModel {
             force_n: 15.0,
             pressure_gain: 2e-4,
             pressure_noise: 0.0005,
+            hand_time: 0.2,
+            hover: 0.015,
         }
     }
 }
 
-/// Run the manual sweep of `scenario` (oracle localizer, the same truth and metrics as
-/// the robotic scan); every frame and cycle also goes to `observer`.
-pub fn run_manual_scan(
-    scenario: &SimScenario,
-    model: &SonographerModel,
-    observer: &mut dyn ScanObserver,
-) -> Result<SimScanResult, SimError> {
-    let wall = Instant::now();
-    let mut rig = SimRig::new(scenario)?;
-    let geometry = ProbeGeometry::from(&scenario.probe);
-    let mut oracle = OracleLocalizer::new(scenario.sim.oracle, sub_seed(scenario.seed, 2));
-    let mut kalman = Kalman1d::new(scenario.gains.kalman, geometry.centre_u_px());
-    // Counted as every session counts (the same thresholds as the robotic scan).
-    let mut metrics = spinetwin_core::session::metrics_for(scenario);
-    let mut path = PathRecorder::new(geometry);
-    let mut rng = ChaCha8Rng::seed_from_u64(sub_seed(scenario.seed, 20));
-    let base_from_patient = rig.base_from_patient_rest();
-    let (y0, y1) = (
-        rig.anatomy.vertebrae[0].sp_tip.y,
-        rig.anatomy.vertebrae[scenario.scan.top.index()].sp_tip.y,
-    );
-    let dt = 1.0 / scenario.scan.control_hz;
-    let (mut y, mut wander, mut press) = (y0, 0.0f64, 0.004f64);
-    let mut prev_pose: Option<nalgebra::Isometry3<f64>> = None;
-    let (mut wrenches, mut frames) = (Vec::<WrenchSample>::new(), Vec::new());
-    let (mut cycles, mut n_frames, mut force) = (0u64, 0u64, 0.0);
-    let mut last_level = None;
-    while y <= y1 {
-        let t = rig.time();
-        // The hand: along the palpated midline, wandering, pressing by feel.
-        let (a, b): (f64, f64) = (
-            StandardNormal.sample(&mut rng),
-            StandardNormal.sample(&mut rng),
-        );
-        wander += -wander / model.wander_time * dt
-            + model.wander * (2.0 * dt / model.wander_time).sqrt() * a;
-        press = (press
-            + model.pressure_gain * (model.force_n - force) * dt
-            + model.pressure_noise * dt.sqrt() * b)
-            .clamp(0.001, 0.015);
-        let x = rig.anatomy.back.midline(y).x;
-        let pose = base_from_patient * probe_on_skin(&rig.anatomy, x + wander, y, press, 0.0);
-        let twist = prev_pose.map_or(Twist::zero(), |p| Twist {
-            linear: (pose.translation.vector - p.translation.vector) / dt,
-            angular: (pose.rotation * p.rotation.inverse()).scaled_axis() / dt,
-        });
-        prev_pose = Some(pose);
-        rig.set_hand(pose, twist);
-        while rig.time() < t + dt - 1e-9 {
-            rig.step();
-        }
-        let arm = ArmState {
-            t: rig.time(),
+/// The hand that holds the probe, as an [`Arm`]: it moves the probe with the commanded
+/// twist at every physics step of the rig (no robot dynamics; the arm takes no load).
+pub struct HandHeld(pub SimHandles);
+
+impl Arm for HandHeld {
+    fn state(&mut self) -> Result<ArmState, DeviceError> {
+        let r = self.0.0.borrow();
+        let (pose, twist) = r.hand().unwrap_or((r.probe_pose(), Twist::zero()));
+        Ok(ArmState {
+            t: r.time(),
             base_from_tcp: pose,
             tcp_twist_base: twist,
             joints: JointState::default(),
+        })
+    }
+
+    fn speed_tcp(&mut self, command: &SpeedCommand) -> Result<(), DeviceError> {
+        let mut r = self.0.0.borrow_mut();
+        let pose = r.probe_pose();
+        let rot = pose.rotation;
+        let twist = Twist {
+            linear: rot * command.twist_tcp.linear,
+            angular: rot * command.twist_tcp.angular,
         };
-        wrenches.clear();
-        rig.drain_wrenches(&mut wrenches);
+        r.set_hand(pose, twist);
+        Ok(())
+    }
+
+    fn stop(&mut self, _decel: f64) -> Result<(), DeviceError> {
+        let mut r = self.0.0.borrow_mut();
+        let pose = r.probe_pose();
+        r.set_hand(pose, Twist::zero());
+        Ok(())
+    }
+}
+
+/// The simulated sonographer as a [`Pilot`]: places the probe over the sacrum, presses
+/// until the first-contact force, sweeps up the palpated midline by feel (no image
+/// feedback: detections are tracked for the record, never used to steer), and lifts the
+/// probe off at the top.
+pub struct Sonographer {
+    model: SonographerModel,
+    anatomy: Anatomy,
+    base_from_patient: Isometry3<f64>,
+    geometry: ProbeGeometry,
+    half_face: (f64, f64),
+    height_m: f64,
+    dt: f64,
+    y0: f64,
+    y1: f64,
+    first_contact_n: f64,
+    approach_speed: f64,
+    retract_speed: f64,
+    retract: f64,
+    linear_accel: f64,
+    angular_accel: f64,
+    stop_decel: f64,
+    kalman: Kalman1d,
+    rng: ChaCha8Rng,
+    y: f64,
+    wander: f64,
+    press: f64,
+    force_n: Option<f64>,
+    state: ScanState,
+    transitions: Vec<Transition>,
+    init_from_base: Option<Isometry3<f64>>,
+    last_frame_base_from_tcp: Option<Isometry3<f64>>,
+    last_frame_t: Option<f64>,
+}
+
+impl Sonographer {
+    /// The sonographer of `scenario` on `rig`'s patient, moving as `model` says.
+    pub fn new(scenario: &SimScenario, rig: &SimRig, model: SonographerModel) -> Self {
+        let s = &scenario.scan;
+        let geometry = ProbeGeometry::from(&scenario.probe);
+        let anatomy = rig.anatomy.clone();
+        let y0 = anatomy.vertebrae[0].sp_tip.y;
+        let y1 = anatomy.vertebrae[s.top.index()].sp_tip.y;
+        Self {
+            model,
+            base_from_patient: rig.base_from_patient_rest(),
+            geometry,
+            half_face: (
+                0.5 * rig.contact_params().width,
+                0.5 * rig.contact_params().length,
+            ),
+            height_m: scenario.patient.height_m,
+            dt: 1.0 / s.control_hz,
+            y0,
+            y1,
+            first_contact_n: s.first_contact_n,
+            approach_speed: s.approach_speed_mm_s * 1e-3,
+            retract_speed: s.retract_speed_mm_s * 1e-3,
+            retract: s.retract_mm * 1e-3,
+            linear_accel: s.linear_accel_mm_s2 * 1e-3,
+            angular_accel: s.angular_accel_deg_s2.to_radians(),
+            stop_decel: s.stop_decel_mm_s2 * 1e-3,
+            kalman: Kalman1d::new(scenario.gains.kalman, geometry.centre_u_px()),
+            rng: ChaCha8Rng::seed_from_u64(sub_seed(scenario.seed, 20)),
+            y: y0,
+            wander: 0.0,
+            press: -model.hover,
+            force_n: None,
+            state: ScanState::Idle,
+            transitions: Vec::new(),
+            init_from_base: None,
+            last_frame_base_from_tcp: None,
+            last_frame_t: None,
+            anatomy,
+        }
+    }
+
+    /// Where the sonographer holds the probe before the sweep: over the sacrum, `hover`
+    /// above the skin (base frame).
+    pub fn start_pose(&self) -> Isometry3<f64> {
+        self.intended_pose()
+    }
+
+    fn intended_pose(&self) -> Isometry3<f64> {
+        let (x, y) = (self.anatomy.back.midline(self.y).x + self.wander, self.y);
+        // Held flat on the back: along the skin's mean normal under the probe's face.
+        let n = skin_normal_over(&self.anatomy.back, x, y, self.half_face.0, self.half_face.1);
+        self.base_from_patient * probe_along_normal(&self.anatomy, n, x, y, self.press, 0.0)
+    }
+
+    fn go(&mut self, t: f64, to: ScanState, reason: TransitionReason) -> Option<Transition> {
+        let tr = Transition {
+            t,
+            from: self.state,
+            to,
+            reason,
+        };
+        self.state = to;
+        self.transitions.push(tr.clone());
+        Some(tr)
+    }
+
+    /// The intention for this cycle: the next state and the pose the hand aims for.
+    fn intend(&mut self, t: f64) -> Option<Transition> {
+        let (dt, m) = (self.dt, self.model);
+        let force = self.force_n.unwrap_or(0.0);
+        match self.state {
+            ScanState::Approach => {
+                self.press += self.approach_speed * dt;
+                if force >= self.first_contact_n {
+                    return self.go(
+                        t,
+                        ScanState::Scan,
+                        TransitionReason::FirstContact { force_n: force },
+                    );
+                }
+            }
+            ScanState::Scan => {
+                let (a, b): (f64, f64) = (
+                    StandardNormal.sample(&mut self.rng),
+                    StandardNormal.sample(&mut self.rng),
+                );
+                self.wander += -self.wander / m.wander_time * dt
+                    + m.wander * (2.0 * dt / m.wander_time).sqrt() * a;
+                self.press = (self.press
+                    + m.pressure_gain * (m.force_n - force) * dt
+                    + m.pressure_noise * dt.sqrt() * b)
+                    .clamp(0.001, 0.015);
+                self.y += m.speed * dt;
+                if self.y > self.y1 {
+                    let length_mm = (self.y - self.y0) * 1e3;
+                    return self.go(
+                        t,
+                        ScanState::Retract,
+                        TransitionReason::LengthReached { length_mm },
+                    );
+                }
+            }
+            ScanState::Retract => {
+                self.press -= self.retract_speed * dt;
+                if self.press <= -self.retract {
+                    return self.go(t, ScanState::Done, TransitionReason::Retracted);
+                }
+            }
+            _ => {}
+        }
+        None
+    }
+
+    fn climbed(&self) -> f64 {
+        match self.state {
+            ScanState::Idle | ScanState::Approach => 0.0,
+            _ => self.y - self.y0,
+        }
+    }
+}
+
+impl Pilot for Sonographer {
+    fn geometry(&self) -> &ProbeGeometry {
+        &self.geometry
+    }
+    fn control_dt(&self) -> f64 {
+        self.dt
+    }
+    fn stop_decel(&self) -> f64 {
+        self.stop_decel
+    }
+    fn state(&self) -> ScanState {
+        self.state
+    }
+    fn abort_reason(&self) -> Option<&AbortReason> {
+        match self.transitions.last() {
+            Some(Transition {
+                reason: TransitionReason::Abort(r),
+                ..
+            }) => Some(r),
+            _ => None,
+        }
+    }
+    fn transitions(&self) -> &[Transition] {
+        &self.transitions
+    }
+    fn start(&mut self, t: f64, arm: &ArmState) -> Option<Transition> {
+        if self.state != ScanState::Idle {
+            return None;
+        }
+        self.init_from_base = Some(arm.base_from_tcp.inverse());
+        self.go(t, ScanState::Approach, TransitionReason::Started)
+    }
+    fn abort(&mut self, t: f64, reason: AbortReason) -> Option<Transition> {
+        if self.state.is_terminal() {
+            return None;
+        }
+        self.go(t, ScanState::Aborted, TransitionReason::Abort(reason))
+    }
+    fn observe_frame(
+        &mut self,
+        t: f64,
+        detection: Option<&Detection>,
+        arm: &ArmState,
+    ) -> KalmanStep {
+        // Tracked as the robot tracks it, for the record only.
+        let m_per_px = self.geometry.lateral_m_per_px();
+        let shift_px = self.last_frame_base_from_tcp.map_or(0.0, |prev| {
+            let moved = arm.base_from_tcp.translation.vector - prev.translation.vector;
+            moved.dot(&(arm.base_from_tcp.rotation * nalgebra::Vector3::x())) / m_per_px
+        });
+        self.last_frame_base_from_tcp = Some(arm.base_from_tcp);
+        self.last_frame_t = Some(t);
+        self.kalman
+            .step(shift_px, detection.map(|d| (d.u_px, d.confidence)))
+    }
+    fn cycle(&mut self, t: f64, arm: &ArmState, wrenches: &[WrenchSample]) -> CycleOutput {
+        // The hand feels the mean pressure of the moment.
         if !wrenches.is_empty() {
-            force =
-                wrenches.iter().map(|w| w.wrench_tcp.force.z).sum::<f64>() / wrenches.len() as f64;
+            let sum: f64 = wrenches.iter().map(|w| w.wrench_tcp.force.z).sum();
+            self.force_n = Some(sum / wrenches.len() as f64);
         }
-        frames.clear();
-        rig.drain_frames(&mut frames);
-        let observers: &mut [&mut dyn ScanObserver] = &mut [&mut metrics, &mut path, observer];
-        let mut all = Fanout(observers);
-        for frame in &frames {
-            n_frames += 1;
-            let truth = rig.frame_truth(frame);
-            let detection = oracle
-                .localize_with_truth(frame, truth.as_ref())
-                .ok()
-                .filter(|d| d.is_valid());
-            let track = kalman.step(0.0, detection.map(|d| (d.u_px, d.confidence)));
-            last_level = truth.and_then(|t| t.level).or(last_level);
-            all.on_frame(&FrameRecord {
-                frame,
-                detection: detection.as_ref(),
-                track,
-                state: ScanState::Scan,
-                arm: &arm,
-                heatmap: None,
-                truth,
-            });
-        }
-        let climbed = y - y0;
-        let level = typical_level_at(climbed, scenario.patient.height_m);
-        all.on_cycle(&CycleRecord {
-            t: arm.t,
-            state: ScanState::Scan,
-            force_n: Some(force),
+        let transition = self.intend(t);
+        let moving = matches!(
+            self.state,
+            ScanState::Approach | ScanState::Scan | ScanState::Retract
+        );
+        let (command, twist_tcp) = if moving {
+            // The hand moves smoothly toward the intended pose.
+            let target = self.intended_pose();
+            let now = arm.base_from_tcp;
+            let tau = self.model.hand_time.max(self.dt);
+            let linear = (target.translation.vector - now.translation.vector) / tau;
+            let angular = (target.rotation * now.rotation.inverse()).scaled_axis() / tau;
+            let inv: UnitQuaternion<f64> = now.rotation.inverse();
+            let twist_tcp = Twist {
+                linear: inv * linear,
+                angular: inv * angular,
+            };
+            let cmd = SpeedCommand {
+                twist_tcp,
+                linear_accel: self.linear_accel,
+                angular_accel: self.angular_accel,
+                hold: 3.0 * self.dt,
+            };
+            (Command::Speed(cmd), twist_tcp)
+        } else {
+            (
+                Command::Stop {
+                    decel: self.stop_decel,
+                },
+                Twist::zero(),
+            )
+        };
+        let climbed = self.climbed();
+        let level = typical_level_at(climbed, self.height_m);
+        let position_init = (self.init_from_base.unwrap_or_else(Isometry3::identity)
+            * arm.base_from_tcp)
+            .translation
+            .vector;
+        let record = CycleRecord {
+            t,
+            state: self.state,
+            force_n: self.force_n,
             force_peak_n: wrenches
                 .iter()
                 .map(|w| w.wrench_tcp.force.z)
                 .reduce(f64::max),
             wrench_tcp: wrenches.last().map(|w| w.wrench_tcp),
-            setpoint_n: model.force_n,
+            setpoint_n: self.model.force_n,
             pitch_gain: 0.0,
             region: level.region(),
             level,
-            command_tcp: Twist::zero(),
+            command_tcp: twist_tcp,
             force_limit: None,
-            estimate_px: kalman.estimate(),
-            variance_px2: kalman.variance(),
-            position_init: nalgebra::Vector3::new(0.0, climbed, 0.0),
+            estimate_px: self.kalman.estimate(),
+            variance_px2: self.kalman.variance(),
+            position_init,
             scanned_length: climbed,
-            frame_age_s: 0.0,
-        });
-        cycles += 1;
-        y += model.speed * dt;
+            frame_age_s: self.last_frame_t.map_or(f64::INFINITY, |f| t - f),
+        };
+        CycleOutput {
+            command,
+            record,
+            transition,
+        }
     }
-    let outcome = ScanOutcome {
-        final_state: ScanState::Done,
-        abort_reason: None,
-        transitions: Vec::new(),
-        cycles,
-        frames: n_frames,
-        rejected_frames: 0,
-        started_at: 0.0,
-        ended_at: rig.time(),
-        came_to_rest: true,
-        stop_errors: Vec::new(),
-    };
-    let measured = measure(&rig, &path, &scenario.patient.curve);
-    let truth = ReportTruth {
-        cobb_deg: rig.anatomy.truth.cobb_deg.clone(),
-        spa_deg: rig.anatomy.truth.spa_deg.clone(),
-    };
-    let ctx = ReportContext {
-        scenario: scenario.name.clone(),
-        backend: "sim, manual sonographer".into(),
-        localizer: "none (manual sweep, no image feedback)".into(),
-        wall_time_s: wall.elapsed().as_secs_f64(),
-        top_level_reached: Some(typical_level_at(y1 - y0, scenario.patient.height_m)),
-        levels_counted: None,
-        top_level_truth: last_level,
-        truth: Some(truth),
-        measured: Some(measured),
-    };
-    Ok(SimScanResult {
-        report: ScanReport::new(ctx, outcome, metrics.metrics()),
-        arm: rig.arm.diagnostics(),
-        frame_contacts: rig.frame_contacts().to_vec(),
-        path: path.points,
-    })
+}
+
+/// Run the manual sweep of `scenario` (the oracle localizer counts the detections; the
+/// same loop, limits, truth and metrics as the robotic scan); every frame and cycle
+/// also goes to `observer`.
+pub fn run_manual_scan(
+    scenario: &SimScenario,
+    model: &SonographerModel,
+    observer: &mut dyn ScanObserver,
+) -> Result<SimScanResult, SimError> {
+    let mut rig = SimRig::new(scenario)?;
+    let mut sonographer = Sonographer::new(scenario, &rig, *model);
+    rig.set_hand(sonographer.start_pose(), Twist::zero());
+    let mut oracle = oracle_for(scenario);
+    run_on_rig(
+        scenario,
+        rig,
+        &mut oracle,
+        Operator::Hand(&mut sonographer),
+        observer,
+        None,
+    )
 }

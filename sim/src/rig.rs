@@ -195,10 +195,20 @@ impl SimRig {
     }
 
     /// Hold the probe by hand instead of by the arm: from now on the probe is at
-    /// `base_from_tcp` moving with `twist` (base frame) until set again (the manual
-    /// operator; the arm stays where it is and takes no load).
+    /// `base_from_tcp`, moving with `twist` (base frame) at every physics step until set
+    /// again (the manual operator; the arm stays where it is and takes no load).
     pub fn set_hand(&mut self, base_from_tcp: Isometry3<f64>, twist: Twist) {
         self.hand = Some((base_from_tcp, twist));
+    }
+
+    /// The probe face and contact law in use.
+    pub fn contact_params(&self) -> &ContactParams {
+        &self.contact_params
+    }
+
+    /// The hand-held probe's pose and twist (base frame), when held by hand.
+    pub fn hand(&self) -> Option<(Isometry3<f64>, Twist)> {
+        self.hand
     }
 
     /// The probe's pose: the hand's when held by hand, else the arm's TCP.
@@ -236,7 +246,12 @@ impl SimRig {
             &twist,
             &self.contact_params,
         );
-        if self.hand.is_none() {
+        if let Some((pose, twist)) = self.hand.as_mut() {
+            // The hand moves the probe with its twist over the step.
+            pose.translation.vector += twist.linear * self.dt;
+            pose.rotation =
+                UnitQuaternion::from_scaled_axis(twist.angular * self.dt) * pose.rotation;
+        } else {
             self.arm.set_external_wrench(
                 self.contact.force_on_probe_base,
                 self.contact.torque_on_probe_base,

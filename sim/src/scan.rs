@@ -2,18 +2,21 @@
 //! one control loop, with metrics and the report.
 
 use crate::error::SimError;
+use crate::manual::HandHeld;
 use crate::oracle::OracleLocalizer;
 use crate::rig::{FrameContact, SimHandles, SimRig, sub_seed};
 use crate::robot::ArmDiagnostics;
 use crate::scenario::SimScenario;
 use spinetwin_core::anatomy::{VertebraLevel, typical_level_at};
 use spinetwin_core::controller::CycleRecord;
+use spinetwin_core::hal::Arm;
 use spinetwin_core::localizer::Localizer;
+use spinetwin_core::pilot::Pilot;
 use spinetwin_core::probe::ProbeGeometry;
 use spinetwin_core::reconstruction::{PathRecorder, measure_curves, smooth_path};
 use spinetwin_core::report::{Measured, ReportContext, ReportTruth, ScanReport, match_curves};
 use spinetwin_core::scan_loop::{DeviceLayer, Devices, Fanout, FrameRecord, ScanObserver};
-use spinetwin_core::session::run_session;
+use spinetwin_core::session::{run_piloted_session, run_session};
 use std::time::Instant;
 
 /// The result of a simulated scan.
@@ -159,39 +162,82 @@ pub fn run_sim_scan_recorded(
     observer: &mut dyn ScanObserver,
     layer: Option<&dyn DeviceLayer>,
 ) -> Result<SimScanResult, SimError> {
-    let wall = Instant::now();
     let rig = SimRig::new(scenario)?;
+    run_on_rig(scenario, rig, localizer, Operator::Robot, observer, layer)
+}
+
+/// Who moves the probe in a simulated session.
+pub(crate) enum Operator<'p> {
+    /// The arm, piloted by the scan controller.
+    Robot,
+    /// A hand, piloted by `0` (the manual baseline's sonographer).
+    Hand(&'p mut dyn Pilot),
+}
+
+/// Run one session on `rig` through the core's session runner, whoever moves the probe,
+/// and build the report from the rig's truth.
+pub(crate) fn run_on_rig(
+    scenario: &SimScenario,
+    rig: SimRig,
+    localizer: &mut dyn Localizer,
+    operator: Operator<'_>,
+    observer: &mut dyn ScanObserver,
+    layer: Option<&dyn DeviceLayer>,
+) -> Result<SimScanResult, SimError> {
+    let wall = Instant::now();
     let truth = ReportTruth {
         cobb_deg: rig.anatomy.truth.cobb_deg.clone(),
         spa_deg: rig.anatomy.truth.spa_deg.clone(),
     };
     let handles = SimHandles::new(rig);
-    let (mut arm, mut ft, mut us, mut clock) = (
-        handles.clone(),
-        handles.clone(),
-        handles.clone(),
-        handles.clone(),
-    );
+    let (mut ft, mut us, mut clock) = (handles.clone(), handles.clone(), handles.clone());
+    let (mut robot, mut hand) = (handles.clone(), HandHeld(handles.clone()));
     let mut levels = Levels::default();
     let mut path = PathRecorder::new(ProbeGeometry::from(&scenario.probe));
+    let (backend, localizer_name) = match operator {
+        Operator::Robot => ("sim", localizer.name().to_owned()),
+        Operator::Hand(_) => (
+            "sim, manual sonographer",
+            format!(
+                "{}, counted only (the manual sweep has no image feedback)",
+                localizer.name()
+            ),
+        ),
+    };
     let session = {
         let observers: &mut [&mut dyn ScanObserver] = &mut [&mut levels, &mut path, observer];
+        let arm: &mut dyn Arm = match operator {
+            Operator::Robot => &mut robot,
+            Operator::Hand(_) => &mut hand,
+        };
         let devices = Devices {
-            arm: &mut arm,
+            arm,
             force: &mut ft,
             frames: &mut us,
             clock: &mut clock,
             stop: None,
             truth: Some(&handles),
         };
-        run_session(devices, localizer, scenario, layer, &mut Fanout(observers))
+        match operator {
+            Operator::Robot => {
+                run_session(devices, localizer, scenario, layer, &mut Fanout(observers))
+            }
+            Operator::Hand(pilot) => run_piloted_session(
+                devices,
+                localizer,
+                pilot,
+                scenario,
+                layer,
+                &mut Fanout(observers),
+            ),
+        }
     };
     let rig = handles.0.borrow();
     let measured = measure(&rig, &path, &scenario.patient.curve);
     let ctx = ReportContext {
         scenario: scenario.name.clone(),
-        backend: "sim".into(),
-        localizer: localizer.name().to_owned(),
+        backend: backend.into(),
+        localizer: localizer_name,
         wall_time_s: wall.elapsed().as_secs_f64(),
         top_level_reached: Some(typical_level_at(levels.climbed, scenario.patient.height_m)),
         levels_counted: levels.counted,

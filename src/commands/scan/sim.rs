@@ -147,7 +147,9 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<()> {
     let mut report_path = args.report.clone();
     let recorder = open_recorder(args, &scenario.to_toml().context("the scenario as TOML")?)?;
     if recorder.is_some() && args.operator == Operator::Manual {
-        bail!("--record records the robot's devices; the manual sweep has none");
+        bail!(
+            "--record is for robotic scans: a replay re-runs the scan controller, which does not pilot the manual sweep"
+        );
     }
     let result = if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -161,15 +163,19 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<()> {
         let mut result = {
             let observers: &mut [&mut dyn ScanObserver] =
                 &mut [&mut progress, &mut volume, &mut csv];
-            let localizer = localizer
-                .as_deref_mut()
-                .context("--out needs the robot operator")?;
-            run_sim_scan_recorded(
-                &scenario,
-                localizer,
-                &mut spinetwin_core::scan_loop::Fanout(observers),
-                recorder.as_ref().map(|r| r as &dyn DeviceLayer),
-            )
+            let mut all = spinetwin_core::scan_loop::Fanout(observers);
+            match localizer.as_deref_mut() {
+                // The manual sweep runs through the same observers: its volume too.
+                None => {
+                    spinetwin_sim::manual::run_manual_scan(&scenario, &Default::default(), &mut all)
+                }
+                Some(localizer) => run_sim_scan_recorded(
+                    &scenario,
+                    localizer,
+                    &mut all,
+                    recorder.as_ref().map(|r| r as &dyn DeviceLayer),
+                ),
+            }
             .context("simulation failed")?
         };
         progress.bar.finish_and_clear();
