@@ -79,12 +79,13 @@ pub enum LocalizeError {
         detail: String,
     },
     /// Inference itself failed.
-    #[error("localizer `{localizer}` failed: {detail}")]
+    #[error("localizer `{localizer}` failed")]
     Inference {
         /// Localizer name.
         localizer: String,
-        /// What failed.
-        detail: String,
+        /// What failed (the inference engine's error, or what was wrong with its output).
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
 }
 

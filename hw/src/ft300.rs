@@ -59,7 +59,7 @@ pub struct FtStats {
 struct Shared {
     queue: VecDeque<(f64, [f64; 6])>,
     recent: VecDeque<(f64, [f64; 6])>,
-    error: Option<String>,
+    error: Option<Arc<crate::net::ReaderStopped>>,
     stats: FtStats,
     last_reject: Option<String>,
 }
@@ -82,6 +82,11 @@ fn disconnected(detail: impl Into<String>) -> DeviceError {
     }
 }
 
+/// A serial-port error while doing `what`, as the I/O error it is.
+fn serial(what: String) -> impl FnOnce(serialport::Error) -> DeviceError {
+    move |e| crate::net::link(DeviceKind::ForceSensor, what)(e.into())
+}
+
 enum Decoder {
     Modbus(StreamDecoder),
     Text(TupleDecoder),
@@ -101,7 +106,12 @@ fn reader_loop(
         let n = match link.read(&mut buf) {
             Ok(0) => {
                 if let Ok(mut s) = shared.lock() {
-                    s.error.get_or_insert("the FT300 link closed".into());
+                    s.error.get_or_insert_with(|| {
+                        Arc::new(crate::net::ReaderStopped::new(
+                            "the FT300 link closed",
+                            None,
+                        ))
+                    });
                 }
                 return;
             }
@@ -111,7 +121,12 @@ fn reader_loop(
             }
             Err(e) => {
                 if let Ok(mut s) = shared.lock() {
-                    s.error.get_or_insert(format!("FT300 read: {e}"));
+                    s.error.get_or_insert_with(|| {
+                        Arc::new(crate::net::ReaderStopped::new(
+                            "FT300 read",
+                            Some(Box::new(e)),
+                        ))
+                    });
                 }
                 return;
             }
@@ -185,7 +200,7 @@ impl Ft300 {
                     .stop_bits(serialport::StopBits::One)
                     .timeout(Duration::from_millis(50))
                     .open()
-                    .map_err(|e| disconnected(format!("opening {path}: {e}")))?;
+                    .map_err(serial(format!("opening {path}")))?;
                 port.write_all(&start_stream_command())
                     .map_err(crate::net::link(
                         DeviceKind::ForceSensor,
@@ -193,7 +208,7 @@ impl Ft300 {
                     ))?;
                 let writer = port
                     .try_clone()
-                    .map_err(|e| disconnected(format!("{path}: {e}")))?;
+                    .map_err(serial(format!("a second handle on {path}")))?;
                 (
                     Box::new(port),
                     Some(Box::new(writer)),
@@ -219,7 +234,10 @@ impl Ft300 {
             std::thread::Builder::new()
                 .name("ft300-reader".into())
                 .spawn(move || reader_loop(reader, decoder, shared, quit, clock))
-                .map_err(|e| disconnected(format!("starting the FT300 reader: {e}")))?
+                .map_err(crate::net::link(
+                    DeviceKind::ForceSensor,
+                    "starting the FT300 reader",
+                ))?
         };
         Ok(Self {
             shared,
@@ -252,7 +270,7 @@ impl ForceTorqueSensor for Ft300 {
             .lock()
             .map_err(|_| disconnected("FT300 reader state poisoned"))?;
         if let Some(e) = &s.error {
-            return Err(disconnected(e.clone()));
+            return Err(e.to_device_error(DeviceKind::ForceSensor));
         }
         for (t, w) in s.queue.drain(..) {
             let reading: [f64; 6] = std::array::from_fn(|i| w[i] - self.bias[i]);

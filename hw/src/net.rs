@@ -54,3 +54,37 @@ pub fn is_retry(e: &std::io::Error) -> bool {
             | std::io::ErrorKind::Interrupted
     )
 }
+
+/// Why a device's reader thread stopped: what it was doing, and the error that stopped
+/// it where there was one (a peer that closes the stream has none). Kept behind an `Arc`
+/// so every later call on the device reports the same failure
+/// ([`DeviceError::Lost`]).
+#[derive(Debug, thiserror::Error)]
+#[error("{what}")]
+pub struct ReaderStopped {
+    what: String,
+    #[source]
+    source: Option<Box<dyn std::error::Error + Send + Sync>>,
+}
+
+impl ReaderStopped {
+    /// Stopped while doing `what`, by `source` where there was an error.
+    pub fn new(
+        what: impl Into<String>,
+        source: Option<Box<dyn std::error::Error + Send + Sync>>,
+    ) -> Self {
+        Self {
+            what: what.into(),
+            source,
+        }
+    }
+
+    /// The failure as the device reports it.
+    pub fn to_device_error(self: &std::sync::Arc<Self>, device: DeviceKind) -> DeviceError {
+        DeviceError::Lost {
+            device,
+            source: std::sync::Arc::clone(self)
+                as std::sync::Arc<dyn std::error::Error + Send + Sync>,
+        }
+    }
+}

@@ -6,7 +6,9 @@ use crate::frames::LiveFrames;
 use crate::ft300::Ft300;
 use crate::rig::{FrameSourceKind, RigConfig};
 use crate::ur::UrArm;
-use spinetwin_core::hal::{Arm, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource};
+use spinetwin_core::hal::{
+    Arm, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource, error_chain,
+};
 use std::time::Duration;
 
 /// The connected devices.
@@ -70,7 +72,7 @@ pub fn check_frames(
     let mut error = None;
     while t0.elapsed().as_secs_f64() < secs {
         if let Err(e) = frames.poll(&mut got) {
-            error.get_or_insert(e.to_string());
+            error.get_or_insert(error_chain(&e));
         }
         tick();
         std::thread::sleep(Duration::from_millis(20));
@@ -132,10 +134,10 @@ impl HwRig {
         let mut ft_error = None;
         while t0.elapsed().as_secs_f64() < secs {
             if let Err(e) = self.arm.state().and_then(|_| self.arm.stop(0.5)) {
-                arm_error.get_or_insert(e.to_string());
+                arm_error.get_or_insert(error_chain(&e));
             }
             if let Err(e) = self.ft.poll(&mut wrenches) {
-                ft_error.get_or_insert(e.to_string());
+                ft_error.get_or_insert(error_chain(&e));
             }
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -182,7 +184,7 @@ impl HwRig {
             z.is_ok(),
             match z {
                 Ok(()) => format!("bias {:.2?} (N, N m)", self.ft.bias()),
-                Err(e) => e.to_string(),
+                Err(e) => error_chain(&e),
             },
         );
         // Frames from now on (the queue holds those of the wait above), the arm held.

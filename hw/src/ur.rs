@@ -75,10 +75,30 @@ pub struct UrInfo {
     pub frequency: f64,
 }
 
+/// Why the RTDE reader thread stopped.
+#[derive(Debug, thiserror::Error)]
+enum ReaderFailure {
+    /// The byte stream is not RTDE framing.
+    #[error("RTDE framing")]
+    Framing(#[source] spinetwin_protocols::rtde::wire::FrameError),
+    /// A package could not be decoded.
+    #[error("RTDE package")]
+    Package(#[source] spinetwin_protocols::rtde::message::MessageError),
+    /// A data package does not fit the output recipe.
+    #[error("RTDE data package does not match the output recipe")]
+    RecipeMismatch,
+    /// The controller closed the connection.
+    #[error("the controller closed the RTDE connection")]
+    Closed,
+    /// Reading the socket failed.
+    #[error("RTDE read")]
+    Read(#[source] std::io::Error),
+}
+
 #[derive(Debug, Default)]
 struct Shared {
     status: Option<(f64, Status)>,
-    link_error: Option<String>,
+    link_error: Option<Arc<ReaderFailure>>,
     packages: u64,
     max_gap_s: f64,
     texts: Vec<String>,
@@ -113,6 +133,24 @@ fn protocol(detail: impl Into<String>) -> DeviceError {
     }
 }
 
+/// A codec error on the arm's link, with what was being encoded or decoded.
+fn codec<E: std::error::Error + Send + Sync + 'static>(
+    what: &'static str,
+) -> impl FnOnce(E) -> DeviceError {
+    move |e| DeviceError::Codec {
+        device: DeviceKind::Arm,
+        what: what.into(),
+        source: Box::new(e),
+    }
+}
+
+fn lost(e: Arc<ReaderFailure>) -> DeviceError {
+    DeviceError::Lost {
+        device: DeviceKind::Arm,
+        source: e,
+    }
+}
+
 fn resolve(host: &str, port: u16) -> Result<SocketAddr, DeviceError> {
     (host, port)
         .to_socket_addrs()
@@ -128,26 +166,24 @@ fn exchange(
     request: &Request,
     texts: &mut Vec<String>,
 ) -> Result<Reply, DeviceError> {
-    let bytes = request.encode().map_err(|e| protocol(e.to_string()))?;
+    let bytes = request.encode().map_err(codec("RTDE request"))?;
     stream
         .write_all(&bytes)
         .map_err(link(DeviceKind::Arm, "RTDE write"))?;
     let want = bytes[2];
     let mut buf = [0u8; 4096];
     loop {
-        while let Some(p) = deframer
-            .next_package()
-            .map_err(|e| protocol(e.to_string()))?
-        {
-            match Reply::decode(&p).map_err(|e| protocol(e.to_string()))? {
+        while let Some(p) = deframer.next_package().map_err(codec("RTDE framing"))? {
+            match Reply::decode(&p).map_err(codec("RTDE reply"))? {
                 Reply::Text(t) => texts.push(t.message),
                 r if p.kind == want => return Ok(r),
                 _ => {} // data from an earlier start: ignored during setup
             }
         }
-        let n = stream
-            .read(&mut buf)
-            .map_err(|e| err(format!("RTDE: no reply to `{}`: {e}", char::from(want))))?;
+        let n = stream.read(&mut buf).map_err(link(
+            DeviceKind::Arm,
+            format!("RTDE: no reply to `{}`", char::from(want)),
+        ))?;
         if n == 0 {
             return Err(err("RTDE: the controller closed the connection"));
         }
@@ -164,9 +200,9 @@ fn reader_loop(
     clock: WallClock,
 ) {
     let mut buf = vec![0u8; 16384];
-    let fail = |why: String| {
+    let fail = |why: ReaderFailure| {
         if let Ok(mut s) = shared.lock() {
-            s.link_error.get_or_insert(why);
+            s.link_error.get_or_insert(Arc::new(why));
         }
     };
     while !quit.load(Ordering::Relaxed) {
@@ -174,7 +210,7 @@ fn reader_loop(
             let p = match deframer.next_package() {
                 Ok(Some(p)) => p,
                 Ok(None) => break,
-                Err(e) => return fail(e.to_string()),
+                Err(e) => return fail(ReaderFailure::Framing(e)),
             };
             let t = clock.now_s();
             match Reply::decode(&p) {
@@ -194,9 +230,7 @@ fn reader_loop(
                             }
                         }
                         None => {
-                            return fail(
-                                "RTDE data package does not match the output recipe".into(),
-                            );
+                            return fail(ReaderFailure::RecipeMismatch);
                         }
                     }
                 }
@@ -206,14 +240,14 @@ fn reader_loop(
                     }
                 }
                 Ok(_) => {}
-                Err(e) => return fail(e.to_string()),
+                Err(e) => return fail(ReaderFailure::Package(e)),
             }
         }
         match stream.read(&mut buf) {
-            Ok(0) => return fail("the controller closed the RTDE connection".into()),
+            Ok(0) => return fail(ReaderFailure::Closed),
             Ok(n) => deframer.push(&buf[..n]),
             Err(e) if crate::net::is_retry(&e) => {}
-            Err(e) => return fail(format!("RTDE read: {e}")),
+            Err(e) => return fail(ReaderFailure::Read(e)),
         }
     }
 }
@@ -258,7 +292,7 @@ impl UrArm {
             },
         )? {
             Reply::OutputRecipe { recipe, types } => {
-                Recipe::from_reply(recipe, &names, &types).map_err(|e| protocol(e.to_string()))?
+                Recipe::from_reply(recipe, &names, &types).map_err(codec("RTDE output recipe"))?
             }
             r => return Err(protocol(format!("unexpected reply {r:?} to setup outputs"))),
         };
@@ -269,8 +303,9 @@ impl UrArm {
                 names: in_names.clone(),
             },
         )? {
-            Reply::InputRecipe { recipe, types } => Recipe::from_reply(recipe, &in_names, &types)
-                .map_err(|e| protocol(e.to_string()))?,
+            Reply::InputRecipe { recipe, types } => {
+                Recipe::from_reply(recipe, &in_names, &types).map_err(codec("RTDE input recipe"))?
+            }
             r => return Err(protocol(format!("unexpected reply {r:?} to setup inputs"))),
         };
         let mut arm_stream = stream
@@ -314,7 +349,7 @@ impl UrArm {
             std::thread::Builder::new()
                 .name("rtde-reader".into())
                 .spawn(move || reader_loop(stream, deframer, output, shared, quit, clock))
-                .map_err(|e| err(format!("starting the RTDE reader: {e}")))?
+                .map_err(link(DeviceKind::Arm, "starting the RTDE reader"))?
         };
         let mut arm = Self {
             stream: arm_stream,
@@ -349,7 +384,7 @@ impl UrArm {
                 }
             }
             if let Some(e) = arm.link_error() {
-                return Err(err(e));
+                return Err(lost(e));
             }
             if clock.now_s() > deadline {
                 return Err(err(format!(
@@ -361,7 +396,7 @@ impl UrArm {
         }
     }
 
-    fn link_error(&self) -> Option<String> {
+    fn link_error(&self) -> Option<Arc<ReaderFailure>> {
         self.shared.lock().ok().and_then(|s| s.link_error.clone())
     }
 
@@ -420,13 +455,13 @@ fn write_inputs(
     v.extend(twist.iter().map(|x| Value::Double(*x)));
     v.push(Value::Double(accel));
     v.push(Value::Double(accel_rot));
-    let values = input.encode(&v).map_err(|e| protocol(e.to_string()))?;
+    let values = input.encode(&v).map_err(codec("RTDE inputs"))?;
     let bytes = Request::Data {
         recipe: input.id,
         values,
     }
     .encode()
-    .map_err(|e| protocol(e.to_string()))?;
+    .map_err(codec("RTDE data package"))?;
     stream
         .write_all(&bytes)
         .map_err(link(DeviceKind::Arm, "RTDE write"))
@@ -443,7 +478,7 @@ pub fn pose_from_ur(p: &[f64; 6]) -> Isometry3<f64> {
 impl Arm for UrArm {
     fn state(&mut self) -> Result<ArmState, DeviceError> {
         if let Some(e) = self.link_error() {
-            return Err(err(e));
+            return Err(lost(e));
         }
         let Some((t_rx, st)) = self.status() else {
             return Err(err("no RTDE data yet"));

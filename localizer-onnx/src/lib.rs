@@ -35,12 +35,13 @@ pub enum ModelError {
         source: std::io::Error,
     },
     /// The bytes are not an ONNX model tract can load.
-    #[error("model {path}: not a loadable ONNX model ({detail}); expected {CONTRACT_HELP}")]
+    #[error("model {path}: not a loadable ONNX model; expected {CONTRACT_HELP}")]
     Parse {
         /// The model file.
         path: String,
-        /// What failed.
-        detail: String,
+        /// What failed (tract's error and its causes).
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
     /// The model does not keep the contract.
     #[error("model {path}: {detail}; expected {CONTRACT_HELP}")]
@@ -118,7 +119,7 @@ impl OnnxLocalizer {
         };
         let parse = |e: TractError| ModelError::Parse {
             path: name.to_owned(),
-            detail: format!("{e:#}"),
+            source: e.into(),
         };
         let onnx = tract_onnx::onnx();
         let proto = onnx.proto_model_for_read(&mut &bytes[..]).map_err(parse)?;
@@ -215,28 +216,24 @@ impl OnnxLocalizer {
         &self.info
     }
 
-    fn infer(&mut self, frame: &UltrasoundFrame) -> Result<Detection, String> {
+    fn infer(
+        &mut self,
+        frame: &UltrasoundFrame,
+    ) -> Result<Detection, Box<dyn std::error::Error + Send + Sync>> {
         for (d, s) in self.input.iter_mut().zip(frame.pixels()) {
             *d = f32::from(*s) / 255.0;
         }
         let (w, h) = (MODEL_FRAME.0 as usize, MODEL_FRAME.1 as usize);
-        let tensor = Tensor::from_shape(&[1, 1, h, w], &self.input).map_err(|e| e.to_string())?;
-        let out = self
-            .plan
-            .run(tvec!(tensor.into()))
-            .map_err(|e| format!("{e:#}"))?;
-        let heat = out
-            .first()
-            .ok_or("no heatmap output")?
-            .as_slice::<f32>()
-            .map_err(|e| e.to_string())?;
+        let tensor = Tensor::from_shape(&[1, 1, h, w], &self.input)?;
+        let out = self.plan.run(tvec!(tensor.into()))?;
+        let heat = out.first().ok_or("no heatmap output")?.as_slice::<f32>()?;
         let n = self.info.heatmap_size;
         let (x, y, value) = heatmap_peak(heat, n).ok_or("heatmap is not finite")?;
         self.heatmap.clear();
         self.heatmap.extend_from_slice(heat);
         let region = match (&self.info.region_classes, out.get(1)) {
             (Some(classes), Some(t)) => {
-                let logits = t.as_slice::<f32>().map_err(|e| e.to_string())?;
+                let logits = t.as_slice::<f32>()?;
                 Some(softmax_in_core_order(logits, classes).ok_or("region logits not finite")?)
             }
             _ => None,
@@ -316,9 +313,9 @@ impl Localizer for OnnxLocalizer {
         let t0 = self.clock.map(|c| c());
         let mut d = self
             .infer(frame)
-            .map_err(|detail| LocalizeError::Inference {
+            .map_err(|source| LocalizeError::Inference {
                 localizer: self.name.clone(),
-                detail,
+                source,
             })?;
         if let (Some(c), Some(t0)) = (self.clock, t0) {
             d.latency_s = Some(c() - t0);

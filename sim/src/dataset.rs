@@ -54,12 +54,13 @@ pub struct Label {
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
     /// A file could not be written.
-    #[error("cannot write {path}: {detail}")]
+    #[error("cannot write {path}")]
     Write {
         /// The file.
         path: String,
         /// What failed.
-        detail: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
     /// The anatomy could not be turned into tissue meshes.
     #[error("scenario `{0}`: tissue meshes could not be built")]
@@ -80,9 +81,9 @@ pub fn export_scenario(
     step: f64,
     labels: &mut impl Write,
 ) -> Result<usize, DatasetError> {
-    let err = |path: &Path, e: &dyn std::fmt::Display| DatasetError::Write {
+    let err = |path: &Path, e: Box<dyn std::error::Error + Send + Sync>| DatasetError::Write {
         path: path.display().to_string(),
-        detail: e.to_string(),
+        source: e,
     };
     let a = Anatomy::generate(&scenario.patient);
     let scene = Scene::new(&a).ok_or_else(|| DatasetError::Scene(scenario.name.clone()))?;
@@ -95,7 +96,7 @@ pub fn export_scenario(
     );
     let geometry = ProbeGeometry::from(&scenario.probe);
     let frames_dir = dir.join("frames");
-    std::fs::create_dir_all(&frames_dir).map_err(|e| err(&frames_dir, &e))?;
+    std::fs::create_dir_all(&frames_dir).map_err(|e| err(&frames_dir, e.into()))?;
     let (y0, y1) = (a.vertebrae[0].sp_tip.y, a.vertebrae[17].sp_tip.y);
     let n = ((y1 - y0) / step.max(1e-4)).floor() as usize + 1;
     let mut img = vec![0u8; 640 * 480];
@@ -139,8 +140,8 @@ pub fn export_scenario(
             );
             let path = frames_dir.join(&name);
             let gray = GrayImage::from_raw(640, 480, img.clone())
-                .ok_or_else(|| err(&path, &"frame size"))?;
-            gray.save(&path).map_err(|e| err(&path, &e))?;
+                .ok_or_else(|| err(&path, "the frame's pixels do not fill its size".into()))?;
+            gray.save(&path).map_err(|e| err(&path, e.into()))?;
             let region = truth
                 .region
                 .map_or("gap".to_owned(), |r| format!("{r:?}").to_lowercase());
@@ -156,8 +157,8 @@ pub fn export_scenario(
                 seed: scenario.seed,
                 sweep,
             };
-            let line = serde_json::to_string(&label).map_err(|e| err(&path, &e))?;
-            writeln!(labels, "{line}").map_err(|e| err(dir, &e))?;
+            let line = serde_json::to_string(&label).map_err(|e| err(&path, e.into()))?;
+            writeln!(labels, "{line}").map_err(|e| err(dir, e.into()))?;
             count += 1;
         }
     }

@@ -30,7 +30,7 @@ pub fn run(args: CheckArgs) -> Result<()> {
             }
             Err(e) => {
                 failed += 1;
-                println!("FAIL {e}");
+                println!("FAIL {}", spinetwin_core::hal::error_chain(&e));
             }
         }
     }

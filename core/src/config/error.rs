@@ -2,20 +2,22 @@
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("cannot read {file}: {source}")]
+    #[error("cannot read {file}")]
     Read {
         /// The file.
         file: String,
         /// The I/O error.
+        #[source]
         source: std::io::Error,
     },
     /// Not valid TOML.
-    #[error("{file}: invalid TOML: {message}")]
+    #[error("{file}: invalid TOML")]
     Syntax {
         /// The file.
         file: String,
-        /// The parser's message, with line and column.
-        message: String,
+        /// The parser's error, with line and column.
+        #[source]
+        source: Box<toml::de::Error>,
     },
     /// A key is unknown, missing or of the wrong type.
     #[error("{file}: key `{key}`: {message}")]

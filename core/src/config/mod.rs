@@ -141,7 +141,7 @@ pub fn parse_toml<T: for<'de> Deserialize<'de>>(
 ) -> Result<T, ConfigError> {
     let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Syntax {
         file: origin.to_owned(),
-        message: e.to_string(),
+        source: Box::new(e),
     })?;
     serde_path_to_error::deserialize(de).map_err(|e| {
         let key = e.path().to_string();

@@ -55,6 +55,27 @@ pub enum DeviceError {
         /// What was wrong.
         detail: String,
     },
+    /// Bytes to or from the device could not be encoded or decoded.
+    #[error("{device} protocol error: {what}")]
+    Codec {
+        /// The device.
+        device: DeviceKind,
+        /// What was being encoded or decoded.
+        what: String,
+        /// The codec's error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// The link failed on the device's reader thread; every later call reports the same
+    /// failure (hence shared).
+    #[error("{device} link lost")]
+    Lost {
+        /// The device.
+        device: DeviceKind,
+        /// Why, as the reader thread saw it.
+        #[source]
+        source: std::sync::Arc<dyn std::error::Error + Send + Sync>,
+    },
     /// The device reports a fault state (protective stop, e-stop, sensor fault ...).
     #[error("{device} fault: {detail}")]
     Fault {
@@ -80,6 +101,8 @@ impl DeviceError {
             Self::Disconnected { device, .. }
             | Self::Link { device, .. }
             | Self::Protocol { device, .. }
+            | Self::Codec { device, .. }
+            | Self::Lost { device, .. }
             | Self::Fault { device, .. }
             | Self::Rejected { device, .. } => *device,
         }

@@ -33,7 +33,7 @@ pub fn connect(
             match s.read(&mut buf) {
                 Ok(0) => {
                     if let Ok(mut sh) = shared.lock() {
-                        sh.fail("the OpenIGTLink server closed the connection".into());
+                        sh.ended("the OpenIGTLink server closed the connection");
                     }
                     return;
                 }
@@ -43,7 +43,7 @@ pub fn connect(
                 }
                 Err(e) => {
                     if let Ok(mut sh) = shared.lock() {
-                        sh.fail(format!("OpenIGTLink read: {e}"));
+                        sh.fail("OpenIGTLink read", e);
                     }
                     return;
                 }
@@ -54,7 +54,7 @@ pub fn connect(
                     Ok(None) => break,
                     Err(e @ HeaderError::TooLarge { .. }) => {
                         if let Ok(mut sh) = shared.lock() {
-                            sh.fail(e.to_string());
+                            sh.fail("OpenIGTLink header", e);
                         }
                         return;
                     }

@@ -8,6 +8,7 @@ pub mod igtl;
 pub mod sonoptek;
 
 use crate::clock::WallClock;
+use crate::net::ReaderStopped;
 use spinetwin_core::hal::{DeviceError, DeviceKind, FrameSource, ImagingSettings, UltrasoundFrame};
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -38,7 +39,7 @@ pub struct FrameStats {
 pub struct Shared {
     clock: WallClock,
     queue: VecDeque<UltrasoundFrame>,
-    error: Option<String>,
+    error: Option<Arc<ReaderStopped>>,
     stats: FrameStats,
 }
 
@@ -96,9 +97,28 @@ impl Shared {
         self.stats.last_note = Some(text.chars().take(200).collect());
     }
 
-    /// The link failed; the source reports it on the next poll.
-    pub fn fail(&mut self, why: String) {
-        self.error.get_or_insert(why);
+    /// The link failed while doing `what`, with `source`; the source reports it on
+    /// every later poll.
+    pub fn fail(
+        &mut self,
+        what: impl Into<String>,
+        source: impl std::error::Error + Send + Sync + 'static,
+    ) {
+        self.stop(what, Some(Box::new(source)));
+    }
+
+    /// The source ended the stream (`what` says how); it is reported on every later poll.
+    pub fn ended(&mut self, what: impl Into<String>) {
+        self.stop(what, None);
+    }
+
+    fn stop(
+        &mut self,
+        what: impl Into<String>,
+        source: Option<Box<dyn std::error::Error + Send + Sync>>,
+    ) {
+        self.error
+            .get_or_insert_with(|| Arc::new(ReaderStopped::new(what, source)));
     }
 }
 
@@ -123,9 +143,10 @@ impl LiveFrames {
             std::thread::Builder::new()
                 .name(name.into())
                 .spawn(move || read(shared, quit))
-                .map_err(|e| DeviceError::Disconnected {
+                .map_err(|e| DeviceError::Link {
                     device: DeviceKind::Ultrasound,
-                    detail: format!("starting the frame reader: {e}"),
+                    what: "starting the frame reader".into(),
+                    source: e,
                 })?
         };
         Ok(Self {
@@ -151,10 +172,7 @@ impl FrameSource for LiveFrames {
             detail: "frame reader state poisoned".into(),
         })?;
         if let Some(e) = &s.error {
-            return Err(DeviceError::Disconnected {
-                device: DeviceKind::Ultrasound,
-                detail: e.clone(),
-            });
+            return Err(e.to_device_error(DeviceKind::Ultrasound));
         }
         out.extend(s.queue.drain(..));
         Ok(())

@@ -19,9 +19,12 @@ pub fn connect(
     us_module: u8,
     clock: WallClock,
 ) -> Result<LiveFrames, DeviceError> {
-    let fail = |detail: String| DeviceError::Disconnected {
-        device: DeviceKind::Ultrasound,
-        detail,
+    let fail = |what: String| {
+        move |e: tungstenite::Error| DeviceError::Codec {
+            device: DeviceKind::Ultrasound,
+            what,
+            source: Box::new(e),
+        }
     };
     let s = crate::net::connect(
         host,
@@ -31,13 +34,20 @@ pub fn connect(
         Duration::from_secs(3),
         Duration::from_secs(3),
     )?;
-    let (mut ws, _) = tungstenite::client(format!("ws://{host}:{port}/"), s)
-        .map_err(|e| fail(format!("WebSocket handshake with {host}:{port}: {e}")))?;
+    let handshake = format!("WebSocket handshake with {host}:{port}");
+    let (mut ws, _) =
+        tungstenite::client(format!("ws://{host}:{port}/"), s).map_err(|e| match e {
+            tungstenite::HandshakeError::Failure(e) => fail(handshake)(e),
+            tungstenite::HandshakeError::Interrupted(_) => DeviceError::Disconnected {
+                device: DeviceKind::Ultrasound,
+                detail: format!("{handshake}: interrupted"),
+            },
+        })?;
     ws.send(Message::text(config_command(us_module)))
-        .map_err(|e| fail(format!("sending the configuration: {e}")))?;
+        .map_err(fail("sending the configuration".into()))?;
     ws.get_mut()
         .set_read_timeout(Some(Duration::from_millis(50)))
-        .map_err(|e| fail(format!("Sonoptek socket: {e}")))?;
+        .map_err(crate::net::link(DeviceKind::Ultrasound, "Sonoptek socket"))?;
     LiveFrames::spawn("sonoptek-reader", clock, move |shared, quit| {
         while !quit.load(Ordering::Relaxed) {
             let msg = match ws.read() {
@@ -47,7 +57,7 @@ pub fn connect(
                 }
                 Err(e) => {
                     if let Ok(mut sh) = shared.lock() {
-                        sh.fail(format!("Sonoptek stream: {e}"));
+                        sh.fail("Sonoptek stream", e);
                     }
                     return;
                 }
@@ -63,7 +73,7 @@ pub fn connect(
                 },
                 Message::Text(t) => sh.note(t.as_str()),
                 Message::Close(_) => {
-                    sh.fail("the scanning software closed the stream".into());
+                    sh.ended("the scanning software closed the stream");
                     return;
                 }
                 _ => {}

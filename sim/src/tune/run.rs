@@ -63,12 +63,24 @@ pub enum TuneError {
     #[error("optimiser options rejected: {0}")]
     Options(String),
     /// A results file could not be read or written.
-    #[error("results file {path}: {detail}")]
+    #[error("results file {path}")]
     Results {
         /// The file.
         path: String,
         /// What failed.
-        detail: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A line of a results file is not an evaluation.
+    #[error("results file {path}, line {line}: not an evaluation")]
+    ResultsLine {
+        /// The file.
+        path: String,
+        /// The line (from 1).
+        line: usize,
+        /// The parser's error.
+        #[source]
+        source: serde_json::Error,
     },
     /// No scenario to tune on.
     #[error("no scenario given")]
@@ -151,11 +163,11 @@ impl TuneRun<'_> {
                     sim_time_s: 0.0,
                 };
                 if let Err(e) = s.check(&s.name) {
-                    return invalid(e.to_string());
+                    return invalid(spinetwin_core::hal::error_chain(&e));
                 }
                 match run_sim_scan(&s, &mut ()) {
                     Ok(r) => scenario_result(&r.report, w, s.limits.f_crit_n),
-                    Err(e) => invalid(e.to_string()),
+                    Err(e) => invalid(spinetwin_core::hal::error_chain(&e)),
                 }
             })
             .collect();
@@ -289,17 +301,16 @@ impl TuneRun<'_> {
 
 /// Write evaluations as JSON lines.
 pub fn write_results(path: &Path, evaluations: &[Evaluation]) -> Result<(), TuneError> {
-    let err = |detail: String| TuneError::Results {
+    let err = |source: std::io::Error| TuneError::Results {
         path: path.display().to_string(),
-        detail,
+        source,
     };
-    let mut f =
-        std::io::BufWriter::new(std::fs::File::create(path).map_err(|e| err(e.to_string()))?);
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path).map_err(err)?);
     for e in evaluations {
-        let line = serde_json::to_string(e).map_err(|e| err(e.to_string()))?;
-        writeln!(f, "{line}").map_err(|e| err(e.to_string()))?;
+        serde_json::to_writer(&mut f, e).map_err(|e| err(e.into()))?;
+        writeln!(f).map_err(err)?;
     }
-    f.flush().map_err(|e| err(e.to_string()))
+    f.flush().map_err(err)
 }
 
 /// Read evaluations written by [`write_results`] (one or several files), keyed by
@@ -307,18 +318,22 @@ pub fn write_results(path: &Path, evaluations: &[Evaluation]) -> Result<(), Tune
 pub fn read_results(paths: &[&Path]) -> Result<HashMap<String, Evaluation>, TuneError> {
     let mut out = HashMap::new();
     for path in paths {
-        let err = |detail: String| TuneError::Results {
+        let err = |source: std::io::Error| TuneError::Results {
             path: path.display().to_string(),
-            detail,
+            source,
         };
-        let f = std::fs::File::open(path).map_err(|e| err(e.to_string()))?;
+        let f = std::fs::File::open(path).map_err(err)?;
         for (i, line) in std::io::BufReader::new(f).lines().enumerate() {
-            let line = line.map_err(|e| err(e.to_string()))?;
+            let line = line.map_err(err)?;
             if line.trim().is_empty() {
                 continue;
             }
             let e: Evaluation =
-                serde_json::from_str(&line).map_err(|e| err(format!("line {}: {e}", i + 1)))?;
+                serde_json::from_str(&line).map_err(|source| TuneError::ResultsLine {
+                    path: path.display().to_string(),
+                    line: i + 1,
+                    source,
+                })?;
             out.insert(e.key.clone(), e);
         }
     }
