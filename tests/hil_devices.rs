@@ -5,7 +5,9 @@
 
 use nalgebra::Vector3;
 use spinetwin_core::hal::Mounting;
-use spinetwin_core::hal::{Arm, DeviceError, ForceTorqueSensor, FrameSource, SpeedCommand, Twist};
+use spinetwin_core::hal::{
+    Arm, DeviceError, ForceTorqueSensor, FrameSource, SpeedCommand, Twist, error_chain,
+};
 use spinetwin_emulate::{Emulator, EmulatorConfig, Fault};
 use spinetwin_hw::clock::WallClock;
 use spinetwin_hw::ft300::{Ft300, FtLink};
@@ -168,7 +170,13 @@ fn a_dropped_rtde_link_and_a_protective_stop_are_reported_and_latched() {
     emu.inject(Fault::DropRtde);
     let t0 = Instant::now();
     let e = drive(&mut arm, Vector3::zeros(), 2.0).unwrap_err();
-    assert!(matches!(e, DeviceError::Disconnected { .. }), "{e}");
+    // Either the reader saw the controller close the link (kept as the source), or
+    // the state went stale first.
+    assert!(
+        matches!(e, DeviceError::Disconnected { .. } | DeviceError::Lost { .. }),
+        "{}",
+        error_chain(&e)
+    );
     assert!(
         t0.elapsed() < Duration::from_millis(500),
         "{:?}",
