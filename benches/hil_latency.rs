@@ -77,8 +77,8 @@ fn main() {
     };
     let p = emu.ports().clone();
     let rig_text = format!(
-        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\nlink_timeout_s = 0.25\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
-        p.rtde, p.script, p.urcap, p.igtl
+        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+        p.rtde, p.script, p.dashboard, p.urcap, p.igtl
     );
     let rig = match RigConfig::from_toml_str(&rig_text, "rig.toml") {
         Ok(r) => r,

@@ -46,6 +46,7 @@ fn ur_config(emu: &Emulator) -> UrConfig {
     UrConfig {
         rtde_port: emu.ports().rtde,
         script_port: emu.ports().script,
+        dashboard_port: emu.ports().dashboard,
         ..UrConfig::default()
     }
 }
@@ -173,7 +174,10 @@ fn a_dropped_rtde_link_and_a_protective_stop_are_reported_and_latched() {
     // Either the reader saw the controller close the link (kept as the source), or
     // the state went stale first.
     assert!(
-        matches!(e, DeviceError::Disconnected { .. } | DeviceError::Lost { .. }),
+        matches!(
+            e,
+            DeviceError::Disconnected { .. } | DeviceError::Lost { .. }
+        ),
         "{}",
         error_chain(&e)
     );

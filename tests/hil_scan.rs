@@ -228,8 +228,8 @@ fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
     .unwrap();
     let p = emu.ports().clone();
     let rig_text = format!(
-        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\nlink_timeout_s = 0.25\nwatchdog_hz = 5\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
-        p.rtde, p.script, p.urcap, p.igtl
+        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\nwatchdog_hz = 5\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+        p.rtde, p.script, p.dashboard, p.urcap, p.igtl
     );
     let rig = RigConfig::from_toml_str(&rig_text, "rig.toml").unwrap();
     let mut scenario = scenario;
@@ -439,8 +439,8 @@ fn the_operator_confirms_then_ctrl_c_during_a_hardware_scan_stops_the_arm() {
     std::fs::write(
         &rig,
         format!(
-            "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\nlink_timeout_s = 0.25\nwatchdog_hz = 5\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
-            p.rtde, p.script, p.urcap, p.igtl
+            "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\nwatchdog_hz = 5\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+            p.rtde, p.script, p.dashboard, p.urcap, p.igtl
         ),
     )
     .unwrap();

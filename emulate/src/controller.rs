@@ -1,10 +1,13 @@
-//! The emulated UR controller: its registers, modes and the one program it runs.
+//! The emulated UR controller: its registers, modes and the program it runs.
 //!
 //! The emulator does not interpret URScript. It runs spinetwin's control program (known
-//! by its marker line) as the program would run: each controller period it reads the
-//! mode and twist registers and commands `speedl` or `stopl` on the simulated arm, and
-//! `rtde_set_watchdog` stops it when the counter register stops changing. Any other
-//! script is reported and not run.
+//! by its marker line, checked by [`crate::script::check_structure`]) as the program
+//! would run: it writes the program's token to its output register, and each controller
+//! period increments the heartbeat register, reads the mode and twist registers and
+//! commands `speedl` or `stopl` on the simulated arm; `rtde_set_watchdog` stops it when
+//! the counter register stops changing. Any other script is reported and not run. A
+//! pendant program may be playing from the start (it holds the arm and writes nothing);
+//! a program that arrives replaces whatever runs, as on a controller.
 
 use spinetwin_core::hal::{SpeedCommand, Twist};
 use spinetwin_protocols::rtde::recipe::{Value, VarType};
@@ -15,11 +18,37 @@ use spinetwin_protocols::ur::status::{
 };
 use spinetwin_sim::robot::Ur5;
 
+pub use crate::script::script_interface_accepts;
+use crate::script::{Discarded, check_structure, handshake_of};
+
 /// Registers per kind (0-47; 24-47 are the ones external RTDE clients use).
 pub const REGISTERS: usize = 48;
 
 /// Stop deceleration of a protective stop (m/s^2).
 const PROTECTIVE_DECEL: f64 = 5.0;
+
+/// The program the controller runs.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Program {
+    /// spinetwin's control program, with the token it writes.
+    Ours {
+        /// The session token.
+        token: i32,
+    },
+    /// A program started on the pendant (or any other the emulator only holds the arm
+    /// for), by name.
+    Pendant(String),
+}
+
+impl Program {
+    /// The name the dashboard server gives it.
+    pub fn name(&self) -> &str {
+        match self {
+            Self::Ours { .. } => "spinetwin_control",
+            Self::Pendant(n) => n,
+        }
+    }
+}
 
 /// The controller's state.
 #[derive(Debug)]
@@ -28,12 +57,20 @@ pub struct Controller {
     pub int_in: [i32; REGISTERS],
     /// `input_double_register_N`.
     pub double_in: [f64; REGISTERS],
+    /// `output_int_register_N`.
+    pub int_out: [i32; REGISTERS],
     /// `robot_mode`.
     pub robot_mode: i32,
     /// `safety_mode`.
     pub safety_mode: i32,
     /// `runtime_state`.
     pub runtime_state: u32,
+    /// The program loaded (running when `runtime_state` is PLAYING).
+    pub program: Option<Program>,
+    /// Whether the robot is in Remote Control (e-Series: programs from the network are
+    /// refused otherwise).
+    pub remote_control: bool,
+    heartbeat: i32,
     watchdog_hz: Option<f64>,
     last_counter: i32,
     counter_changed_at: f64,
@@ -41,11 +78,13 @@ pub struct Controller {
     pub stop_reason: Option<String>,
     /// Scripts received that were not spinetwin's program.
     pub foreign_scripts: u64,
-    /// Scripts the script interface discarded (they break UR's program rules), and why
-    /// the last one was.
+    /// Scripts the controller discarded (UR's rules, the socket, Local Control, an
+    /// invalid program).
     pub rejected_scripts: u64,
     /// Why the last discarded script was.
-    pub last_rejection: Option<String>,
+    pub last_rejection: Option<Discarded>,
+    /// Input packages that came before the session's Start (not taken).
+    pub ignored_inputs: u64,
 }
 
 impl Default for Controller {
@@ -53,9 +92,13 @@ impl Default for Controller {
         Self {
             int_in: [0; REGISTERS],
             double_in: [0.0; REGISTERS],
+            int_out: [0; REGISTERS],
             robot_mode: spinetwin_protocols::ur::status::ROBOT_MODE_RUNNING,
             safety_mode: SAFETY_NORMAL,
             runtime_state: RUNTIME_STOPPED,
+            program: None,
+            remote_control: true,
+            heartbeat: 0,
             watchdog_hz: None,
             last_counter: 0,
             counter_changed_at: 0.0,
@@ -63,34 +106,9 @@ impl Default for Controller {
             foreign_scripts: 0,
             rejected_scripts: 0,
             last_rejection: None,
+            ignored_inputs: 0,
         }
     }
-}
-
-/// Whether UR's script interface takes `text` as a program, by the rules of UR's script
-/// manual (not by what our driver sends): the first line starts in column 1 with `def `
-/// or `sec `, every line after it but the last is indented (blank lines aside), and the
-/// last line is `end`. A text that breaks them is discarded, and whatever program was
-/// running keeps running.
-pub fn script_interface_accepts(text: &str) -> Result<(), String> {
-    let lines: Vec<&str> = text.trim_end_matches(['\n', '\r']).lines().collect();
-    let (Some(first), Some(last)) = (lines.first(), lines.last()) else {
-        return Err("an empty script".into());
-    };
-    if !(first.starts_with("def ") || first.starts_with("sec ")) {
-        return Err(format!(
-            "the first line does not start with `def` or `sec`: {first:?}"
-        ));
-    }
-    if last.trim_end() != "end" || lines.len() < 2 {
-        return Err(format!("the last line is not `end`: {last:?}"));
-    }
-    for (i, l) in lines[1..lines.len() - 1].iter().enumerate() {
-        if !l.trim().is_empty() && !l.starts_with([' ', '\t']) {
-            return Err(format!("line {} is not indented: {l:?}", i + 2));
-        }
-    }
-    Ok(())
 }
 
 /// The watchdog rate a script asks for: the second argument of `rtde_set_watchdog(`.
@@ -100,27 +118,62 @@ fn watchdog_of(script: &str) -> Option<f64> {
 }
 
 impl Controller {
-    /// A script arrived on the script interface at wall time `wall` (s).
+    /// A controller with a pendant program named `name` already playing.
+    pub fn with_pendant_program(name: &str) -> Self {
+        Self {
+            program: Some(Program::Pendant(name.into())),
+            runtime_state: RUNTIME_PLAYING,
+            ..Self::default()
+        }
+    }
+
+    /// A script the script interface discarded, and why.
+    pub fn discard(&mut self, why: Discarded) {
+        self.rejected_scripts += 1;
+        self.last_rejection = Some(why);
+    }
+
+    /// A script arrived on the script interface at wall time `wall` (s) on a socket the
+    /// client read as UR asks. Whatever runs keeps running when it is discarded.
     pub fn script(&mut self, text: &str, wall: f64) {
         if let Err(why) = script_interface_accepts(text) {
-            self.rejected_scripts += 1;
-            self.last_rejection = Some(why);
-            return;
+            return self.discard(Discarded::Rules(why));
+        }
+        if !self.remote_control {
+            return self.discard(Discarded::LocalControl);
         }
         if !text.contains(program::MARKER) {
             self.foreign_scripts += 1;
             return;
+        }
+        if let Err(why) = check_structure(text) {
+            return self.discard(Discarded::Structure(why));
         }
         if self.safety_mode != SAFETY_NORMAL {
             self.stop_reason =
                 Some("program refused: the robot is not in normal safety mode".into());
             return;
         }
+        let Some(token) = handshake_of(text) else {
+            return self.discard(Discarded::Structure("no token register write".into()));
+        };
         self.watchdog_hz = watchdog_of(text);
+        self.program = Some(Program::Ours { token });
         self.runtime_state = RUNTIME_PLAYING;
+        self.int_out[program::REG_TOKEN_OUT as usize] = token;
+        self.heartbeat = 0;
         self.last_counter = self.int_in[program::REG_COUNTER as usize];
         self.counter_changed_at = wall;
         self.stop_reason = None;
+    }
+
+    /// The dashboard server's `stop`: stop the running program; `false` if none ran.
+    pub fn dashboard_stop(&mut self, arm: &mut Ur5, t: f64) -> bool {
+        if self.runtime_state != RUNTIME_PLAYING {
+            return false;
+        }
+        self.stop_program("stopped from the dashboard server", arm, t);
+        true
     }
 
     /// A protective stop (the emulator's fault injection): the arm stops, the program
@@ -157,6 +210,13 @@ impl Controller {
         if self.runtime_state != RUNTIME_PLAYING {
             return;
         }
+        if !matches!(self.program, Some(Program::Ours { .. })) {
+            // A pendant program: it holds the arm and writes no register of ours.
+            arm.stop(1.0, t);
+            return;
+        }
+        self.heartbeat = self.heartbeat.wrapping_add(1);
+        self.int_out[program::REG_HEARTBEAT_OUT as usize] = self.heartbeat;
         let counter = self.int_in[program::REG_COUNTER as usize];
         if counter != self.last_counter {
             self.last_counter = counter;
@@ -233,15 +293,36 @@ pub fn input_type(name: &str) -> Option<VarType> {
     }
 }
 
-/// What the arm and the contact look like this instant, for the outputs: the status
-/// the driver reads.
-pub type Snapshot = spinetwin_protocols::ur::status::Status;
+/// What the arm, the contact and the registers look like this instant, for the outputs.
+#[derive(Clone, Copy, Debug)]
+pub struct Snapshot {
+    /// The arm's state and modes.
+    pub status: spinetwin_protocols::ur::status::Status,
+    /// `input_int_register_N` (read back as outputs).
+    pub int_in: [i32; REGISTERS],
+    /// `input_double_register_N` (read back as outputs).
+    pub double_in: [f64; REGISTERS],
+    /// `output_int_register_N`.
+    pub int_out: [i32; REGISTERS],
+}
+
+impl Default for Snapshot {
+    fn default() -> Self {
+        Self {
+            status: Default::default(),
+            int_in: [0; REGISTERS],
+            double_in: [0.0; REGISTERS],
+            int_out: [0; REGISTERS],
+        }
+    }
+}
 
 /// The type and value of an output variable; `None` for a name the emulator does not
 /// know (the reply says `NOT_FOUND`). Besides what spinetwin reads, the names a UR
 /// client library's receive interface asks an e-Series controller for are answered,
 /// with zeros where the twin has nothing to say (currents, voltages, temperatures).
-pub fn output(name: &str, s: &Snapshot) -> Option<Value> {
+pub fn output(name: &str, snap: &Snapshot) -> Option<Value> {
+    let s = &snap.status;
     let z6 = Value::Vector6d([0.0; 6]);
     Some(match name {
         "timestamp" => Value::Double(s.timestamp),
@@ -277,8 +358,16 @@ pub fn output(name: &str, s: &Snapshot) -> Option<Value> {
         "runtime_state" => Value::Uint32(s.runtime_state),
         "robot_status_bits" => Value::Uint32(0b1011), // power on, program running, ...
         "safety_status_bits" => Value::Uint32(u32::from(s.safety_mode == SAFETY_NORMAL)),
-        n if register(n, "output_int_register_").is_some() => Value::Int32(0),
+        n if register(n, "output_int_register_").is_some() => {
+            Value::Int32(register(n, "output_int_register_").map_or(0, |i| snap.int_out[i]))
+        }
         n if register(n, "output_double_register_").is_some() => Value::Double(0.0),
+        n if register(n, "input_int_register_").is_some() => {
+            Value::Int32(register(n, "input_int_register_").map_or(0, |i| snap.int_in[i]))
+        }
+        n if register(n, "input_double_register_").is_some() => {
+            Value::Double(register(n, "input_double_register_").map_or(0.0, |i| snap.double_in[i]))
+        }
         _ => return None,
     })
 }
@@ -288,39 +377,37 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_script_interface_takes_one_def_end_program_and_discards_the_rest() {
-        let ours = program::script(0.002, 10.0, [0.0, 0.0, 0.315, 0.0, 0.0, 0.0]);
-        assert_eq!(script_interface_accepts(&ours), Ok(()));
+    fn a_program_runs_only_when_the_controller_would_take_it() {
+        let ours = program::script(0.002, 10.0, [0.0, 0.0, 0.315, 0.0, 0.0, 0.0], 99);
         let mut c = Controller::default();
         c.script(&ours, 0.0);
         assert_eq!((c.runtime_state, c.rejected_scripts), (RUNTIME_PLAYING, 0));
-        // What the driver once sent: the program, then a call after `end`. UR discards
-        // it; the emulator now does too, and nothing runs.
-        let old = format!("{ours}spinetwin_control()\n");
-        let e = script_interface_accepts(&old).unwrap_err();
-        assert!(e.contains("last line is not `end`"), "{e}");
+        assert_eq!(c.program, Some(Program::Ours { token: 99 }));
+        assert_eq!(c.int_out[program::REG_TOKEN_OUT as usize], 99);
+        // What the driver once sent: a call after `end`. Discarded, nothing runs.
         let mut c = Controller::default();
-        c.script(&old, 0.0);
+        c.script(&format!("{ours}spinetwin_control()\n"), 0.0);
         assert_eq!((c.runtime_state, c.rejected_scripts), (RUNTIME_STOPPED, 1));
-        // The other rules: column 1 `def`/`sec`, indented body.
-        for (bad, says) in [
-            ("  def f():\n  x = 1\nend\n", "first line"),
-            ("def f():\nx = 1\nend\n", "line 2 is not indented"),
-            ("def f():\n  x = 1\n", "last line"),
-            ("", "empty"),
-        ] {
-            let e = script_interface_accepts(bad).unwrap_err();
-            assert!(e.contains(says), "{bad:?}: {e}");
-        }
-        assert_eq!(
-            script_interface_accepts("sec s():\n  x = 1\n\n  y = 2\nend"),
-            Ok(())
-        );
+        // In Local Control the pendant program keeps playing.
+        let mut c = Controller::with_pendant_program("pendant.urp");
+        c.remote_control = false;
+        c.script(&ours, 0.0);
+        assert_eq!(c.last_rejection, Some(Discarded::LocalControl));
+        assert_eq!(c.program, Some(Program::Pendant("pendant.urp".into())));
+        assert_eq!(c.runtime_state, RUNTIME_PLAYING);
+        // In Remote Control a valid program replaces it.
+        c.remote_control = true;
+        c.script(&ours, 0.0);
+        assert_eq!(c.program, Some(Program::Ours { token: 99 }));
+        // A foreign program is counted, not run.
+        let mut c = Controller::default();
+        c.script("def other():\n  movej([0,0,0,0,0,0])\nend\n", 0.0);
+        assert_eq!((c.foreign_scripts, c.runtime_state), (1, RUNTIME_STOPPED));
     }
 
     #[test]
     fn the_watchdog_rate_is_read_from_the_program() {
-        let s = program::script(0.002, 12.5, [0.0; 6]);
+        let s = program::script(0.002, 12.5, [0.0; 6], 1);
         assert_eq!(watchdog_of(&s), Some(12.5));
         assert_eq!(watchdog_of("movej(q)"), None);
     }

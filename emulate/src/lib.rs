@@ -7,21 +7,24 @@
 //! its own thread, so the hardware backend can drive it as it would drive the rig.
 
 mod controller;
+mod dashboard;
 mod error;
 mod net;
 mod rtde;
+mod script;
 mod sonoptek;
 
 use controller::{Controller, Snapshot};
 pub use error::EmulateError;
 use net::{Conn, accept_all, listen};
+pub use script::{check_structure, script_interface_accepts};
 use serialport::SerialPort;
 use spinetwin_core::hal::Mounting;
 use spinetwin_protocols::ft300::stream::{encode_frame, start_stream_command};
 use spinetwin_protocols::ft300::urcap::format_tuple;
 use spinetwin_protocols::igtl::header::Header;
 use spinetwin_protocols::igtl::image;
-use spinetwin_protocols::ur::Generation;
+use spinetwin_protocols::ur::{Generation, program, secondary};
 use spinetwin_sim::rig::SimRig;
 use spinetwin_sim::scenario::SimScenario;
 use std::io::{Read, Write};
@@ -42,6 +45,8 @@ pub struct EmulatorConfig {
     pub rtde_port: u16,
     /// Script interface (30002).
     pub script_port: u16,
+    /// Dashboard server (29999).
+    pub dashboard_port: u16,
     /// FT300 URCap text socket (63351).
     pub urcap_port: u16,
     /// OpenIGTLink (18944).
@@ -56,6 +61,11 @@ pub struct EmulatorConfig {
     pub mounting: Mounting,
     /// Render B-mode frames (off: blank frames, for tests that need no images).
     pub render: bool,
+    /// Whether the robot is in Remote Control (e-Series; off: programs from the network
+    /// are refused, as PolyScope 5.6 and later do). CB3 has no such mode.
+    pub remote_control: bool,
+    /// A program started on the pendant that is already playing, by name.
+    pub pendant_program: Option<String>,
 }
 
 impl Default for EmulatorConfig {
@@ -64,6 +74,7 @@ impl Default for EmulatorConfig {
             host: IpAddr::V4(Ipv4Addr::LOCALHOST),
             rtde_port: 0,
             script_port: 0,
+            dashboard_port: 0,
             urcap_port: 0,
             igtl_port: 0,
             sonoptek_port: 0,
@@ -73,6 +84,8 @@ impl Default for EmulatorConfig {
                 spinetwin_sim::robot::TCP_OFFSET - spinetwin_sim::ft300::SENSOR_ORIGIN_FROM_FLANGE,
             ),
             render: true,
+            remote_control: true,
+            pendant_program: None,
         }
     }
 }
@@ -84,6 +97,8 @@ pub struct Ports {
     pub rtde: u16,
     /// Script interface.
     pub script: u16,
+    /// Dashboard server.
+    pub dashboard: u16,
     /// FT300 URCap socket.
     pub urcap: u16,
     /// OpenIGTLink.
@@ -139,8 +154,17 @@ pub struct Summary {
     pub program_stop: Option<String>,
     /// Scripts that were not spinetwin's program (not run).
     pub foreign_scripts: u64,
-    /// Scripts the script interface discarded for breaking UR's program rules.
+    /// Scripts the controller discarded (UR's program rules, a socket closed before 79
+    /// bytes were read, Local Control, an invalid program).
     pub rejected_scripts: u64,
+    /// Why the last discarded script was.
+    pub last_rejection: Option<String>,
+    /// RTDE input packages sent before Start (not taken).
+    pub ignored_inputs: u64,
+    /// The dashboard commands received, in order.
+    pub dashboard_commands: Vec<String>,
+    /// The program loaded when the emulator stopped, by name.
+    pub program: Option<String>,
     /// The TCP speed the controller commanded when the emulator stopped (m/s).
     pub final_command_speed_m_s: f64,
 }
@@ -156,6 +180,7 @@ pub struct Emulator {
 struct Listeners {
     rtde: TcpListener,
     script: TcpListener,
+    dashboard: TcpListener,
     urcap: TcpListener,
     igtl: TcpListener,
     sonoptek: TcpListener,
@@ -171,6 +196,8 @@ impl Emulator {
         let (rtde, rtde_port) = listen(cfg.host, cfg.rtde_port).map_err(|e| io("RTDE port", e))?;
         let (script, script_port) =
             listen(cfg.host, cfg.script_port).map_err(|e| io("script port", e))?;
+        let (dashboard, dashboard_port) =
+            listen(cfg.host, cfg.dashboard_port).map_err(|e| io("dashboard port", e))?;
         let (urcap, urcap_port) =
             listen(cfg.host, cfg.urcap_port).map_err(|e| io("URCap port", e))?;
         let (igtl, igtl_port) =
@@ -198,6 +225,7 @@ impl Emulator {
         let ports = Ports {
             rtde: rtde_port,
             script: script_port,
+            dashboard: dashboard_port,
             urcap: urcap_port,
             igtl: igtl_port,
             sonoptek: sonoptek_port,
@@ -213,6 +241,7 @@ impl Emulator {
             let listeners = Listeners {
                 rtde,
                 script,
+                dashboard,
                 urcap,
                 igtl,
                 sonoptek: sonoptek_listener,
@@ -316,7 +345,7 @@ fn snapshot(rig: &SimRig, ctl: &Controller) -> Snapshot {
     // The controller's estimate of the load on the tool: the environment's push.
     let f = c.force_on_probe_base;
     let m = c.torque_on_probe_base;
-    Snapshot {
+    let status = spinetwin_protocols::ur::status::Status {
         timestamp: rig.time(),
         q: js.positions,
         qd: js.velocities,
@@ -333,6 +362,47 @@ fn snapshot(rig: &SimRig, ctl: &Controller) -> Snapshot {
         robot_mode: ctl.robot_mode,
         safety_mode: ctl.safety_mode,
         runtime_state: ctl.runtime_state,
+        program_token: ctl.int_out[program::REG_TOKEN_OUT as usize],
+        heartbeat: ctl.int_out[program::REG_HEARTBEAT_OUT as usize],
+        mode_input: ctl.int_in[program::REG_MODE as usize],
+        twist_input: std::array::from_fn(|i| ctl.double_in[program::REG_TWIST as usize + i]),
+    };
+    Snapshot {
+        status,
+        int_in: ctl.int_in,
+        double_in: ctl.double_in,
+        int_out: ctl.int_out,
+    }
+}
+
+/// How long after a script client's orderly close the emulator waits for a reset
+/// (bytes it sent arriving at a socket already closed) before it takes the script (s).
+const SCRIPT_CLOSE_GRACE_S: f64 = 0.02;
+
+/// A client of the script interface: the text so far, and when it closed.
+struct ScriptClient {
+    conn: Conn,
+    text: Vec<u8>,
+    closed_at: Option<f64>,
+}
+
+impl ScriptClient {
+    /// A client that just connected: the controller sends it its state at once, as
+    /// the primary/secondary interfaces do.
+    fn new(mut conn: Conn, rig: &SimRig, ctl: &Controller) -> Self {
+        let state = secondary::RobotState {
+            timestamp_us: (rig.time() * 1e6) as u64,
+            program_running: ctl.runtime_state == spinetwin_protocols::ur::status::RUNTIME_PLAYING,
+            robot_mode: u8::try_from(ctl.robot_mode).unwrap_or(0),
+            tcp_pose: ur_pose(&rig.arm.tcp_pose()),
+            tcp_offset: [0.0; 6],
+        };
+        conn.send(&secondary::robot_state_message(&state));
+        Self {
+            conn,
+            text: Vec::new(),
+            closed_at: None,
+        }
     }
 }
 
@@ -351,9 +421,15 @@ fn run(
     };
     let hz = cfg.generation.frequency();
     let period = 1.0 / hz;
-    let mut ctl = Controller::default();
+    let mut ctl = match &cfg.pendant_program {
+        Some(name) => Controller::with_pendant_program(name),
+        None => Controller::default(),
+    };
+    // CB3 has no Remote Control mode: it takes programs from the network.
+    ctl.remote_control = cfg.remote_control || cfg.generation == Generation::Cb3;
     let mut sessions: Vec<rtde::Session> = Vec::new();
-    let mut scripts: Vec<(Conn, Vec<u8>)> = Vec::new();
+    let mut scripts: Vec<ScriptClient> = Vec::new();
+    let mut dashboards: Vec<dashboard::Client> = Vec::new();
     let mut urcap: Vec<Conn> = Vec::new();
     let mut igtl: Vec<Conn> = Vec::new();
     let mut sono: Vec<sonoptek::Client> = Vec::new();
@@ -379,7 +455,13 @@ fn run(
         accept_all(&l.rtde, &mut new_conns);
         sessions.extend(new_conns.drain(..).map(rtde::Session::new));
         accept_all(&l.script, &mut new_conns);
-        scripts.extend(new_conns.drain(..).map(|c| (c, Vec::new())));
+        scripts.extend(
+            new_conns
+                .drain(..)
+                .map(|c| ScriptClient::new(c, &rig, &ctl)),
+        );
+        accept_all(&l.dashboard, &mut new_conns);
+        dashboards.extend(new_conns.drain(..).map(dashboard::Client::new));
         accept_all(&l.urcap, &mut urcap);
         accept_all(&l.igtl, &mut igtl);
         while let Ok((s, _)) = l.sonoptek.accept() {
@@ -423,18 +505,37 @@ fn run(
             me.serve(&mut ctl, t, hz, version, &others);
         }
         sessions.retain(|s| s.conn.open);
-        for (c, text) in &mut scripts {
-            c.read_available(text);
+        for d in &mut dashboards {
+            d.serve(
+                &mut ctl,
+                &mut rig.arm,
+                t,
+                cfg.generation,
+                &mut summary.dashboard_commands,
+            );
         }
-        for (c, text) in &scripts {
-            if !c.open {
-                ctl.script(
-                    &String::from_utf8_lossy(text),
-                    wall0.elapsed().as_secs_f64(),
-                );
+        dashboards.retain(|d| d.conn.open);
+        // A script is taken once its client closed the socket in order, having read the
+        // state package (no reset within the grace time); a reset means the client
+        // closed with it unread, and UR's controller may then discard the script: the
+        // emulator always does.
+        let wall = wall0.elapsed().as_secs_f64();
+        scripts.retain_mut(|c| {
+            c.conn.read_available(&mut c.text);
+            if c.conn.open {
+                return true;
             }
-        }
-        scripts.retain(|(c, _)| c.open);
+            let closed_at = *c.closed_at.get_or_insert(wall);
+            if c.conn.peer_reset() {
+                ctl.discard(script::Discarded::Unread);
+                return false;
+            }
+            if wall - closed_at < SCRIPT_CLOSE_GRACE_S {
+                return true;
+            }
+            ctl.script(&String::from_utf8_lossy(&c.text), wall);
+            false
+        });
         if let Some(m) = serial.as_mut() {
             let mut buf = [0u8; 256];
             if let Ok(n) = m.read(&mut buf) {
@@ -532,6 +633,9 @@ fn run(
     summary.program_stop = ctl.stop_reason.clone();
     summary.foreign_scripts = ctl.foreign_scripts;
     summary.rejected_scripts = ctl.rejected_scripts;
+    summary.last_rejection = ctl.last_rejection.as_ref().map(ToString::to_string);
+    summary.ignored_inputs = ctl.ignored_inputs;
+    summary.program = ctl.program.as_ref().map(|p| p.name().to_owned());
     summary.final_command_speed_m_s = rig.arm.commanded_twist().linear.norm();
     Ok(summary)
 }

@@ -15,6 +15,9 @@ pub struct Conn {
     out: Vec<u8>,
     /// Whether the connection is still usable.
     pub open: bool,
+    /// Whether it ended by a reset (the peer closed it with bytes it had not read),
+    /// not by an orderly close.
+    pub reset: bool,
 }
 
 impl Conn {
@@ -25,6 +28,7 @@ impl Conn {
             stream,
             out: Vec::new(),
             open: true,
+            reset: false,
         })
     }
 
@@ -37,9 +41,23 @@ impl Conn {
                 Ok(n) => into.extend_from_slice(&buf[..n]),
                 Err(e) if e.kind() == ErrorKind::WouldBlock => break,
                 Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(_) => self.open = false,
+                Err(e) => {
+                    self.reset |= e.kind() == ErrorKind::ConnectionReset;
+                    self.open = false;
+                }
             }
         }
+    }
+
+    /// Whether the peer has reset the connection since (a reset that came after its
+    /// orderly close: bytes sent to it arrived after it had closed the socket, unread).
+    pub fn peer_reset(&self) -> bool {
+        self.reset
+            // After the peer's orderly close, Linux reports a later reset as EPIPE.
+            || matches!(
+                self.stream.take_error(),
+                Ok(Some(e)) if matches!(e.kind(), ErrorKind::ConnectionReset | ErrorKind::BrokenPipe)
+            )
     }
 
     /// Queue bytes and write what the socket takes now.

@@ -139,6 +139,11 @@ impl Session {
                     self.started = false;
                     self.reply(&Reply::Pause(true));
                 }
+                Request::Data { .. } if !self.started => {
+                    // UR's client never sends inputs before Start; the emulator takes
+                    // none, so a driver that does is seen writing into nothing.
+                    ctl.ignored_inputs += 1;
+                }
                 Request::Data { recipe, values } => {
                     let Some(r) = self.inputs.iter().find(|r| r.id == recipe) else {
                         self.text(&format!("data for unknown input recipe {recipe}"));

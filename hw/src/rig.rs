@@ -50,6 +50,12 @@ pub struct RobotConfig {
     /// Script interface port.
     #[serde(default = "script_port")]
     pub script_port: u16,
+    /// Dashboard server port.
+    #[serde(default = "dashboard_port")]
+    pub dashboard_port: u16,
+    /// Whether reduced mode (safety mode 2) stops the scan (default: it does).
+    #[serde(default = "stop_on_reduced_mode")]
+    pub stop_on_reduced_mode: bool,
     /// TCP (probe face centre) offset from the flange (mm).
     #[serde(default = "tcp_mm")]
     pub tcp_mm: [f64; 3],
@@ -69,6 +75,12 @@ fn rtde_port() -> u16 {
 }
 fn script_port() -> u16 {
     spinetwin_protocols::ur::program::SCRIPT_PORT
+}
+fn dashboard_port() -> u16 {
+    spinetwin_protocols::ur::dashboard::PORT
+}
+fn stop_on_reduced_mode() -> bool {
+    true
 }
 fn tcp_mm() -> [f64; 3] {
     [0.0, 0.0, 315.0]
@@ -353,6 +365,8 @@ impl RigConfig {
             host: r.host.clone(),
             rtde_port: r.rtde_port,
             script_port: r.script_port,
+            dashboard_port: r.dashboard_port,
+            stop_on_reduced_mode: r.stop_on_reduced_mode,
             generation: r.generation,
             tcp: [
                 r.tcp_mm[0] * 1e-3,

@@ -56,9 +56,10 @@ name = \"spinetwin-emulator\"
 
 [robot]
 host = \"127.0.0.1\"
-generation = \"{g}\"
+# generation: read from the controller version ({g} here)
 rtde_port = {}
 script_port = {}
+dashboard_port = {}
 # The emulated controller shares this computer's cores with the simulation and its
 # renderer, and the control loop shares them too: allow more than a real rig's 0.1 s
 # between state packages and between commands.
@@ -77,7 +78,7 @@ port = {}
 # source = \"sonoptek\"
 # port = {}
 ",
-        ports.rtde, ports.script, ports.urcap, ports.igtl, ports.sonoptek
+        ports.rtde, ports.script, ports.dashboard, ports.urcap, ports.igtl, ports.sonoptek
     )
 }
 
@@ -93,6 +94,7 @@ pub fn run(args: EmulateArgs) -> Result<()> {
     let cfg = EmulatorConfig {
         rtde_port: std_port(spinetwin_protocols::rtde::PORT),
         script_port: std_port(spinetwin_protocols::ur::program::SCRIPT_PORT),
+        dashboard_port: std_port(spinetwin_protocols::ur::dashboard::PORT),
         urcap_port: std_port(spinetwin_protocols::ft300::urcap::PORT),
         igtl_port: std_port(spinetwin_protocols::igtl::PORT),
         sonoptek_port: std_port(spinetwin_protocols::sonoptek::PORT),
@@ -108,8 +110,8 @@ pub fn run(args: EmulateArgs) -> Result<()> {
         scenario.name
     );
     println!(
-        "  UR controller ({generation:?}): RTDE {} , script interface {}",
-        p.rtde, p.script
+        "  UR controller ({generation:?}): RTDE {}, script interface {}, dashboard server {}",
+        p.rtde, p.script, p.dashboard
     );
     println!("  FT300: URCap socket {}", p.urcap);
     if let Some(s) = &p.ft_serial {

@@ -180,9 +180,11 @@ fn decode_text(p: &[u8]) -> Result<Text, MessageError> {
     if rest.len() != m + 1 {
         return Err(bad(k, p.len(), expected));
     }
+    // A controller's text is a log line, not a name: bytes that are not UTF-8 (a
+    // URCap's Latin-1, say) are kept as replacement characters, never a dead link.
     Ok(Text {
-        message: text(k, msg)?,
-        source: text(k, &rest[..m])?,
+        message: String::from_utf8_lossy(msg).into_owned(),
+        source: String::from_utf8_lossy(&rest[..m]).into_owned(),
         level: rest[m],
     })
 }
@@ -483,6 +485,14 @@ mod tests {
             Reply::decode(&p(b'O', &[1, 0xff, 0xfe])),
             Err(MessageError::NotText { .. })
         ));
+        // A text message that is not UTF-8 is still a message.
+        match Reply::decode(&p(b'M', &[3, b'T', 0xe9, b't', 2, 0xff, b'x', 1])).unwrap() {
+            Reply::Text(t) => {
+                assert_eq!(t.message, "T\u{fffd}t");
+                assert_eq!((t.source.as_str(), t.level), ("\u{fffd}x", 1));
+            }
+            r => panic!("{r:?}"),
+        }
         // A trailing comma does not make an empty variable.
         let mut b = 500.0f64.to_be_bytes().to_vec();
         b.extend_from_slice(b"timestamp,actual_q,");

@@ -1,8 +1,12 @@
 //! The UR controller's side of the protocols: the control program the driver sends to
 //! the script interface and its register layout ([`program`]), the status the
-//! controller streams ([`status`]), and the controller generation ([`Generation`]).
+//! controller streams ([`status`]), the packages of the interface the script is sent on
+//! ([`secondary`]), the dashboard server's commands and replies ([`dashboard`]), and the
+//! controller generation ([`Generation`]).
 
+pub mod dashboard;
 pub mod program;
+pub mod secondary;
 pub mod status;
 
 /// Which controller generation, and so which RTDE rate.
@@ -22,6 +26,11 @@ impl Generation {
             Self::Cb3 => 125.0,
             Self::ESeries => 500.0,
         }
+    }
+
+    /// The control period `speedl` is given as its step time (s): one RTDE period.
+    pub fn step_time_s(self) -> f64 {
+        1.0 / self.frequency()
     }
 
     /// From the controller's major version (5 and up: e-Series).

@@ -3,8 +3,10 @@
 
 use crate::rtde::recipe::{Recipe, Value};
 
-/// The outputs the driver asks for, in recipe order.
-pub const OUTPUTS: [&str; 9] = [
+/// The outputs the driver asks for, in recipe order: the arm's state and modes, the
+/// program's handshake registers (token, heartbeat), and the mode and twist input
+/// registers read back (to confirm they were cleared before a program reads them).
+pub const OUTPUTS: [&str; 18] = [
     "timestamp",
     "actual_q",
     "actual_qd",
@@ -14,7 +16,19 @@ pub const OUTPUTS: [&str; 9] = [
     "robot_mode",
     "safety_mode",
     "runtime_state",
+    "output_int_register_24",
+    "output_int_register_25",
+    "input_int_register_25",
+    "input_double_register_24",
+    "input_double_register_25",
+    "input_double_register_26",
+    "input_double_register_27",
+    "input_double_register_28",
+    "input_double_register_29",
 ];
+
+/// `safety_mode` REDUCED.
+pub const SAFETY_REDUCED: i32 = 2;
 
 /// `robot_mode` RUNNING.
 pub const ROBOT_MODE_RUNNING: i32 = 7;
@@ -100,6 +114,14 @@ pub struct Status {
     pub safety_mode: i32,
     /// `runtime_state`.
     pub runtime_state: u32,
+    /// The token the running program wrote (0 before any).
+    pub program_token: i32,
+    /// The running program's heartbeat.
+    pub heartbeat: i32,
+    /// The mode input register, read back.
+    pub mode_input: i32,
+    /// The twist input registers, read back.
+    pub twist_input: [f64; 6],
 }
 
 impl Status {
@@ -111,6 +133,14 @@ impl Status {
         }
         let d6 = |i: usize| match v[i] {
             Value::Vector6d(x) => Some(x),
+            _ => None,
+        };
+        let int = |i: usize| match v[i] {
+            Value::Int32(x) => Some(x),
+            _ => None,
+        };
+        let double = |i: usize| match v[i] {
+            Value::Double(x) => Some(x),
             _ => None,
         };
         Some(Self {
@@ -135,6 +165,17 @@ impl Status {
                 Value::Uint32(x) => x,
                 _ => return None,
             },
+            program_token: int(9)?,
+            heartbeat: int(10)?,
+            mode_input: int(11)?,
+            twist_input: [
+                double(12)?,
+                double(13)?,
+                double(14)?,
+                double(15)?,
+                double(16)?,
+                double(17)?,
+            ],
         })
     }
 
@@ -146,14 +187,23 @@ impl Status {
             .chain(self.tcp_pose)
             .chain(self.tcp_speed)
             .chain(self.tcp_force)
+            .chain(self.twist_input)
             .all(f64::is_finite)
     }
 
-    /// Why the arm cannot move now, if it cannot.
-    pub fn fault(&self) -> Option<String> {
-        if self.safety_mode != SAFETY_NORMAL {
+    /// Why the arm cannot move now, if it cannot. Reduced mode (safety mode 2: the
+    /// safety system's reduced limits apply) counts as a reason when `stop_on_reduced`.
+    pub fn fault(&self, stop_on_reduced: bool) -> Option<String> {
+        if self.safety_mode == SAFETY_REDUCED && !stop_on_reduced {
+            // Reported by the driver, not a fault for this rig.
+        } else if self.safety_mode != SAFETY_NORMAL {
+            let why = if self.safety_mode == SAFETY_REDUCED {
+                " (the rig stops in reduced mode: `robot.stop_on_reduced_mode`)"
+            } else {
+                ""
+            };
             return Some(format!(
-                "safety mode {} ({})",
+                "safety mode {} ({}){why}",
                 safety_mode_name(self.safety_mode),
                 self.safety_mode
             ));
@@ -166,5 +216,29 @@ impl Status {
             ));
         }
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reduced_mode_is_a_fault_only_where_the_rig_says_so() {
+        let mut s = Status {
+            robot_mode: ROBOT_MODE_RUNNING,
+            safety_mode: SAFETY_REDUCED,
+            ..Status::default()
+        };
+        let e = s.fault(true).unwrap();
+        assert!(
+            e.contains("reduced (2)") && e.contains("stop_on_reduced_mode"),
+            "{e}"
+        );
+        assert_eq!(s.fault(false), None);
+        s.safety_mode = SAFETY_PROTECTIVE_STOP;
+        assert!(s.fault(false).unwrap().contains("protective stop"));
+        s.safety_mode = SAFETY_NORMAL;
+        assert_eq!(s.fault(true), None);
     }
 }

@@ -1,0 +1,138 @@
+//! The RTDE link: request/reply during setup, and the reader thread that keeps the
+//! newest state (and the first failure) for the driver.
+
+use crate::clock::WallClock;
+use crate::net::link;
+use spinetwin_core::hal::{DeviceError, DeviceKind};
+use spinetwin_protocols::rtde::message::{Reply, Request};
+use spinetwin_protocols::rtde::recipe::Recipe;
+use spinetwin_protocols::rtde::wire::Deframer;
+use spinetwin_protocols::ur::status::Status;
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+use super::{codec, err};
+
+/// Why the RTDE reader thread stopped.
+#[derive(Debug, thiserror::Error)]
+pub(super) enum ReaderFailure {
+    /// The byte stream is not RTDE framing.
+    #[error("RTDE framing")]
+    Framing(#[source] spinetwin_protocols::rtde::wire::FrameError),
+    /// A package could not be decoded.
+    #[error("RTDE package")]
+    Package(#[source] spinetwin_protocols::rtde::message::MessageError),
+    /// A data package does not fit the output recipe.
+    #[error("RTDE data package does not match the output recipe")]
+    RecipeMismatch,
+    /// The controller closed the connection.
+    #[error("the controller closed the RTDE connection")]
+    Closed,
+    /// Reading the socket failed.
+    #[error("RTDE read")]
+    Read(#[source] std::io::Error),
+}
+
+#[derive(Debug, Default)]
+pub(super) struct Shared {
+    pub(super) status: Option<(f64, Status)>,
+    pub(super) link_error: Option<Arc<ReaderFailure>>,
+    pub(super) packages: u64,
+    pub(super) max_gap_s: f64,
+    pub(super) texts: Vec<String>,
+}
+
+/// Send a request and wait for the reply of the same type (text messages are kept).
+pub(super) fn exchange(
+    stream: &mut TcpStream,
+    deframer: &mut Deframer,
+    request: &Request,
+    texts: &mut Vec<String>,
+) -> Result<Reply, DeviceError> {
+    let bytes = request.encode().map_err(codec("RTDE request"))?;
+    stream
+        .write_all(&bytes)
+        .map_err(link(DeviceKind::Arm, "RTDE write"))?;
+    let want = bytes[2];
+    let mut buf = [0u8; 4096];
+    loop {
+        while let Some(p) = deframer.next_package().map_err(codec("RTDE framing"))? {
+            match Reply::decode(&p).map_err(codec("RTDE reply"))? {
+                Reply::Text(t) => texts.push(t.message),
+                r if p.kind == want => return Ok(r),
+                _ => {} // data from an earlier start: ignored during setup
+            }
+        }
+        let n = stream.read(&mut buf).map_err(link(
+            DeviceKind::Arm,
+            format!("RTDE: no reply to `{}`", char::from(want)),
+        ))?;
+        if n == 0 {
+            return Err(err("RTDE: the controller closed the connection"));
+        }
+        deframer.push(&buf[..n]);
+    }
+}
+
+pub(super) fn reader_loop(
+    mut stream: TcpStream,
+    mut deframer: Deframer,
+    recipe: Recipe,
+    shared: Arc<Mutex<Shared>>,
+    quit: Arc<AtomicBool>,
+    clock: WallClock,
+) {
+    let mut buf = vec![0u8; 16384];
+    let fail = |why: ReaderFailure| {
+        if let Ok(mut s) = shared.lock() {
+            s.link_error.get_or_insert(Arc::new(why));
+        }
+    };
+    while !quit.load(Ordering::Relaxed) {
+        loop {
+            let p = match deframer.next_package() {
+                Ok(Some(p)) => p,
+                Ok(None) => break,
+                Err(e) => return fail(ReaderFailure::Framing(e)),
+            };
+            let t = clock.now_s();
+            match Reply::decode(&p) {
+                Ok(Reply::Data { recipe: id, values }) if id == recipe.id => {
+                    let status = recipe
+                        .decode(&values)
+                        .ok()
+                        .and_then(|v| Status::from_values(&recipe, &v));
+                    match status {
+                        Some(st) => {
+                            if let Ok(mut s) = shared.lock() {
+                                if let Some((prev, _)) = s.status {
+                                    s.max_gap_s = s.max_gap_s.max(t - prev);
+                                }
+                                s.status = Some((t, st));
+                                s.packages += 1;
+                            }
+                        }
+                        None => {
+                            return fail(ReaderFailure::RecipeMismatch);
+                        }
+                    }
+                }
+                Ok(Reply::Text(m)) => {
+                    if let Ok(mut s) = shared.lock() {
+                        s.texts.push(m.message);
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => return fail(ReaderFailure::Package(e)),
+            }
+        }
+        match stream.read(&mut buf) {
+            Ok(0) => return fail(ReaderFailure::Closed),
+            Ok(n) => deframer.push(&buf[..n]),
+            Err(e) if crate::net::is_retry(&e) => {}
+            Err(e) => return fail(ReaderFailure::Read(e)),
+        }
+    }
+}
