@@ -110,7 +110,14 @@ fn a_hardware_backend_scan_against_the_emulators_agrees_with_the_simulation() {
         String::from_utf8_lossy(&hw.stderr)
     );
     // The preflight checklist printed and passed.
-    for item in ["robot: running", "force: bias zeroed", "frames: flowing"] {
+    for item in [
+        "robot: RTDE protocol 2, controller version and generation",
+        "robot: Remote Control",
+        "robot: our control program runs (token and heartbeat)",
+        "robot: running",
+        "force: bias zeroed",
+        "frames: flowing",
+    ] {
         assert!(out.contains(&format!("[ ok ] {item}")), "{out}");
     }
     let sim_report = dir.join("sim.json");

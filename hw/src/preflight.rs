@@ -9,6 +9,7 @@ use crate::ur::UrArm;
 use spinetwin_core::hal::{
     Arm, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource, error_chain,
 };
+use spinetwin_protocols::ur::dashboard::RemoteControl;
 use std::time::Duration;
 
 /// The connected devices.
@@ -119,12 +120,54 @@ impl HwRig {
         };
         let info = self.arm.info.clone();
         let v = info.controller_version;
+        let detected = if info.generation == info.detected_generation {
+            "detected from the controller version".to_owned()
+        } else {
+            format!(
+                "set by the rig file; the controller version says {:?}",
+                info.detected_generation
+            )
+        };
         check(
-            "robot: RTDE protocol 2, controller version",
+            "robot: RTDE protocol 2, controller version and generation",
             true,
             format!(
-                "{}.{}.{}.{} ({:?}, {} Hz)",
-                v[0], v[1], v[2], v[3], info.generation, info.frequency
+                "{}.{}.{}.{} ({}): {:?} {detected}, RTDE at {} Hz, speedl step time {} s",
+                v[0],
+                v[1],
+                v[2],
+                v[3],
+                info.polyscope
+                    .as_deref()
+                    .unwrap_or("PolyScope version not reported"),
+                info.generation,
+                info.frequency,
+                info.speedl_step_s
+            ),
+        );
+        check(
+            "robot: Remote Control",
+            true,
+            match info.remote_control {
+                RemoteControl::On => "on: programs from the network are taken".into(),
+                RemoteControl::Off => "off".into(),
+                RemoteControl::NoSuchMode => {
+                    "no such mode on this controller (CB3 or PolyScope before 5.6)".into()
+                }
+            },
+        );
+        check(
+            "robot: our control program runs (token and heartbeat)",
+            true,
+            format!(
+                "spinetwin control program, session token {} written back, heartbeat advancing; {}; the script interface answered with a package of type {} ({} bytes)",
+                info.token,
+                info.stopped_program.as_ref().map_or_else(
+                    || "no program was running before".to_owned(),
+                    |p| format!("the program that was running ({p}) was stopped first")
+                ),
+                info.script_reply.kind,
+                info.script_reply.length
             ),
         );
         let p0 = self.arm.packages();
