@@ -326,7 +326,7 @@ fn broken_files_name_the_file_the_key_and_what_is_allowed() {
     ];
     for (what, text, kind, key, says) in cases {
         let err = SimScenario::from_toml_str(&text, "broken.toml").expect_err(what);
-        let shown = err.to_string();
+        let shown = spinetwin_core::hal::error_chain(&err);
         assert!(
             shown.starts_with("broken.toml"),
             "{what}: names the file: {shown}"

@@ -5,9 +5,11 @@
 //! would run: it writes the program's token to its output register, and each controller
 //! period increments the heartbeat register, reads the mode and twist registers and
 //! commands `speedl` or `stopl` on the simulated arm; `rtde_set_watchdog` stops it when
-//! the counter register stops changing. Any other script is reported and not run. A
+//! the counter register stops changing. Any other script is counted and plays without
+//! being interpreted (it holds the arm). A
 //! pendant program may be playing from the start (it holds the arm and writes nothing);
-//! a program that arrives replaces whatever runs, as on a controller.
+//! a program that arrives replaces whatever runs, as on a controller; another client's
+//! program plays the same way.
 
 use spinetwin_core::hal::{SpeedCommand, Twist};
 use spinetwin_protocols::rtde::recipe::{Value, VarType};
@@ -35,9 +37,9 @@ pub enum Program {
         /// The session token.
         token: i32,
     },
-    /// A program started on the pendant (or any other the emulator only holds the arm
-    /// for), by name.
-    Pendant(String),
+    /// Any other program, by name: one started on the pendant, or another client's
+    /// script. The emulator does not run URScript: it holds the arm while it plays.
+    Other(String),
 }
 
 impl Program {
@@ -45,7 +47,7 @@ impl Program {
     pub fn name(&self) -> &str {
         match self {
             Self::Ours { .. } => "spinetwin_control",
-            Self::Pendant(n) => n,
+            Self::Other(n) => n,
         }
     }
 }
@@ -121,7 +123,7 @@ impl Controller {
     /// A controller with a pendant program named `name` already playing.
     pub fn with_pendant_program(name: &str) -> Self {
         Self {
-            program: Some(Program::Pendant(name.into())),
+            program: Some(Program::Other(name.into())),
             runtime_state: RUNTIME_PLAYING,
             ..Self::default()
         }
@@ -143,7 +145,18 @@ impl Controller {
             return self.discard(Discarded::LocalControl);
         }
         if !text.contains(program::MARKER) {
+            // Another client's program: it replaces whatever runs and plays (holding
+            // the arm), as it would on a controller.
             self.foreign_scripts += 1;
+            let name = text
+                .lines()
+                .next()
+                .and_then(|l| l.split_whitespace().nth(1))
+                .map_or("<script>", |n| n.split('(').next().unwrap_or(n));
+            self.program = Some(Program::Other(name.to_owned()));
+            self.runtime_state = RUNTIME_PLAYING;
+            self.watchdog_hz = None;
+            self.stop_reason = None;
             return;
         }
         if let Err(why) = check_structure(text) {
@@ -211,7 +224,7 @@ impl Controller {
             return;
         }
         if !matches!(self.program, Some(Program::Ours { .. })) {
-            // A pendant program: it holds the arm and writes no register of ours.
+            // Another program: it holds the arm and writes no register of ours.
             arm.stop(1.0, t);
             return;
         }
@@ -393,16 +406,16 @@ mod tests {
         c.remote_control = false;
         c.script(&ours, 0.0);
         assert_eq!(c.last_rejection, Some(Discarded::LocalControl));
-        assert_eq!(c.program, Some(Program::Pendant("pendant.urp".into())));
+        assert_eq!(c.program, Some(Program::Other("pendant.urp".into())));
         assert_eq!(c.runtime_state, RUNTIME_PLAYING);
         // In Remote Control a valid program replaces it.
         c.remote_control = true;
         c.script(&ours, 0.0);
         assert_eq!(c.program, Some(Program::Ours { token: 99 }));
-        // A foreign program is counted, not run.
-        let mut c = Controller::default();
+        // A foreign program is counted and plays (it holds the arm); ours is gone.
         c.script("def other():\n  movej([0,0,0,0,0,0])\nend\n", 0.0);
-        assert_eq!((c.foreign_scripts, c.runtime_state), (1, RUNTIME_STOPPED));
+        assert_eq!((c.foreign_scripts, c.runtime_state), (1, RUNTIME_PLAYING));
+        assert_eq!(c.program, Some(Program::Other("other".into())));
     }
 
     #[test]

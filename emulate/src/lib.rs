@@ -152,7 +152,7 @@ pub struct Summary {
     pub frames: u64,
     /// Why the control program last stopped, if it did.
     pub program_stop: Option<String>,
-    /// Scripts that were not spinetwin's program (not run).
+    /// Scripts that were not spinetwin's program (played without being interpreted).
     pub foreign_scripts: u64,
     /// Scripts the controller discarded (UR's program rules, a socket closed before 79
     /// bytes were read, Local Control, an invalid program).

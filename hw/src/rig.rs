@@ -466,8 +466,12 @@ workspace = { x_mm = [-50, 50], y_mm = [-10, 400], z_mm = [-30, 60] }
     fn the_example_rig_file_reads() {
         let text = include_str!("../../assets/rigs/example.toml");
         let r = RigConfig::from_toml_str(text, "assets/rigs/example.toml").unwrap();
-        assert_eq!(r.robot.generation, Some(Generation::ESeries));
+        // A UR5 is a CB3, a UR5e an e-Series: the example does not force either, the
+        // driver reads it from the controller version.
+        assert_eq!(r.robot.generation, None);
         assert_eq!(r.frames_port(), 18944);
+        assert!(r.robot.stop_on_reduced_mode);
+        assert_eq!(r.robot.dashboard_port, 29999);
         assert_eq!(r.limits.f_crit_n, 30.0);
     }
 

@@ -150,14 +150,30 @@ pub fn run(args: EmulateArgs) -> Result<()> {
     }
     let s = emu.stop().context("the emulators failed")?;
     println!(
-        "  ran {:.1} s of simulation in {:.1} s: {} RTDE packages, {} force samples, {} frames sent; {} foreign scripts not run",
+        "  ran {:.1} s of simulation in {:.1} s: {} RTDE packages, {} force samples, {} frames sent; {} scripts from other clients (held the arm, not interpreted), {} discarded",
         s.seconds,
         t0.elapsed().as_secs_f64(),
         s.rtde_packages,
         s.ft_samples,
         s.frames,
-        s.foreign_scripts
+        s.foreign_scripts,
+        s.rejected_scripts
     );
+    if let Some(why) = &s.last_rejection {
+        println!("  the last discarded script: {why}");
+    }
+    if s.ignored_inputs > 0 {
+        println!(
+            "  {} RTDE input packages came before Start and were not taken",
+            s.ignored_inputs
+        );
+    }
+    if !s.dashboard_commands.is_empty() {
+        println!("  dashboard commands: {}", s.dashboard_commands.join(", "));
+    }
+    if let Some(p) = &s.program {
+        println!("  the program loaded at the end: {p}");
+    }
     if let Some(why) = s.program_stop {
         println!("  the control program last stopped: {why}");
     }
