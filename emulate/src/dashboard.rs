@@ -94,6 +94,27 @@ fn answer(cmd: &str, ctl: &mut Controller, arm: &mut Ur5, t: f64, g: Generation)
             Generation::Cb3 => "URSoftware 3.15.8.106339 (emulated)".into(),
         },
         QUIT => "Disconnected".into(),
+        "get serial number" => "20205500001".into(),
+        "get robot model" => "UR5".into(),
+        "robotmode" => "Robotmode: RUNNING".into(),
+        "safetymode" => format!("Safetymode: {}", safety_word(ctl.safety_mode)),
+        "safetystatus" => format!("Safetystatus: {}", safety_word(ctl.safety_mode)),
+        "get loaded program" => match &ctl.program {
+            Some(p) => format!("Loaded program: {}", p.name()),
+            None => "No program loaded".into(),
+        },
+        "close popup" => "closing popup".into(),
+        c if c.starts_with("popup ") => "showing popup".into(),
         _ => format!("{NOT_UNDERSTOOD}: '{cmd}'"),
+    }
+}
+
+fn safety_word(mode: i32) -> &'static str {
+    match mode {
+        1 => "NORMAL",
+        2 => "REDUCED",
+        3 => "PROTECTIVE_STOP",
+        7 => "ROBOT_EMERGENCY_STOP",
+        _ => "FAULT",
     }
 }

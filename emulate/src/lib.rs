@@ -45,6 +45,8 @@ pub struct EmulatorConfig {
     pub rtde_port: u16,
     /// Script interface (30002).
     pub script_port: u16,
+    /// More script interfaces (a controller takes programs on 30001 and 30003 too).
+    pub more_script_ports: Vec<u16>,
     /// Dashboard server (29999).
     pub dashboard_port: u16,
     /// FT300 URCap text socket (63351).
@@ -74,6 +76,7 @@ impl Default for EmulatorConfig {
             host: IpAddr::V4(Ipv4Addr::LOCALHOST),
             rtde_port: 0,
             script_port: 0,
+            more_script_ports: Vec::new(),
             dashboard_port: 0,
             urcap_port: 0,
             igtl_port: 0,
@@ -180,6 +183,7 @@ pub struct Emulator {
 struct Listeners {
     rtde: TcpListener,
     script: TcpListener,
+    more_scripts: Vec<TcpListener>,
     dashboard: TcpListener,
     urcap: TcpListener,
     igtl: TcpListener,
@@ -196,6 +200,12 @@ impl Emulator {
         let (rtde, rtde_port) = listen(cfg.host, cfg.rtde_port).map_err(|e| io("RTDE port", e))?;
         let (script, script_port) =
             listen(cfg.host, cfg.script_port).map_err(|e| io("script port", e))?;
+        let more_scripts = cfg
+            .more_script_ports
+            .iter()
+            .map(|p| listen(cfg.host, *p).map(|l| l.0))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| io("script ports", e))?;
         let (dashboard, dashboard_port) =
             listen(cfg.host, cfg.dashboard_port).map_err(|e| io("dashboard port", e))?;
         let (urcap, urcap_port) =
@@ -241,6 +251,7 @@ impl Emulator {
             let listeners = Listeners {
                 rtde,
                 script,
+                more_scripts,
                 dashboard,
                 urcap,
                 igtl,
@@ -375,15 +386,17 @@ fn snapshot(rig: &SimRig, ctl: &Controller) -> Snapshot {
     }
 }
 
-/// How long after a script client's orderly close the emulator waits for a reset
-/// (bytes it sent arriving at a socket already closed) before it takes the script (s).
+/// How long after a program is complete (or its client closed the socket) the emulator
+/// waits for a reset (its state package arriving at a socket already closed, or closed
+/// unread) before it takes the program (s).
 const SCRIPT_CLOSE_GRACE_S: f64 = 0.02;
 
-/// A client of the script interface: the text so far, and when it closed.
+/// A client of the script interface: the text so far, and since when it has been
+/// ready to take (complete, or its socket closed).
 struct ScriptClient {
     conn: Conn,
     text: Vec<u8>,
-    closed_at: Option<f64>,
+    ready_at: Option<f64>,
 }
 
 impl ScriptClient {
@@ -401,7 +414,7 @@ impl ScriptClient {
         Self {
             conn,
             text: Vec::new(),
-            closed_at: None,
+            ready_at: None,
         }
     }
 }
@@ -455,6 +468,9 @@ fn run(
         accept_all(&l.rtde, &mut new_conns);
         sessions.extend(new_conns.drain(..).map(rtde::Session::new));
         accept_all(&l.script, &mut new_conns);
+        for m in &l.more_scripts {
+            accept_all(m, &mut new_conns);
+        }
         scripts.extend(
             new_conns
                 .drain(..)
@@ -515,26 +531,35 @@ fn run(
             );
         }
         dashboards.retain(|d| d.conn.open);
-        // A script is taken once its client closed the socket in order, having read the
-        // state package (no reset within the grace time); a reset means the client
-        // closed with it unread, and UR's controller may then discard the script: the
-        // emulator always does.
+        // A program is taken once it is complete (`end` as its last line) or its
+        // client closed the socket in order, and no reset came within the grace time.
+        // A reset means the client closed the socket with the controller's state
+        // package unread, and UR's controller may then discard the program: the
+        // emulator always does. A client that keeps the socket open (and sends more
+        // programs on it later) is served as long as it stays.
         let wall = wall0.elapsed().as_secs_f64();
         scripts.retain_mut(|c| {
+            let before = c.text.len();
             c.conn.read_available(&mut c.text);
-            if c.conn.open {
-                return true;
+            if c.text.len() != before {
+                c.ready_at = None;
             }
-            let closed_at = *c.closed_at.get_or_insert(wall);
             if c.conn.peer_reset() {
-                ctl.discard(script::Discarded::Unread);
+                if !c.text.is_empty() {
+                    ctl.discard(script::Discarded::Unread);
+                }
                 return false;
             }
-            if wall - closed_at < SCRIPT_CLOSE_GRACE_S {
-                return true;
+            let complete = script::is_complete(&String::from_utf8_lossy(&c.text));
+            if (complete || !c.conn.open) && !c.text.is_empty() {
+                let ready_at = *c.ready_at.get_or_insert(wall);
+                if wall - ready_at >= SCRIPT_CLOSE_GRACE_S {
+                    ctl.script(&String::from_utf8_lossy(&c.text), wall);
+                    c.text.clear();
+                    c.ready_at = None;
+                }
             }
-            ctl.script(&String::from_utf8_lossy(&c.text), wall);
-            false
+            c.conn.open || !c.text.is_empty()
         });
         if let Some(m) = serial.as_mut() {
             let mut buf = [0u8; 256];

@@ -37,7 +37,8 @@ impl std::fmt::Display for Discarded {
 
 /// Whether UR's script interface takes `text` as a program, by the rules of UR's script
 /// manual (not by what our driver sends): the first line starts in column 1 with `def `
-/// or `sec `, every line after it but the last is indented (blank lines aside), and the
+/// or `sec `, every line after it but the last is indented (blank and comment lines
+/// aside), and the
 /// last line is `end`. A text that breaks them is discarded, and whatever program was
 /// running keeps running.
 pub fn script_interface_accepts(text: &str) -> Result<(), String> {
@@ -54,11 +55,19 @@ pub fn script_interface_accepts(text: &str) -> Result<(), String> {
         return Err(format!("the last line is not `end`: {last:?}"));
     }
     for (i, l) in lines[1..lines.len() - 1].iter().enumerate() {
-        if !l.trim().is_empty() && !l.starts_with([' ', '\t']) {
+        // Blank lines and comments aside: the interpreter skips them.
+        if !l.trim().is_empty() && !l.starts_with([' ', '\t', '#']) {
             return Err(format!("line {} is not indented: {l:?}", i + 2));
         }
     }
     Ok(())
+}
+
+/// Whether `text` is a complete program as the script interface reads a stream: a
+/// `def`/`sec` line in column 1 and, as the last line, `end` in column 1.
+pub fn is_complete(text: &str) -> bool {
+    let t = text.trim_end_matches(['\n', '\r', ' ', '\t']);
+    (t.starts_with("def ") || t.starts_with("sec ")) && t.lines().last() == Some("end")
 }
 
 /// URScript functions spinetwin's program may call (UR's script manual); anything else
@@ -178,9 +187,18 @@ mod tests {
             assert!(e.contains(says), "{bad:?}: {e}");
         }
         assert_eq!(
-            script_interface_accepts("sec s():\n  x = 1\n\n  y = 2\nend"),
+            script_interface_accepts("sec s():\n  x = 1\n\n# a comment\n  y = 2\nend"),
             Ok(())
         );
+    }
+
+    #[test]
+    fn a_program_is_complete_at_its_last_end() {
+        let ours = program::script(0.008, 10.0, [0.0; 6], 5);
+        assert!(is_complete(&ours));
+        assert!(!is_complete(&ours[..ours.len() - 5]));
+        assert!(!is_complete(&format!("{ours}spinetwin_control()\n")));
+        assert!(!is_complete("  def f():\nend\n"));
     }
 
     #[test]

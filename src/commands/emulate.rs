@@ -95,6 +95,13 @@ pub fn run(args: EmulateArgs) -> Result<()> {
         rtde_port: std_port(spinetwin_protocols::rtde::PORT),
         script_port: std_port(spinetwin_protocols::ur::program::SCRIPT_PORT),
         dashboard_port: std_port(spinetwin_protocols::ur::dashboard::PORT),
+        // A controller takes programs on its primary and real-time interfaces too
+        // (other clients, SDU's ur_rtde for one, send theirs to 30003).
+        more_script_ports: if args.any_port {
+            Vec::new()
+        } else {
+            vec![30001, 30003]
+        },
         urcap_port: std_port(spinetwin_protocols::ft300::urcap::PORT),
         igtl_port: std_port(spinetwin_protocols::igtl::PORT),
         sonoptek_port: std_port(spinetwin_protocols::sonoptek::PORT),
