@@ -293,11 +293,25 @@ fn rendered_frames_arrive_over_openigtlink() {
         emu.ports().igtl,
         (640, 480),
         WallClock::new(),
+        0.5,
     )
     .unwrap();
     let got = frames_for(&mut frames, 1.5);
     assert!(got.len() >= 10, "{} frames in 1.5 s (10 fps)", got.len());
     assert!(got.iter().all(|f| f.width() == 640 && f.height() == 480));
+    // The emulator stamps each header with the frame's acquisition (Unix time, as
+    // PLUS does): the frame's time is that stamp, before its arrival by the render
+    // and send delay, not the configured 0.5 s fallback.
+    let stats = frames.stats();
+    assert_eq!(stats.stamped_by_sender, stats.frames, "{stats:?}");
+    assert_eq!(stats.stamped_on_arrival, 0, "{stats:?}");
+    for f in &got {
+        let delay = f.arrived_t.unwrap() - f.t;
+        assert!(
+            (0.0..0.2).contains(&delay),
+            "{delay} s from acquisition to arrival"
+        );
+    }
     // Frames of the wrong size are rejected with a reason, not passed on.
     drop(frames);
     let mut small = spinetwin_hw::frames::igtl::connect(
@@ -305,6 +319,7 @@ fn rendered_frames_arrive_over_openigtlink() {
         emu.ports().igtl,
         (320, 240),
         WallClock::new(),
+        0.0,
     )
     .unwrap();
     std::thread::sleep(Duration::from_millis(500));
@@ -339,11 +354,18 @@ fn rendered_frames_arrive_over_the_sonoptek_websocket() {
         (640, 480),
         2,
         WallClock::new(),
+        0.03,
     )
     .unwrap();
     let got = frames_for(&mut frames, 1.5);
     assert!(got.len() >= 10, "{} frames in 1.5 s (10 fps)", got.len());
     let stats = frames.stats();
+    // No timestamp in the stream: arrival less the configured latency, both kept.
+    assert_eq!(stats.stamped_on_arrival, stats.frames, "{stats:?}");
+    assert!(
+        got.iter()
+            .all(|f| (f.arrived_t.unwrap() - f.t - 0.03).abs() < 1e-9)
+    );
     assert_eq!(stats.last_header.as_ref().map(Vec::len), Some(129));
     assert!(stats.last_header.unwrap().starts_with(b"STWN"));
     assert_eq!(stats.last_note.as_deref(), Some("ready to stream"));

@@ -458,6 +458,9 @@ fn run(
     let mut summary = Summary::default();
     let t_rig0 = rig.time();
     let wall0 = Instant::now();
+    let unix0 = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64());
     let mut next_period = t_rig0;
     let mut wrenches = Vec::new();
     let mut frames = Vec::new();
@@ -630,7 +633,8 @@ fn run(
                     continue;
                 };
                 let body = image::encode(w, h, [0.125, 0.125], fr.pixels());
-                let secs = fr.t.max(0.0);
+                // Stamped as PLUS stamps: the acquisition's Unix time, 32.32 fixed point.
+                let secs = (unix0 + (fr.t - t_rig0)).max(0.0);
                 let stamp =
                     ((secs.trunc() as u64) << 32) | ((secs.fract() * 4_294_967_296.0) as u64);
                 let msg = Header::message(1, "IMAGE", "Probe", stamp, &body);

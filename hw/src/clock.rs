@@ -24,6 +24,15 @@ impl WallClock {
     pub fn now_s(&self) -> f64 {
         self.epoch.elapsed().as_secs_f64()
     }
+
+    /// How long ago the Unix time `unix_s` (s since 1970, as a sender such as PLUS
+    /// stamps its frames) was, by this computer's system clock (negative: in the future).
+    pub fn age_of_unix(unix_s: f64) -> f64 {
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64());
+        now - unix_s
+    }
 }
 
 impl Default for WallClock {

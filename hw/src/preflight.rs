@@ -43,6 +43,7 @@ pub fn connect_frames(rig: &RigConfig, clock: WallClock) -> Result<LiveFrames, D
             rig.frames_port(),
             (rig.probe.width_px, rig.probe.height_px),
             clock,
+            rig.frames.latency_ms * 1e-3,
         )?,
         FrameSourceKind::Sonoptek => crate::frames::sonoptek::connect(
             &rig.frames.host,
@@ -50,6 +51,7 @@ pub fn connect_frames(rig: &RigConfig, clock: WallClock) -> Result<LiveFrames, D
             (rig.probe.width_px, rig.probe.height_px),
             rig.frames.us_module,
             clock,
+            rig.frames.latency_ms * 1e-3,
         )?,
         FrameSourceKind::V4l2 => {
             return Err(DeviceError::Disconnected {
@@ -84,8 +86,30 @@ pub fn check_frames(
         item: "frames: flowing at the expected rate and size".into(),
         ok: error.is_none() && fps > 0.5 * rig.frames.fps,
         detail: error.unwrap_or_else(|| {
+            let stamps = if stats.stamped_by_sender > 0 {
+                format!(
+                    "{} stamped by the sender (at most {:.1} ms before arrival), {} on arrival less {} ms",
+                    stats.stamped_by_sender,
+                    stats.max_sender_age_s * 1e3,
+                    stats.stamped_on_arrival,
+                    rig.frames.latency_ms
+                )
+            } else {
+                format!(
+                    "stamped on arrival less {} ms (the sender sets no trusted timestamp)",
+                    rig.frames.latency_ms
+                )
+            };
+            let implausible = if stats.implausible_stamps > 0 {
+                format!(
+                    "; {} sender stamps too far from this computer's clock to trust (synchronise the clocks)",
+                    stats.implausible_stamps
+                )
+            } else {
+                String::new()
+            };
             format!(
-                "{fps:.1} frames/s of {}x{} (expected {} frames/s); rejected: {:?}",
+                "{fps:.1} frames/s of {}x{} (expected {} frames/s); {stamps}{implausible}; rejected: {:?}",
                 rig.probe.width_px, rig.probe.height_px, rig.frames.fps, stats.rejected
             )
         }),

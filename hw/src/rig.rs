@@ -159,6 +159,10 @@ pub struct FramesConfig {
     /// The frame rate expected (Hz).
     #[serde(default = "fps")]
     pub fps: f64,
+    /// The delay from acquisition to arrival (ms), taken off the arrival time of a
+    /// frame whose sender sets no timestamp (or one this computer's clock cannot trust).
+    #[serde(default)]
+    pub latency_ms: f64,
 }
 
 fn localhost() -> String {

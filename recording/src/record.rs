@@ -139,6 +139,7 @@ impl<W: Write + Seek> Recorder<W> {
     fn write_frame(&self, f: &UltrasoundFrame, truth: Option<FrameTruth>) {
         let header = serde_json::json!({
             "t": f.t,
+            "arrived_t": f.arrived_t,
             "width": f.width(),
             "height": f.height(),
             "settings": f.settings,

@@ -56,6 +56,8 @@ fn decode_frame(data: &[u8]) -> Result<(UltrasoundFrame, Option<FrameTruth>), St
     #[derive(serde::Deserialize)]
     struct Header {
         t: f64,
+        #[serde(default)]
+        arrived_t: Option<f64>,
         width: u32,
         height: u32,
         settings: ImagingSettings,
@@ -70,8 +72,9 @@ fn decode_frame(data: &[u8]) -> Result<(UltrasoundFrame, Option<FrameTruth>), St
         .ok_or("frame header runs past the message")?;
     let h: Header = serde_json::from_slice(json).map_err(|e| format!("frame header: {e}"))?;
     let pixels = data[4 + len..].to_vec();
-    let frame = UltrasoundFrame::new(h.t, h.width, h.height, pixels, h.settings)
+    let mut frame = UltrasoundFrame::new(h.t, h.width, h.height, pixels, h.settings)
         .map_err(|e| e.to_string())?;
+    frame.arrived_t = h.arrived_t;
     Ok((frame, h.truth))
 }
 
@@ -356,5 +359,50 @@ pub fn replay_scan(
         metrics: session.metrics,
         frames: recording.frames.len(),
         truncated: recording.truncated.clone(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::record::{Recorder, RecordingDevices};
+    use spinetwin_core::hal::MockClock;
+    use spinetwin_core::hal::{DummyArm, DummyForceSensor, DummyFrames};
+    use spinetwin_core::scan_loop::Devices;
+
+    #[test]
+    fn a_frame_is_recorded_with_its_acquisition_and_its_arrival() {
+        let f = UltrasoundFrame::new(1.25, 2, 2, vec![1, 2, 3, 4], ImagingSettings::default())
+            .unwrap()
+            .with_arrival(1.28);
+        let plain =
+            UltrasoundFrame::new(1.5, 2, 2, vec![5; 4], ImagingSettings::default()).unwrap();
+        let mut out = std::io::Cursor::new(Vec::new());
+        {
+            let rec = Recorder::new(&mut out, "name = \"t\"").unwrap();
+            let (mut arm, mut force) = (DummyArm::default(), DummyForceSensor::default());
+            let mut frames = DummyFrames {
+                queued: vec![f.clone(), plain.clone()],
+            };
+            let (mut clock, _handle) = MockClock::mock();
+            let mut devices = RecordingDevices::new(
+                Devices {
+                    arm: &mut arm,
+                    force: &mut force,
+                    frames: &mut frames,
+                    clock: &mut clock,
+                    stop: None,
+                    truth: None,
+                },
+                &rec,
+            );
+            devices.devices().frames.poll(&mut Vec::new()).unwrap();
+            rec.finish().unwrap();
+        }
+        let r = Recording::read(out.get_ref(), "mem").unwrap();
+        assert_eq!(r.frames, [f, plain]);
+        assert_eq!(r.frames[0].arrived_t, Some(1.28));
+        assert_eq!(r.frames[1].arrived_t, None);
     }
 }

@@ -25,8 +25,12 @@ impl Default for ImagingSettings {
 /// A B-mode frame: 8-bit grey, row-major, `width` x `height`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct UltrasoundFrame {
-    /// Arrival time on the injected clock (s).
+    /// Acquisition time on the injected clock (s): the sender's stamp where it sets a
+    /// plausible one, else the arrival time less the rig's configured latency.
     pub t: f64,
+    /// Arrival time on the injected clock (s), where the backend knows it apart from
+    /// `t` (a live source); kept so both are recorded.
+    pub arrived_t: Option<f64>,
     width: u32,
     height: u32,
     pixels: Arc<Vec<u8>>,
@@ -82,11 +86,18 @@ impl UltrasoundFrame {
         }
         Ok(Self {
             t,
+            arrived_t: None,
             width,
             height,
             pixels: Arc::new(pixels),
             settings,
         })
+    }
+
+    /// The same frame, with its arrival time.
+    pub fn with_arrival(mut self, arrived_t: f64) -> Self {
+        self.arrived_t = Some(arrived_t);
+        self
     }
 
     /// Width in pixels.

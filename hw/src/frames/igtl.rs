@@ -2,7 +2,7 @@
 //! one 8-bit slice become frames; everything else is counted and skipped.
 
 use crate::clock::WallClock;
-use crate::frames::LiveFrames;
+use crate::frames::{LiveFrames, SentAt};
 use spinetwin_core::hal::{DeviceError, DeviceKind};
 use spinetwin_protocols::igtl::header::{Deframer, HeaderError};
 use spinetwin_protocols::igtl::image;
@@ -10,13 +10,21 @@ use std::io::Read;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
+/// An OpenIGTLink timestamp (seconds in the high 32 bits, the fraction in the low 32)
+/// in seconds.
+pub fn timestamp_s(ts: u64) -> f64 {
+    (ts >> 32) as f64 + (ts & 0xffff_ffff) as f64 / 4_294_967_296.0
+}
+
 /// Connect to `host:port` and read IMAGE messages; frames must be `expected` pixels and
-/// are stamped on `clock`.
+/// are stamped on `clock` with the header's timestamp where the sender sets one (PLUS
+/// does: Unix time, 32.32 fixed point), else their arrival less `latency_s`.
 pub fn connect(
     host: &str,
     port: u16,
     expected: (u32, u32),
     clock: WallClock,
+    latency_s: f64,
 ) -> Result<LiveFrames, DeviceError> {
     let mut s = crate::net::connect(
         host,
@@ -26,7 +34,7 @@ pub fn connect(
         Duration::from_secs(3),
         Duration::from_millis(50),
     )?;
-    LiveFrames::spawn("igtl-reader", clock, move |shared, quit| {
+    LiveFrames::spawn("igtl-reader", clock, latency_s, move |shared, quit| {
         let mut d = Deframer::new();
         let mut buf = vec![0u8; 1 << 16];
         while !quit.load(Ordering::Relaxed) {
@@ -76,7 +84,13 @@ pub fn connect(
                     Ok(&m.body[..])
                 };
                 match content.and_then(image::decode) {
-                    Ok(img) => sh.frame(img.width, img.height, img.pixels, expected),
+                    Ok(img) => {
+                        let sent = match m.header.timestamp {
+                            0 => SentAt::Unknown,
+                            ts => SentAt::Unix(timestamp_s(ts)),
+                        };
+                        sh.frame(img.width, img.height, img.pixels, expected, sent);
+                    }
                     Err(e) => sh.reject(e.to_string()),
                 }
             }

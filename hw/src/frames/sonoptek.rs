@@ -3,7 +3,7 @@
 //! a frame; the header is kept in the reader's stats, not interpreted.
 
 use crate::clock::WallClock;
-use crate::frames::LiveFrames;
+use crate::frames::{LiveFrames, SentAt};
 use spinetwin_core::hal::{DeviceError, DeviceKind};
 use spinetwin_protocols::sonoptek::{config_command, decode_frame};
 use std::sync::atomic::Ordering;
@@ -18,6 +18,7 @@ pub fn connect(
     expected: (u32, u32),
     us_module: u8,
     clock: WallClock,
+    latency_s: f64,
 ) -> Result<LiveFrames, DeviceError> {
     let fail = |what: String| {
         move |e: tungstenite::Error| DeviceError::Codec {
@@ -48,7 +49,7 @@ pub fn connect(
     ws.get_mut()
         .set_read_timeout(Some(Duration::from_millis(50)))
         .map_err(crate::net::link(DeviceKind::Ultrasound, "Sonoptek socket"))?;
-    LiveFrames::spawn("sonoptek-reader", clock, move |shared, quit| {
+    LiveFrames::spawn("sonoptek-reader", clock, latency_s, move |shared, quit| {
         while !quit.load(Ordering::Relaxed) {
             let msg = match ws.read() {
                 Ok(m) => m,
@@ -67,7 +68,14 @@ pub fn connect(
                 Message::Binary(b) => match decode_frame(&b, expected) {
                     Ok((header, pixels)) => {
                         sh.set_header(header);
-                        sh.frame(expected.0, expected.1, pixels.to_vec(), expected);
+                        // The header's layout is unpublished: no timestamp is read.
+                        sh.frame(
+                            expected.0,
+                            expected.1,
+                            pixels.to_vec(),
+                            expected,
+                            SentAt::Unknown,
+                        );
                     }
                     Err(e) => sh.reject(e.to_string()),
                 },
