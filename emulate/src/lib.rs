@@ -9,6 +9,7 @@
 mod controller;
 mod dashboard;
 mod error;
+mod ft300;
 mod net;
 mod rtde;
 mod script;
@@ -20,14 +21,14 @@ use net::{Conn, accept_all, listen};
 pub use script::{check_structure, script_interface_accepts};
 use serialport::SerialPort;
 use spinetwin_core::hal::Mounting;
-use spinetwin_protocols::ft300::stream::{encode_frame, start_stream_command};
+use spinetwin_protocols::ft300::stream::encode_frame;
 use spinetwin_protocols::ft300::urcap::format_tuple;
 use spinetwin_protocols::igtl::header::Header;
 use spinetwin_protocols::igtl::image;
 use spinetwin_protocols::ur::{Generation, program, secondary};
 use spinetwin_sim::rig::SimRig;
 use spinetwin_sim::scenario::SimScenario;
-use std::io::{Read, Write};
+use std::io::Write;
 use std::net::{IpAddr, Ipv4Addr, TcpListener};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -453,8 +454,7 @@ fn run(
         Some((m, s)) => (Some(m), Some(s)),
         None => (None, None),
     };
-    let mut serial_streaming = false;
-    let mut serial_in = Vec::new();
+    let mut sensor = ft300::SerialSensor::powered_up();
     let mut summary = Summary::default();
     let t_rig0 = rig.time();
     let wall0 = Instant::now();
@@ -565,24 +565,7 @@ fn run(
             c.conn.open || !c.text.is_empty()
         });
         if let Some(m) = serial.as_mut() {
-            let mut buf = [0u8; 256];
-            if let Ok(n) = m.read(&mut buf) {
-                serial_in.extend_from_slice(&buf[..n]);
-                let start = start_stream_command();
-                if serial_in
-                    .windows(start.len())
-                    .any(|w| w == start.as_slice())
-                {
-                    serial_streaming = true;
-                    serial_in.clear();
-                } else if serial_in.ends_with(&[0xFF; 8]) {
-                    serial_streaming = false;
-                    serial_in.clear();
-                }
-                if serial_in.len() > 4096 {
-                    serial_in.drain(..2048);
-                }
-            }
+            sensor.serve(m);
         }
         // Physics up to the wall clock.
         let target = t_rig0 + wall0.elapsed().as_secs_f64();
@@ -615,7 +598,7 @@ fn run(
                 for c in &mut urcap {
                     c.send(&text);
                 }
-                if serial_streaming {
+                if sensor.streaming {
                     if let Some(m) = serial.as_mut() {
                         let _ = m.write_all(&frame);
                     }

@@ -243,7 +243,20 @@ impl HwRig {
         check(
             "force: FT300 samples flowing (about 100 Hz), finite",
             ft_error.is_none() && ft_rate > 50.0 && finite,
-            ft_error.unwrap_or_else(|| format!("{ft_rate:.0} samples/s")),
+            ft_error.unwrap_or_else(|| {
+                let who = self.ft.identity.as_ref().map_or_else(
+                    || "over the URCap's socket (the sensor's identity is not read there)".to_owned(),
+                    |i| {
+                        format!(
+                            "firmware {}, serial {}, made {} (stream stopped, identity read, start echoed)",
+                            i.firmware,
+                            i.serial.as_deref().unwrap_or("unset"),
+                            i.production_year.map_or("?".into(), |y| y.to_string())
+                        )
+                    },
+                );
+                format!("{ft_rate:.0} samples/s; {who}")
+            }),
         );
         let z = self.ft.zero_bias();
         check(

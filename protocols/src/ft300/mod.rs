@@ -2,5 +2,6 @@
 //! and the URCap's text socket on the controller. Decoders and encoders, shared by the
 //! driver and the emulator.
 
+pub mod modbus;
 pub mod stream;
 pub mod urcap;

@@ -3,12 +3,14 @@
 //! decodes samples as they arrive and stamps them with the wall clock; `poll` hands
 //! them over in the TCP frame, bias removed.
 
+mod startup;
+
+pub use startup::FtIdentity;
+
 use crate::clock::WallClock;
 use spinetwin_core::hal::Mounting;
 use spinetwin_core::hal::{DeviceError, DeviceKind, ForceTorqueSensor, WrenchSample};
-use spinetwin_protocols::ft300::stream::{
-    StreamDecoder, frame_wrench, start_stream_command, stop_stream_command,
-};
+use spinetwin_protocols::ft300::stream::{StreamDecoder, frame_wrench, stop_stream_command};
 use spinetwin_protocols::ft300::urcap::TupleDecoder;
 use std::collections::VecDeque;
 use std::io::{Read, Write};
@@ -73,6 +75,9 @@ pub struct Ft300 {
     mounting: Mounting,
     bias: [f64; 6],
     clock: WallClock,
+    /// Who the sensor said it is (the serial link's start-up; the URCap's socket does
+    /// not say).
+    pub identity: Option<FtIdentity>,
 }
 
 fn disconnected(detail: impl Into<String>) -> DeviceError {
@@ -188,6 +193,7 @@ impl Ft300 {
         mounting: Mounting,
         clock: WallClock,
     ) -> Result<Self, DeviceError> {
+        let mut identity = None;
         let (reader, stopper, decoder): (
             Box<dyn Read + Send>,
             Option<Box<dyn Write + Send>>,
@@ -201,11 +207,10 @@ impl Ft300 {
                     .timeout(Duration::from_millis(50))
                     .open()
                     .map_err(serial(format!("opening {path}")))?;
-                port.write_all(&start_stream_command())
-                    .map_err(crate::net::link(
-                        DeviceKind::ForceSensor,
-                        format!("starting the FT300 stream on {path}"),
-                    ))?;
+                // The stream bytes that came with the echo are left to the reader's
+                // resynchronisation (a frame or two at most).
+                let (id, _rest) = startup::start_up(&mut *port, path)?;
+                identity = Some(id);
                 let writer = port
                     .try_clone()
                     .map_err(serial(format!("a second handle on {path}")))?;
@@ -247,6 +252,7 @@ impl Ft300 {
             mounting,
             bias: [0.0; 6],
             clock,
+            identity,
         })
     }
 
