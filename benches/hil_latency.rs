@@ -77,7 +77,7 @@ fn main() {
     };
     let p = emu.ports().clone();
     let rig_text = format!(
-        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\n[force]\nlink = \"urcap\"\nverify_mounting = false\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
         p.rtde, p.script, p.dashboard, p.urcap, p.igtl
     );
     let rig = match RigConfig::from_toml_str(&rig_text, "rig.toml") {
@@ -94,7 +94,7 @@ fn main() {
         Ok(h) => h,
         Err(e) => return eprintln!("{e}"),
     };
-    let checks = hw.preflight(&rig, 0.5);
+    let checks = hw.preflight(&rig, 0.5, &mut |_| {});
     if let Some(c) = checks.iter().find(|c| !c.ok) {
         return eprintln!("preflight: {} failed: {}", c.item, c.detail);
     }

@@ -235,7 +235,7 @@ fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
     .unwrap();
     let p = emu.ports().clone();
     let rig_text = format!(
-        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\nwatchdog_hz = 5\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\nwatchdog_hz = 5\n[force]\nlink = \"urcap\"\nverify_mounting = false\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
         p.rtde, p.script, p.dashboard, p.urcap, p.igtl
     );
     let rig = RigConfig::from_toml_str(&rig_text, "rig.toml").unwrap();
@@ -246,7 +246,7 @@ fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
     )
     .unwrap();
     let mut hw = HwRig::connect(&rig, WallClock::new()).unwrap();
-    let checks = hw.preflight(&rig, 0.5);
+    let checks = hw.preflight(&rig, 0.5, &mut |_| {});
     assert!(checks.iter().all(|c| c.ok), "{checks:?}");
     let mut watch = Watch::default();
     let mut clock = hw.clock;
@@ -446,7 +446,7 @@ fn the_operator_confirms_then_ctrl_c_during_a_hardware_scan_stops_the_arm() {
     std::fs::write(
         &rig,
         format!(
-            "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\nwatchdog_hz = 5\n[force]\nlink = \"urcap\"\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+            "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\nwatchdog_hz = 5\n[force]\nlink = \"urcap\"\nverify_mounting = false\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
             p.rtde, p.script, p.dashboard, p.urcap, p.igtl
         ),
     )

@@ -113,8 +113,8 @@ pub struct Ports {
     pub ft_serial: Option<String>,
 }
 
-/// Faults to inject, as a test or a user asks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Faults (and an operator's hand) to inject, as a test or a user asks.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Fault {
     /// Close every RTDE connection now (the link drops).
     DropRtde,
@@ -128,6 +128,9 @@ pub enum Fault {
     ProtectiveStop,
     /// The robot's emergency stop pressed.
     EmergencyStop,
+    /// An operator's hand pushes the probe tip with this force (N, TCP frame) from now
+    /// on; `[0, 0, 0]` lets go. The sensor reads it; the arm holds its pose.
+    Push([f64; 3]),
     /// Undo the silence, corruption and stall; clear a protective stop.
     Clear,
 }
@@ -141,6 +144,7 @@ struct FaultState {
     protective_stop: bool,
     emergency_stop: bool,
     clear_stop: bool,
+    push: [f64; 3],
 }
 
 /// What the emulator did, returned when it stops.
@@ -312,6 +316,7 @@ impl Emulator {
                 Fault::StallFrames => s.stall_frames = true,
                 Fault::ProtectiveStop => s.protective_stop = true,
                 Fault::EmergencyStop => s.emergency_stop = true,
+                Fault::Push(f) => s.push = f,
                 Fault::Clear => {
                     *s = FaultState {
                         clear_stop: true,
@@ -588,7 +593,10 @@ fn run(
         let (silent, corrupt, stalled) = (f.silence_ft, f.corrupt_ft, f.stall_frames);
         if !silent {
             for w in &wrenches {
-                let r = cfg.mounting.reading(&w.wrench_tcp);
+                // The hand pushes the tool; the tool pushes the hand back.
+                let mut load = w.wrench_tcp;
+                load.force -= nalgebra::Vector3::from(f.push);
+                let r = cfg.mounting.reading(&load);
                 let mut text = format_tuple(&r).into_bytes();
                 let mut frame = encode_frame(&r);
                 if corrupt {

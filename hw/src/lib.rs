@@ -13,6 +13,7 @@
 pub mod clock;
 pub mod frames;
 pub mod ft300;
+pub mod mounting_check;
 pub mod net;
 pub mod preflight;
 pub mod rig;

@@ -4,6 +4,7 @@
 use crate::clock::WallClock;
 use crate::frames::LiveFrames;
 use crate::ft300::Ft300;
+use crate::mounting_check::{PushAxis, verify_mounting};
 use crate::rig::{FrameSourceKind, RigConfig};
 use crate::ur::UrArm;
 use spinetwin_core::hal::{
@@ -133,7 +134,12 @@ impl HwRig {
 
     /// Watch every device for `secs` (keeping the arm at rest) and zero the sensor:
     /// the checklist. Motion is allowed only if every line passed.
-    pub fn preflight(&mut self, rig: &RigConfig, secs: f64) -> Vec<Check> {
+    pub fn preflight(
+        &mut self,
+        rig: &RigConfig,
+        secs: f64,
+        ask: &mut dyn FnMut(PushAxis),
+    ) -> Vec<Check> {
         let mut checks = Vec::new();
         let mut check = |item: &str, ok: bool, detail: String| {
             checks.push(Check {
@@ -259,6 +265,7 @@ impl HwRig {
             }),
         );
         let z = self.ft.zero_bias();
+        let zeroed = z.is_ok();
         check(
             "force: bias zeroed out of contact",
             z.is_ok(),
@@ -267,6 +274,35 @@ impl HwRig {
                 Err(e) => error_chain(&e),
             },
         );
+        if !rig.force.verify_mounting {
+            check(
+                "force: mounting check skipped",
+                true,
+                "the rig file says `force.verify_mounting = false` (no operator at the probe)"
+                    .into(),
+            );
+        } else if zeroed {
+            let arm = &mut self.arm;
+            let v = verify_mounting(
+                &mut self.ft,
+                self.clock,
+                Duration::from_secs(30),
+                ask,
+                &mut || arm.state().and_then(|_| arm.stop(0.5)),
+            );
+            match v {
+                Ok(v) => check(
+                    "force: mounting confirmed by pushes (sensor_yaw_deg)",
+                    v.ok,
+                    v.detail,
+                ),
+                Err(e) => check(
+                    "force: mounting confirmed by pushes (sensor_yaw_deg)",
+                    false,
+                    error_chain(&e),
+                ),
+            }
+        }
         // Frames from now on (the queue holds those of the wait above), the arm held.
         let _ = self.frames.poll(&mut Vec::new());
         let arm = &mut self.arm;

@@ -120,6 +120,14 @@ pub struct ForceConfig {
     /// The sensor's rotation about the tool axis relative to the TCP frame (deg).
     #[serde(default)]
     pub sensor_yaw_deg: f64,
+    /// Whether the preflight checks the mounting by the operator's pushes (default:
+    /// it does; only a rig without an operator at the probe, the emulator, turns it off).
+    #[serde(default = "verify_mounting")]
+    pub verify_mounting: bool,
+}
+
+fn verify_mounting() -> bool {
+    true
 }
 
 fn urcap_port() -> u16 {

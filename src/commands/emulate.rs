@@ -68,6 +68,9 @@ watchdog_hz = 5
 
 [force]
 link = \"{link}\"
+# The emulator has no operator at the probe to push it: the mounting check is
+# tested against the emulator in tests/hil_mounting.rs, and runs on a real rig.
+verify_mounting = false
 {serial}urcap_port = {}
 
 [frames]

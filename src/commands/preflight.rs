@@ -9,6 +9,13 @@ use spinetwin_hw::preflight::{Check, HwRig, check_frames, connect_frames};
 use spinetwin_hw::rig::RigConfig;
 use std::path::PathBuf;
 
+/// Ask the operator for a push of the mounting check, on the terminal.
+pub fn ask_push(axis: spinetwin_hw::mounting_check::PushAxis) {
+    use std::io::Write;
+    println!("  >> mounting check: {}", axis.instruction());
+    let _ = std::io::stdout().flush();
+}
+
 /// Arguments of `spinetwin preflight`.
 #[derive(Args, Debug)]
 pub struct PreflightArgs {
@@ -53,7 +60,7 @@ pub fn run(args: PreflightArgs) -> Result<()> {
     } else {
         let mut hw = HwRig::connect(&rig, WallClock::new())
             .context("connecting to the rig; nothing was moved")?;
-        hw.preflight(&rig, args.seconds)
+        hw.preflight(&rig, args.seconds, &mut ask_push)
     };
     print(&checks)
 }

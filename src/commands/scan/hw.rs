@@ -47,7 +47,12 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
     let mut hw = HwRig::connect(&rig, WallClock::new())
         .context("connecting to the rig; nothing was moved")?;
     println!("preflight:");
-    crate::commands::preflight::print(&hw.preflight(&rig, 1.0)).context("nothing was moved")?;
+    crate::commands::preflight::print(&hw.preflight(
+        &rig,
+        1.0,
+        &mut crate::commands::preflight::ask_push,
+    ))
+    .context("nothing was moved")?;
     if !args.yes {
         println!(
             "The arm will approach the patient and scan `{}` (stop force {} N). Type `yes` to start:",
