@@ -200,6 +200,17 @@ impl HwRig {
                 info.script_reply.length
             ),
         );
+        let texts = self.arm.messages();
+        check(
+            "robot: the controller's text messages (kept, whatever their encoding)",
+            true,
+            if texts.is_empty() {
+                "none".into()
+            } else {
+                let last: Vec<&str> = texts.iter().rev().take(3).map(String::as_str).collect();
+                format!("{} so far; the last: {}", texts.len(), last.join(" | "))
+            },
+        );
         let p0 = self.arm.packages();
         let mut wrenches = Vec::new();
         let t0 = std::time::Instant::now();
