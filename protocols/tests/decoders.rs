@@ -293,3 +293,54 @@ fn sonoptek_frames_are_exactly_header_and_pixels() {
         }
     }
 }
+
+#[test]
+fn ft300_modbus_replies_and_requests_take_any_bytes() {
+    use spinetwin_protocols::ft300::modbus::{
+        check_start_echo, decode_read_reply, next_request, read_reply, read_request, start_echo,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let regs = [0x4654u16, 0x5303, 5];
+    for _ in 0..CASES {
+        let valid = match rng.random_range(0..3) {
+            0 => read_reply(&regs),
+            1 => start_echo(),
+            _ => read_request(500, 3),
+        };
+        for b in [random_bytes(&mut rng, 40), mutate(&mut rng, valid)] {
+            // Whatever is accepted checks out: a read reply of 3 registers re-encodes
+            // to the same bytes, an echo is exactly the echo.
+            if let Ok(r) = decode_read_reply(&b, 3) {
+                assert_eq!(read_reply(&r)[..], b[..11]);
+            }
+            if check_start_echo(&b).is_ok() {
+                assert_eq!(b[..8], start_echo()[..]);
+            }
+            let (_, used) = next_request(&b);
+            assert!(used <= b.len());
+        }
+    }
+}
+
+#[test]
+fn ur_secondary_headers_and_dashboard_replies_take_any_bytes() {
+    use spinetwin_protocols::ur::dashboard::{
+        parse_program_state, parse_remote_control, parse_running,
+    };
+    use spinetwin_protocols::ur::secondary::{PackageHeader, RobotState, robot_state_message};
+    let mut rng = ChaCha8Rng::seed_from_u64(37);
+    let valid = robot_state_message(&RobotState::default());
+    for _ in 0..CASES {
+        for b in [random_bytes(&mut rng, 200), mutate(&mut rng, valid.clone())] {
+            if let Ok(h) = PackageHeader::decode(&b) {
+                assert!(h.length >= 5 && h.kind < 30);
+            }
+            let text = String::from_utf8_lossy(&b);
+            let _ = (
+                parse_program_state(&text),
+                parse_running(&text),
+                parse_remote_control(&text),
+            );
+        }
+    }
+}
