@@ -43,10 +43,19 @@ enum Command {
     Preflight(commands::preflight::PreflightArgs),
 }
 
+/// The exit code of a scan the procedure aborted (it ran, and stopped for safety).
+const EXIT_ABORTED: u8 = 2;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Scan(a) => commands::scan::run(a),
+        // 0: the scan completed; 2: the procedure aborted it (a report was written);
+        // 1: an error.
+        Command::Scan(a) => match commands::scan::run(a) {
+            Ok(true) => Ok(()),
+            Ok(false) => return ExitCode::from(EXIT_ABORTED),
+            Err(e) => Err(e),
+        },
         Command::Anatomy(a) => commands::anatomy::run(a),
         Command::Check(a) => commands::check::run(a),
         Command::Bench(a) => commands::bench::run(a),

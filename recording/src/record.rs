@@ -160,6 +160,16 @@ impl<W: Write + Seek> Recorder<W> {
         self.inner.borrow().messages
     }
 
+    /// The first error of the recording so far, with its causes, if it failed: a scan
+    /// checks it as it goes, so the failure is seen at once, not at the end.
+    pub fn failure(&self) -> Option<String> {
+        self.inner.try_borrow().ok().and_then(|i| {
+            i.error
+                .as_ref()
+                .map(|e| spinetwin_core::hal::error_chain(e))
+        })
+    }
+
     /// Write the summary and footer; returns the first error of the whole recording.
     pub fn finish(self) -> Result<u64, RecordError> {
         let mut i = self.inner.into_inner();

@@ -49,8 +49,12 @@ pub struct ScanArgs {
     #[arg(long)]
     pub gains: Option<PathBuf>,
     /// Where to write the JSON report (inside `--out` when that is given).
-    #[arg(long, default_value = "out/scan/report.json")]
+    #[arg(long, default_value = DEFAULT_REPORT)]
     pub report: PathBuf,
+    /// Replace outputs that exist (`--record`, `--report`, `--trace`, `--rrd`, the files
+    /// of `--out`); without it a scan refuses before anything moves.
+    #[arg(long)]
+    pub force: bool,
     /// Write everything to this folder: report.json, volume.nrrd, coronal.png,
     /// coronal_measured.png, path.csv. Turns the B-mode renderer on.
     #[arg(long)]
@@ -89,6 +93,9 @@ pub struct ScanArgs {
     pub connect: Option<String>,
 }
 
+/// Where the report goes when neither `--report` nor `--out` says (replaced on each run).
+pub const DEFAULT_REPORT: &str = "out/scan/report.json";
+
 /// The MCAP recorder `--record FILE` asks for, with the scenario (TOML) stored in it.
 pub fn open_recorder(
     args: &ScanArgs,
@@ -103,6 +110,32 @@ pub fn open_recorder(
         std::io::BufWriter::new(file),
         scenario_toml,
     )?))
+}
+
+/// Says at once when the recording fails (the scan goes on; the report is still
+/// written at the end).
+pub struct RecorderWatch<'a, W: std::io::Write + std::io::Seek> {
+    /// The recorder watched.
+    pub recorder: Option<&'a spinetwin_recording::record::Recorder<W>>,
+    /// Whether the failure was reported.
+    pub warned: bool,
+}
+
+impl<W: std::io::Write + std::io::Seek> spinetwin_core::scan_loop::ScanObserver
+    for RecorderWatch<'_, W>
+{
+    fn on_cycle(&mut self, r: &spinetwin_core::controller::CycleRecord) {
+        if self.warned {
+            return;
+        }
+        if let Some(why) = self.recorder.and_then(|rec| rec.failure()) {
+            self.warned = true;
+            eprintln!(
+                "  warning: the recording failed at t = {:.2} s: {why}; the scan goes on, the report will be written",
+                r.t
+            );
+        }
+    }
 }
 
 /// Where `--rrd`, `--spawn` or `--connect` send the Rerun stream, if anywhere.

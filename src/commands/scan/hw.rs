@@ -29,7 +29,8 @@ impl ScanObserver for Transitions {
 }
 
 /// Run the scan on the rig.
-pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
+/// Returns whether the scan completed.
+pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<bool> {
     let rig_path = args
         .rig
         .as_ref()
@@ -103,7 +104,11 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
     let mut clock = hw.clock;
     let wall = Instant::now();
     let session = {
-        let observers: &mut [&mut dyn ScanObserver] = &mut [&mut Transitions, &mut viz];
+        let mut watch = super::args::RecorderWatch {
+            recorder: recorder.as_ref(),
+            warned: false,
+        };
+        let observers: &mut [&mut dyn ScanObserver] = &mut [&mut Transitions, &mut viz, &mut watch];
         let HwRig {
             arm, ft, frames, ..
         } = &mut hw;
@@ -125,13 +130,6 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
         )
     };
     drop(hw);
-    if let Some(v) = viz {
-        v.finish()?;
-    }
-    if let (Some(rec), Some(path)) = (recorder, &args.record) {
-        let n = rec.finish()?;
-        println!("  recorded {n} messages to {}", path.display());
-    }
     let ctx = ReportContext {
         scenario: scenario.name.clone(),
         backend: "hw".into(),
@@ -140,7 +138,27 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<()> {
         ..ReportContext::default()
     };
     let report = session.report(ctx);
+    // The report first, whatever the recording and the stream do.
     print_summary(&report);
     write_report(&args.report, &serde_json::to_value(&report)?)?;
-    Ok(())
+    let mut failures = Vec::new();
+    if let Some(v) = viz {
+        if let Err(e) = v.finish() {
+            failures.push(format!("{e:#}"));
+        }
+    }
+    if let (Some(rec), Some(path)) = (recorder, &args.record) {
+        match rec.finish() {
+            Ok(n) => println!("  recorded {n} messages to {}", path.display()),
+            Err(e) => failures.push(format!(
+                "recording {}: {}",
+                path.display(),
+                spinetwin_core::hal::error_chain(&e)
+            )),
+        }
+    }
+    if !failures.is_empty() {
+        bail!("{} (the report was written)", failures.join("; "));
+    }
+    Ok(report.completed)
 }

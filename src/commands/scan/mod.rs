@@ -5,6 +5,7 @@
 
 pub mod args;
 pub mod hw;
+pub mod outputs;
 pub mod reconstruction;
 pub mod replay;
 pub mod sim;
@@ -15,8 +16,11 @@ use anyhow::Result;
 use args::Backend;
 pub use args::ScanArgs;
 
-/// Run the subcommand: load the scenario (and `--gains`), then the chosen backend.
-pub fn run(args: ScanArgs) -> Result<()> {
+/// Run the subcommand: check the outputs, load the scenario (and `--gains`), then the
+/// chosen backend. Returns whether the scan completed (the exit code tells a completed
+/// scan, 0, from an aborted one, 2, and from an error, 1).
+pub fn run(args: ScanArgs) -> Result<bool> {
+    outputs::check(&args)?;
     let mut scenario = scenario_arg::load(args.scenario.as_deref())?;
     if let Some(path) = &args.gains {
         scenario.gains = spinetwin_core::config::load_gains(path)?;

@@ -10,8 +10,8 @@ use spinetwin_recording::replay::{Recording, replay_scan};
 use spinetwin_sim::scenario::{SimScenario, load_sim_scenario};
 use std::time::Instant;
 
-/// Run the replay.
-pub fn run(args: &ScanArgs) -> Result<()> {
+/// Run the replay; returns whether the replayed scan completed.
+pub fn run(args: &ScanArgs) -> Result<bool> {
     let path = args
         .recording
         .as_ref()
@@ -63,5 +63,5 @@ pub fn run(args: &ScanArgs) -> Result<()> {
         o.insert("recording_truncated".into(), serde_json::json!(r.truncated));
     }
     write_report(&args.report, &json)?;
-    Ok(())
+    Ok(report.completed)
 }

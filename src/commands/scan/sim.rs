@@ -1,7 +1,7 @@
 //! `spinetwin scan` on the simulated twin: the progress bar, the trace, the Rerun
 //! stream, the recording and the reconstruction outputs around one simulated scan.
 
-use super::args::{Operator, ScanArgs, open_recorder, rerun_sink};
+use super::args::{Operator, RecorderWatch, ScanArgs, open_recorder, rerun_sink};
 use super::summary::{angles_text, print_summary, write_report};
 use crate::localizer_arg;
 use anyhow::{Context, Result, bail};
@@ -92,7 +92,8 @@ fn patient_scene(anatomy: &Anatomy) -> crate::viz::PatientScene {
 }
 
 /// Run a simulated scan (robot or manual operator).
-pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<()> {
+/// Returns whether the scan completed.
+pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<bool> {
     let mut localizer = if args.operator == Operator::Robot {
         Some(localizer_arg::build(
             args.localizer,
@@ -151,6 +152,11 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<()> {
             "--record is for robotic scans: a replay re-runs the scan controller, which does not pilot the manual sweep"
         );
     }
+    let mut failures: Vec<String> = Vec::new();
+    let mut watch = RecorderWatch {
+        recorder: recorder.as_ref(),
+        warned: false,
+    };
     let result = if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         scenario.sim.render = true;
@@ -162,7 +168,7 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<()> {
         let mut csv = super::reconstruction::PathCsv::create(dir)?;
         let mut result = {
             let observers: &mut [&mut dyn ScanObserver] =
-                &mut [&mut progress, &mut volume, &mut csv];
+                &mut [&mut progress, &mut volume, &mut csv, &mut watch];
             let mut all = spinetwin_core::scan_loop::Fanout(observers);
             match localizer.as_deref_mut() {
                 // The manual sweep runs through the same observers: its volume too.
@@ -179,14 +185,20 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<()> {
             .context("simulation failed")?
         };
         progress.bar.finish_and_clear();
-        csv.finish()?;
-        let coronal = super::reconstruction::write(dir, volume, &mut result)?;
-        if let Some(v) = progress.viz.as_mut() {
-            v.show_result(crate::viz::ResultView {
-                t: result.report.sim_time_s,
-                coronal,
-                text: angles_text(&result.report),
-            });
+        if let Err(e) = csv.finish() {
+            failures.push(format!("{e:#}"));
+        }
+        match super::reconstruction::write(dir, volume, &mut result) {
+            Ok(coronal) => {
+                if let Some(v) = progress.viz.as_mut() {
+                    v.show_result(crate::viz::ResultView {
+                        t: result.report.sim_time_s,
+                        coronal,
+                        text: angles_text(&result.report),
+                    });
+                }
+            }
+            Err(e) => failures.push(format!("{e:#}")),
         }
         result
     } else if args.operator == Operator::Manual {
@@ -196,27 +208,43 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<()> {
         let localizer = localizer
             .as_deref_mut()
             .context("the robot operator needs a localizer")?;
+        let observers: &mut [&mut dyn ScanObserver] = &mut [&mut progress, &mut watch];
         run_sim_scan_recorded(
             &scenario,
             localizer,
-            &mut progress,
+            &mut spinetwin_core::scan_loop::Fanout(observers),
             recorder.as_ref().map(|r| r as &dyn DeviceLayer),
         )
         .context("simulation failed")?
     };
     progress.bar.finish_and_clear();
-    if let Some(mut w) = progress.trace.take() {
-        use std::io::Write;
-        w.flush().context("writing the trace")?;
-    }
-    if let Some(v) = progress.viz.take() {
-        v.finish()?;
-    }
-    if let (Some(rec), Some(path)) = (recorder, &args.record) {
-        let n = rec.finish()?;
-        println!("  recorded {n} messages to {}", path.display());
-    }
+    // The report first, whatever the other outputs do; then each of them, every
+    // failure said.
     print_summary(&result.report);
     write_report(&report_path, &result.to_json()?)?;
-    Ok(())
+    if let Some(mut w) = progress.trace.take() {
+        use std::io::Write;
+        if let Err(e) = w.flush() {
+            failures.push(format!("writing the trace: {e}"));
+        }
+    }
+    if let Some(v) = progress.viz.take() {
+        if let Err(e) = v.finish() {
+            failures.push(format!("{e:#}"));
+        }
+    }
+    if let (Some(rec), Some(path)) = (recorder, &args.record) {
+        match rec.finish() {
+            Ok(n) => println!("  recorded {n} messages to {}", path.display()),
+            Err(e) => failures.push(format!(
+                "recording {}: {}",
+                path.display(),
+                spinetwin_core::hal::error_chain(&e)
+            )),
+        }
+    }
+    if !failures.is_empty() {
+        bail!("{} (the report was written)", failures.join("; "));
+    }
+    Ok(result.report.completed)
 }

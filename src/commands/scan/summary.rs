@@ -1,7 +1,7 @@
 //! What a scan prints and writes at the end, the same for every backend: the summary
 //! table and the JSON report.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use spinetwin_core::report::ScanReport;
 use std::path::Path;
 
@@ -132,11 +132,8 @@ fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
 
 /// Write the JSON report to `path` (its folder is made) and say where it went.
 pub fn write_report(path: &Path, json: &serde_json::Value) -> Result<()> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
     let text = serde_json::to_string_pretty(json)?;
-    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    super::outputs::write_atomic(path, text.as_bytes())?;
     println!("  report written to {}", path.display());
     Ok(())
 }

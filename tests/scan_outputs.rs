@@ -1,0 +1,172 @@
+//! What `spinetwin scan` does at its edges: exit codes that tell a completed scan (0)
+//! from an aborted one (2) and from an error (1); outputs that clash, exist or cannot be
+//! written refused before the scan starts; the report written atomically.
+//!
+//! Simulated scans (synthetic patient, oracle localizer), 30 mm long.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("spinetwin-outputs-{}-{name}", std::process::id()));
+    std::fs::remove_dir_all(&d).ok();
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The mild patient, 30 mm of climb, with `extra` appended.
+fn scenario(d: &Path, extra: &str) -> PathBuf {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("scenarios/mild.toml")).unwrap();
+    let text = text.replace("top = \"T1\"", "top = \"T1\"\nlength_mm = 30");
+    assert!(text.contains("length_mm = 30"));
+    let p = d.join("short.toml");
+    std::fs::write(&p, format!("{text}\n{extra}")).unwrap();
+    p
+}
+
+fn scan(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_spinetwin"))
+        .args(["scan", "--quiet", "--localizer", "oracle"])
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn os(s: &str) -> &std::ffi::OsStr {
+    s.as_ref()
+}
+
+#[test]
+fn exit_codes_tell_completed_from_aborted_from_error() {
+    let d = dir("codes");
+    let ok = scenario(&d, "");
+    let report = d.join("ok.json");
+    let r = scan(&[
+        os("--scenario"),
+        ok.as_os_str(),
+        os("--report"),
+        report.as_os_str(),
+    ]);
+    assert_eq!(
+        r.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    // A force spike above F_crit on the climb: the procedure aborts; the report says so.
+    let d2 = dir("codes-abort");
+    let spiked = scenario(
+        &d2,
+        "[[sim.fault]]\nkind = \"spike\"\nat_s = 6.0\nduration_s = 0.05\nmagnitude_n = 60.0\n",
+    );
+    let report = d2.join("aborted.json");
+    let r = scan(&[
+        os("--scenario"),
+        spiked.as_os_str(),
+        os("--report"),
+        report.as_os_str(),
+    ]);
+    assert_eq!(
+        r.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(json["completed"], false);
+    // An error: no such scenario.
+    let r = scan(&[os("--scenario"), d.join("none.toml").as_os_str()]);
+    assert_eq!(r.status.code(), Some(1));
+    std::fs::remove_dir_all(&d).ok();
+    std::fs::remove_dir_all(&d2).ok();
+}
+
+#[test]
+fn outputs_that_clash_exist_or_cannot_be_written_are_refused_before_the_scan() {
+    let d = dir("refuse");
+    let s = scenario(&d, "");
+    let same = d.join("x.mcap");
+    // --record X --report X: one would replace the other.
+    let r = scan(&[
+        os("--scenario"),
+        s.as_os_str(),
+        os("--record"),
+        same.as_os_str(),
+        os("--report"),
+        d.join(".").join("x.mcap").as_os_str(),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("--report and --record both name") || err.contains("both name"),
+        "{err}"
+    );
+    assert!(!same.exists(), "nothing is written");
+    // An earlier recording is not truncated without --force.
+    std::fs::write(&same, b"an earlier recording").unwrap();
+    let report = d.join("r.json");
+    let args = [
+        os("--scenario"),
+        s.as_os_str(),
+        os("--record"),
+        same.as_os_str(),
+        os("--report"),
+        report.as_os_str(),
+    ];
+    let r = scan(&args);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(err.contains("exists") && err.contains("--force"), "{err}");
+    assert_eq!(std::fs::read(&same).unwrap(), b"an earlier recording");
+    assert!(!report.exists());
+    let mut forced = args.to_vec();
+    forced.push(os("--force"));
+    let r = scan(&forced);
+    assert_eq!(
+        r.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert!(std::fs::metadata(&same).unwrap().len() > 1000);
+    // --out onto an earlier scan.
+    let out = d.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("report.json"), b"{}").unwrap();
+    let r = scan(&[
+        os("--scenario"),
+        s.as_os_str(),
+        os("--out"),
+        out.as_os_str(),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        r.status.code() == Some(1) && err.contains("--out (report.json)"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(out.join("report.json")).unwrap(), b"{}");
+    // A folder that takes no file: refused at once, before the scan.
+    let t0 = std::time::Instant::now();
+    let r = scan(&[
+        os("--scenario"),
+        s.as_os_str(),
+        os("--report"),
+        os("/proc/spinetwin/report.json"),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(err.contains("--report"), "{err}");
+    assert!(t0.elapsed().as_secs_f64() < 5.0);
+    // No temporary file is left beside a report.
+    let left: Vec<String> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp-") || n.contains("write-check"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+    std::fs::remove_dir_all(&d).ok();
+}
