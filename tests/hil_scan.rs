@@ -495,7 +495,8 @@ fn the_operator_confirms_then_ctrl_c_during_a_hardware_scan_stops_the_arm() {
     let rest: Vec<String> = lines.map_while(Result::ok).collect();
     let status = child.0.wait().unwrap();
     let all = format!("{seen:?}\n{rest:?}");
-    assert!(status.success(), "{all}");
+    // An aborted scan (the operator's stop) exits 2: not completed, not an error.
+    assert_eq!(status.code(), Some(2), "{all}");
     assert!(
         rest.iter().any(|l| l.contains("stopped by the operator")),
         "{all}"

@@ -56,11 +56,13 @@ fn exit_codes_tell_completed_from_aborted_from_error() {
         "{}",
         String::from_utf8_lossy(&r.stderr)
     );
-    // A force spike above F_crit on the climb: the procedure aborts; the report says so.
+    // A one-sample force spike above F_crit on the climb (`duration_s = 0`, which once
+    // fell between two samples and never fired): the procedure aborts; the report says
+    // so, and when the fault took effect.
     let d2 = dir("codes-abort");
     let spiked = scenario(
         &d2,
-        "[[sim.fault]]\nkind = \"spike\"\nat_s = 6.0\nduration_s = 0.05\nmagnitude_n = 60.0\n",
+        "[[sim.fault]]\nkind = \"spike\"\nat_s = 6.0\nduration_s = 0.0\nmagnitude_n = 60.0\n",
     );
     let report = d2.join("aborted.json");
     let r = scan(&[
@@ -78,6 +80,12 @@ fn exit_codes_tell_completed_from_aborted_from_error() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(json["completed"], false);
+    let took = json["sim"]["faults"][0]["took_effect_at_s"]
+        .as_f64()
+        .unwrap();
+    // The 6.0 s sample (its time carries rounding), or the next.
+    assert!((6.0 - 1e-6..6.011).contains(&took), "{took}");
+    assert_eq!(json["sim"]["faults"][0]["kind"], "spike");
     // An error: no such scenario.
     let r = scan(&[os("--scenario"), d.join("none.toml").as_os_str()]);
     assert_eq!(r.status.code(), Some(1));

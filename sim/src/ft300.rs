@@ -47,6 +47,8 @@ pub fn tcp_from_sensor_wrench(tcp_from_sensor: &Isometry3<f64>, w: &Wrench) -> W
 pub struct Ft300 {
     config: FtConfig,
     faults: Vec<Fault>,
+    /// When each fault took effect: the first sample at or after its `at_s`.
+    took_effect: Vec<Option<f64>>,
     tcp_from_sensor: Isometry3<f64>,
     rng: ChaCha8Rng,
     bias: [f64; 6],
@@ -89,6 +91,7 @@ impl Ft300 {
             period: 1.0 / config.rate_hz,
             next_t: t0,
             config,
+            took_effect: vec![None; faults.len()],
             faults,
             rng,
             bias,
@@ -109,10 +112,30 @@ impl Ft300 {
         self.next_t
     }
 
-    fn active(&self, kind: FaultKind, t: f64) -> Option<&Fault> {
-        self.faults.iter().find(|f| {
-            f.kind == kind && t >= f.at_s && t < f.at_s + f.duration_s.max(self.period * 0.999)
-        })
+    /// The fault of `kind` acting on the sample at `t`, if any. A fault takes effect on
+    /// the first sample at or after its `at_s` (sample times carry rounding: a window
+    /// of less than a period could otherwise fall between two samples) and lasts
+    /// `duration_s` from there, at least that one sample.
+    fn active(&mut self, kind: FaultKind, t: f64) -> Option<Fault> {
+        for (f, start) in self.faults.iter().zip(self.took_effect.iter_mut()) {
+            if f.kind != kind || t < f.at_s - 1e-9 {
+                continue;
+            }
+            let s = *start.get_or_insert(t);
+            if t == s || t < s + f.duration_s {
+                return Some(*f);
+            }
+        }
+        None
+    }
+
+    /// Each configured fault and when it took effect (`None`: it never came due).
+    pub fn fault_log(&self) -> Vec<(Fault, Option<f64>)> {
+        self.faults
+            .iter()
+            .copied()
+            .zip(self.took_effect.iter().copied())
+            .collect()
     }
 
     /// A raw reading (sensor frame, bias, noise and faults included) at time `t`.
@@ -129,12 +152,11 @@ impl Ft300 {
             *v += self.bias[i] + sigma * z;
         }
         // Faults act on the sensor's own z axis (the probe axis).
-        for f in self
-            .faults
-            .iter()
-            .filter(|f| f.kind == FaultKind::BiasDrift && t >= f.at_s)
-        {
-            raw[2] += f.magnitude_n * (t - f.at_s).min(f.duration_s);
+        for (f, start) in self.faults.iter().zip(self.took_effect.iter_mut()) {
+            if f.kind == FaultKind::BiasDrift && t >= f.at_s - 1e-9 {
+                start.get_or_insert(t);
+                raw[2] += f.magnitude_n * (t - f.at_s).clamp(0.0, f.duration_s);
+            }
         }
         if let Some(f) = self.active(FaultKind::Spike, t) {
             raw[2] += f.magnitude_n;
@@ -335,5 +357,42 @@ mod tests {
             "drift stops after its duration"
         );
         assert_eq!(out.len(), 55);
+        let log = ft.fault_log();
+        assert!(
+            log.iter()
+                .all(|(f, t)| t.is_some_and(|t| (t - f.at_s).abs() < 1e-9))
+        );
+    }
+
+    #[test]
+    fn a_one_sample_fault_fires_on_the_first_sample_at_or_after_its_time() {
+        // Sample times accumulated in steps of 1/100 s carry rounding; a spike at 6.0 s
+        // once fell between two of them and never fired.
+        for at_s in [6.0, 6.004, 0.1 + 0.2, 5.999_999_999] {
+            let f = Fault {
+                kind: FaultKind::Spike,
+                at_s,
+                duration_s: 0.0,
+                magnitude_n: 40.0,
+            };
+            let mut ft = Ft300::new(quiet(), vec![f], 0.315, 1, 0.0);
+            let mut out = Vec::new();
+            while ft.next_sample_time() < 7.0 {
+                let t = ft.next_sample_time();
+                ft.sample(t, &Wrench::default());
+            }
+            ft.drain(&mut out);
+            let spiked: Vec<f64> = out
+                .iter()
+                .filter(|s| s.wrench_tcp.force.z > 20.0)
+                .map(|s| s.t)
+                .collect();
+            assert_eq!(spiked.len(), 1, "{at_s}: {spiked:?}");
+            assert!(
+                spiked[0] >= at_s - 1e-9 && spiked[0] < at_s + 0.01,
+                "{at_s}: {spiked:?}"
+            );
+            assert_eq!(ft.fault_log()[0].1, Some(spiked[0]));
+        }
     }
 }

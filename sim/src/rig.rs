@@ -201,6 +201,11 @@ impl SimRig {
         self.hand = Some((base_from_tcp, twist));
     }
 
+    /// Each injected force fault and when it took effect.
+    pub fn fault_log(&self) -> Vec<(crate::config::Fault, Option<f64>)> {
+        self.ft.fault_log()
+    }
+
     /// The probe face and contact law in use.
     pub fn contact_params(&self) -> &ContactParams {
         &self.contact_params

@@ -30,6 +30,19 @@ pub struct SimScanResult {
     pub frame_contacts: Vec<FrameContact>,
     /// The spinous-process path (accepted detections placed in space).
     pub path: Vec<spinetwin_core::reconstruction::PathPoint>,
+    /// Each fault the scenario injected, and when it took effect.
+    pub faults: Vec<InjectedFault>,
+}
+
+/// A fault of `[[sim.fault]]` and when it took effect (the first force sample at or
+/// after its `at_s`; `None`: the scan ended before).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct InjectedFault {
+    /// The fault as configured.
+    #[serde(flatten)]
+    pub fault: crate::config::Fault,
+    /// When it took effect (s, simulated).
+    pub took_effect_at_s: Option<f64>,
 }
 
 impl SimScanResult {
@@ -46,6 +59,7 @@ impl SimScanResult {
             "contact_fraction_right_mean": mean(|c| c.contact_right),
             "compression_max_mm": self.frame_contacts.iter().map(|c| c.compression_max_mm).fold(0.0, f64::max),
             "frames": self.frame_contacts,
+            "faults": self.faults,
         });
         if let Some(o) = v.as_object_mut() {
             o.insert("sim".into(), sim);
@@ -250,5 +264,13 @@ pub(crate) fn run_on_rig(
         arm: rig.arm.diagnostics(),
         frame_contacts: rig.frame_contacts().to_vec(),
         path: path.points.clone(),
+        faults: rig
+            .fault_log()
+            .into_iter()
+            .map(|(fault, took_effect_at_s)| InjectedFault {
+                fault,
+                took_effect_at_s,
+            })
+            .collect(),
     })
 }
