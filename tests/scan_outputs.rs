@@ -178,3 +178,55 @@ fn outputs_that_clash_exist_or_cannot_be_written_are_refused_before_the_scan() {
     assert!(left.is_empty(), "{left:?}");
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn ctrl_c_or_sigterm_on_a_simulated_scan_is_the_operators_stop_with_report_and_footer() {
+    let d = dir("sigint");
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    for signal in ["-INT", "-TERM"] {
+        let report = d.join(format!("r{signal}.json"));
+        let record = d.join(format!("r{signal}.mcap"));
+        // The rendered, network-localized scan runs a few times faster than real time:
+        // long enough to be stopped mid-climb.
+        let child = Command::new(env!("CARGO_BIN_EXE_spinetwin"))
+            .args(["scan", "--quiet", "--scenario"])
+            .arg(root.join("scenarios/mild.toml"))
+            .arg("--report")
+            .arg(&report)
+            .arg("--record")
+            .arg(&record)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_secs(3));
+        let sent = Command::new("kill")
+            .args([signal, &child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(sent.success());
+        let out = child.wait_with_output().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{signal}: {text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(text.contains("stopped by the operator"), "{text}");
+        assert!(
+            text.contains("came to rest                           yes"),
+            "{text}"
+        );
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+        assert_eq!(json["outcome"]["abort_reason"]["kind"], "operator");
+        assert_eq!(json["outcome"]["came_to_rest"], true);
+        // The recording has its footer: it reads whole.
+        let bytes = std::fs::read(&record).unwrap();
+        let rec = spinetwin_recording::replay::Recording::read(&bytes, "r.mcap").unwrap();
+        assert_eq!(rec.truncated, None, "{signal}");
+        assert!(!rec.frames.is_empty());
+    }
+    std::fs::remove_dir_all(&d).ok();
+}

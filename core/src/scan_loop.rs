@@ -412,7 +412,9 @@ pub fn run_piloted(
     let mut rest = RestDetector::default();
     for k in 1..=max_cycles {
         let t = t0 + k as f64 * dt;
-        if lp.devices.stop.is_some_and(|s| s.requested()) {
+        // The operator's stop: an abort like any other, then the same bounded wait for
+        // the arm to come to rest (the cycles below command the stop).
+        if !lp.pilot.state().is_terminal() && lp.devices.stop.is_some_and(|s| s.requested()) {
             let tr = lp
                 .pilot
                 .abort(lp.devices.clock.now(), AbortReason::Operator);
@@ -420,8 +422,6 @@ pub fn run_piloted(
             if let Err(e) = lp.devices.arm.stop(lp.pilot.stop_decel()) {
                 lp.outcome.stop_errors.push(error_chain(&e));
             }
-            lp.outcome.ended_at = lp.devices.clock.now();
-            break;
         }
         if let Err(e) = lp.devices.clock.sleep_until(t) {
             lp.device_abort(t, &e);

@@ -550,7 +550,14 @@ fn an_operator_stop_aborts_as_the_operator_and_brings_the_arm_to_rest() {
         Twist::zero(),
         "the last command to the arm is a stop"
     );
-    assert!(outcome.ended_at < 2.5, "ended at {}", outcome.ended_at);
+    // The loop then waited for rest (bounded), as after any abort: the report can say
+    // the arm came to rest.
+    assert!(outcome.came_to_rest, "{outcome:?}");
+    assert!(
+        outcome.ended_at < 2.0 + 3.5,
+        "ended at {}",
+        outcome.ended_at
+    );
 }
 
 #[test]

@@ -403,5 +403,6 @@ pub fn run_manual_scan(
         Operator::Hand(&mut sonographer),
         observer,
         None,
+        None,
     )
 }

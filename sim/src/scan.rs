@@ -9,7 +9,7 @@ use crate::robot::ArmDiagnostics;
 use crate::scenario::SimScenario;
 use spinetwin_core::anatomy::{VertebraLevel, typical_level_at};
 use spinetwin_core::controller::CycleRecord;
-use spinetwin_core::hal::Arm;
+use spinetwin_core::hal::{Arm, StopRequest};
 use spinetwin_core::localizer::Localizer;
 use spinetwin_core::pilot::Pilot;
 use spinetwin_core::probe::ProbeGeometry;
@@ -176,8 +176,28 @@ pub fn run_sim_scan_recorded(
     observer: &mut dyn ScanObserver,
     layer: Option<&dyn DeviceLayer>,
 ) -> Result<SimScanResult, SimError> {
+    run_sim_scan_stoppable(scenario, localizer, observer, layer, None)
+}
+
+/// Run one scan, also stopped when `stop` is requested (the operator's Ctrl-C): an
+/// operator abort, the arm brought to rest, the report made as for any scan.
+pub fn run_sim_scan_stoppable(
+    scenario: &SimScenario,
+    localizer: &mut dyn Localizer,
+    observer: &mut dyn ScanObserver,
+    layer: Option<&dyn DeviceLayer>,
+    stop: Option<&dyn StopRequest>,
+) -> Result<SimScanResult, SimError> {
     let rig = SimRig::new(scenario)?;
-    run_on_rig(scenario, rig, localizer, Operator::Robot, observer, layer)
+    run_on_rig(
+        scenario,
+        rig,
+        localizer,
+        Operator::Robot,
+        observer,
+        layer,
+        stop,
+    )
 }
 
 /// Who moves the probe in a simulated session.
@@ -197,6 +217,7 @@ pub(crate) fn run_on_rig(
     operator: Operator<'_>,
     observer: &mut dyn ScanObserver,
     layer: Option<&dyn DeviceLayer>,
+    stop: Option<&dyn StopRequest>,
 ) -> Result<SimScanResult, SimError> {
     let wall = Instant::now();
     let truth = ReportTruth {
@@ -229,7 +250,7 @@ pub(crate) fn run_on_rig(
             force: &mut ft,
             frames: &mut us,
             clock: &mut clock,
-            stop: None,
+            stop,
             truth: Some(&handles),
         };
         match operator {

@@ -10,7 +10,7 @@ use spinetwin_core::controller::CycleRecord;
 use spinetwin_core::procedure::Transition;
 use spinetwin_core::scan_loop::{DeviceLayer, ScanObserver};
 use spinetwin_sim::anatomy::Anatomy;
-use spinetwin_sim::scan::run_sim_scan_recorded;
+use spinetwin_sim::scan::run_sim_scan_stoppable;
 use spinetwin_sim::scenario::SimScenario;
 
 /// Drives the progress bar from the control loop's records.
@@ -152,6 +152,15 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<bool> {
             "--record is for robotic scans: a replay re-runs the scan controller, which does not pilot the manual sweep"
         );
     }
+    // Ctrl-C or SIGTERM: the operator's stop (an abort, the arm brought to rest, the
+    // report and the recording's footer written), not the end of the process.
+    let stop = spinetwin_core::hal::StopFlag::new();
+    {
+        let stop = stop.clone();
+        if let Err(e) = ctrlc::set_handler(move || stop.request()) {
+            eprintln!("  warning: no Ctrl-C handler ({e}): Ctrl-C ends the process");
+        }
+    }
     let mut failures: Vec<String> = Vec::new();
     let mut watch = RecorderWatch {
         recorder: recorder.as_ref(),
@@ -175,11 +184,12 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<bool> {
                 None => {
                     spinetwin_sim::manual::run_manual_scan(&scenario, &Default::default(), &mut all)
                 }
-                Some(localizer) => run_sim_scan_recorded(
+                Some(localizer) => run_sim_scan_stoppable(
                     &scenario,
                     localizer,
                     &mut all,
                     recorder.as_ref().map(|r| r as &dyn DeviceLayer),
+                    Some(&stop),
                 ),
             }
             .context("simulation failed")?
@@ -209,11 +219,12 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<bool> {
             .as_deref_mut()
             .context("the robot operator needs a localizer")?;
         let observers: &mut [&mut dyn ScanObserver] = &mut [&mut progress, &mut watch];
-        run_sim_scan_recorded(
+        run_sim_scan_stoppable(
             &scenario,
             localizer,
             &mut spinetwin_core::scan_loop::Fanout(observers),
             recorder.as_ref().map(|r| r as &dyn DeviceLayer),
+            Some(&stop),
         )
         .context("simulation failed")?
     };

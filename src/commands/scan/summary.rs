@@ -50,6 +50,16 @@ fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
             "abort reason",
             r.abort_reason.clone().unwrap_or_else(|| "-".into()),
         ),
+        (
+            "came to rest",
+            if r.outcome.came_to_rest {
+                "yes".into()
+            } else if r.outcome.stop_errors.is_empty() {
+                "NO: the arm did not report rest within the settling time".into()
+            } else {
+                format!("NO: stopping failed: {}", r.outcome.stop_errors.join("; "))
+            },
+        ),
         ("scanned length", format!("{:.0} mm", r.scanned_length_mm)),
         (
             "top level (reached / counted / true)",
