@@ -48,6 +48,14 @@ pub fn build(
     model: Option<&Path>,
     scenario: &mut SimScenario,
 ) -> Result<Box<dyn Localizer>> {
+    if choice == Some(LocalizerChoice::Oracle) {
+        if let Some(m) = model {
+            anyhow::bail!(
+                "--model {} names a network, but --localizer oracle uses none: drop one of them",
+                m.display()
+            );
+        }
+    }
     let kind = match choice {
         Some(LocalizerChoice::Model) => LocalizerKind::Model,
         Some(LocalizerChoice::Oracle) => LocalizerKind::Oracle,

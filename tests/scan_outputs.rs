@@ -230,3 +230,31 @@ fn ctrl_c_or_sigterm_on_a_simulated_scan_is_the_operators_stop_with_report_and_f
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn options_that_would_be_ignored_are_refused() {
+    let d = dir("ignored");
+    let s = scenario(&d, "");
+    // `--model` with `--localizer oracle`: the model would not be used.
+    let r = scan(&[os("--scenario"), s.as_os_str(), os("--model"), os("x.onnx")]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(err.contains("--localizer oracle uses none"), "{err}");
+    // `--record` on a replay: nothing live to record.
+    let r = Command::new(env!("CARGO_BIN_EXE_spinetwin"))
+        .args([
+            "scan",
+            "--backend",
+            "replay",
+            "--recording",
+            "a.mcap",
+            "--record",
+        ])
+        .arg(d.join("b.mcap"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(err.contains("a replay has none"), "{err}");
+    std::fs::remove_dir_all(&d).ok();
+}

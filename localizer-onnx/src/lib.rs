@@ -121,6 +121,9 @@ impl OnnxLocalizer {
             path: name.to_owned(),
             source: e.into(),
         };
+        if bytes.is_empty() {
+            return Err(contract("the file is empty".into()));
+        }
         let onnx = tract_onnx::onnx();
         let proto = onnx.proto_model_for_read(&mut &bytes[..]).map_err(parse)?;
         let metadata: HashMap<String, String> = proto
@@ -150,6 +153,56 @@ impl OnnxLocalizer {
             .collect();
         if inputs != ["frame"] {
             return Err(contract(format!("inputs {inputs:?}")));
+        }
+        // The input as declared: float, exactly 1x1x480x640 (a model declaring another
+        // size or a dynamic one would otherwise be run on frames it was not made for).
+        let declared = graph
+            .input
+            .iter()
+            .find(|i| i.name == "frame")
+            .and_then(|i| i.r#type.as_ref())
+            .and_then(|t| match &t.value {
+                Some(tract_onnx::pb::type_proto::Value::TensorType(t)) => Some(t),
+                None => None,
+            });
+        let (w, h) = (MODEL_FRAME.0 as i64, MODEL_FRAME.1 as i64);
+        match declared {
+            Some(t) => {
+                // ONNX element type 1: float32.
+                if t.elem_type != 1 {
+                    return Err(contract(format!(
+                        "input `frame` of element type {} (not float32)",
+                        t.elem_type
+                    )));
+                }
+                use tract_onnx::pb::tensor_shape_proto::dimension::Value as Dim;
+                let dims: Vec<String> = t
+                    .shape
+                    .as_ref()
+                    .map(|s| {
+                        s.dim
+                            .iter()
+                            .map(|d| match &d.value {
+                                Some(Dim::DimValue(v)) => v.to_string(),
+                                Some(Dim::DimParam(p)) => format!("`{p}` (dynamic)"),
+                                None => "? (dynamic)".into(),
+                            })
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                let want = ["1".to_owned(), "1".into(), h.to_string(), w.to_string()];
+                if dims != want {
+                    return Err(contract(format!(
+                        "input `frame` declared {}",
+                        if dims.is_empty() {
+                            "without a shape".to_owned()
+                        } else {
+                            dims.join("x")
+                        }
+                    )));
+                }
+            }
+            None => return Err(contract("input `frame` without a tensor type".into())),
         }
         let outputs: Vec<&str> = graph.output.iter().map(|o| o.name.as_str()).collect();
         let has_region = match outputs.as_slice() {

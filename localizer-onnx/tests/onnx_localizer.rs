@@ -84,4 +84,22 @@ fn mismatched_models_name_what_is_wrong_and_the_contract() {
     assert!(e.to_string().contains("no spinetwin.contract"), "{e}");
     let e = OnnxLocalizer::load(&fixture("missing.onnx")).unwrap_err();
     assert!(matches!(e, ModelError::Read { .. }), "{e}");
+    // Inputs declared otherwise than the contract were once run as 1x1x480x640.
+    for (file, says) in [
+        ("input-224.onnx", "declared 1x1x224x224"),
+        ("input-3-channels.onnx", "declared 1x3x480x640"),
+        (
+            "input-dynamic.onnx",
+            "declared `batch` (dynamic)x1x`height` (dynamic)",
+        ),
+    ] {
+        let e = OnnxLocalizer::load(&fixture(file)).unwrap_err();
+        assert!(
+            matches!(e, ModelError::Contract { .. }) && e.to_string().contains(says),
+            "{file}: {e}"
+        );
+    }
+    // An empty file says so.
+    let e = OnnxLocalizer::from_bytes(&[], "empty.onnx").unwrap_err();
+    assert!(e.to_string().contains("empty"), "{e}");
 }

@@ -20,6 +20,11 @@ pub use args::ScanArgs;
 /// chosen backend. Returns whether the scan completed (the exit code tells a completed
 /// scan, 0, from an aborted one, 2, and from an error, 1).
 pub fn run(args: ScanArgs) -> Result<bool> {
+    if args.backend == Backend::Replay && args.record.is_some() {
+        anyhow::bail!(
+            "--record records live devices; a replay has none (the recording it plays is one already)"
+        );
+    }
     outputs::check(&args)?;
     let mut scenario = scenario_arg::load(args.scenario.as_deref())?;
     if let Some(path) = &args.gains {
