@@ -258,3 +258,38 @@ fn options_that_would_be_ignored_are_refused() {
     assert!(err.contains("a replay has none"), "{err}");
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn check_refuses_what_scan_would() {
+    let d = dir("check");
+    let check = |p: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_spinetwin"))
+            .arg("check")
+            .arg(p)
+            .output()
+            .unwrap()
+    };
+    // A model file that does not exist.
+    let s = scenario(&d, "[localizer]\nmodel = \"no-such-model.onnx\"\n");
+    let r = check(&s);
+    let out = String::from_utf8_lossy(&r.stdout);
+    assert_eq!(r.status.code(), Some(1), "{out}");
+    assert!(
+        out.contains("localizer.model") && out.contains("no-such-model.onnx"),
+        "{out}"
+    );
+    // A duration no scan can run in.
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("scenarios/mild.toml")).unwrap();
+    let p = d.join("short-time.toml");
+    std::fs::write(
+        &p,
+        text.replace("top = \"T1\"", "top = \"T1\"\nmax_duration_s = 1e-9"),
+    )
+    .unwrap();
+    let r = check(&p);
+    let out = String::from_utf8_lossy(&r.stdout);
+    assert_eq!(r.status.code(), Some(1), "{out}");
+    assert!(out.contains("scan.max_duration_s"), "{out}");
+    std::fs::remove_dir_all(&d).ok();
+}

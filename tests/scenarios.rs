@@ -117,6 +117,14 @@ fn broken_files_name_the_file_the_key_and_what_is_allowed() {
             "line 2",
         ),
         (
+            // NUL bytes: refused without echoing them.
+            "not text",
+            "name = \"x\"\n\0\0\0[patient]\n".into(),
+            Kind::Syntax,
+            "",
+            "byte 11 is the control character 0x00",
+        ),
+        (
             "missing patient",
             "name = \"x\"\n".into(),
             Kind::Key,
@@ -332,7 +340,7 @@ fn broken_files_name_the_file_the_key_and_what_is_allowed() {
             "{what}: names the file: {shown}"
         );
         let got = match &err {
-            ConfigError::Syntax { .. } => Kind::Syntax,
+            ConfigError::Syntax { .. } | ConfigError::NotText { .. } => Kind::Syntax,
             ConfigError::Key { .. } => Kind::Key,
             ConfigError::Invalid { .. } => Kind::Invalid,
             ConfigError::Read { .. } => panic!("{what}: read error"),

@@ -256,6 +256,11 @@ impl RigConfig {
 
     fn check(&self, f: &str) -> Result<(), ConfigError> {
         let r = &self.robot;
+        for (key, host) in [("robot.host", &r.host), ("frames.host", &self.frames.host)] {
+            if host.trim().is_empty() {
+                return Err(invalid(f, key, "\"\"", "a host name or address"));
+            }
+        }
         if !(r.watchdog_hz.is_finite() && (1.0..=100.0).contains(&r.watchdog_hz)) {
             return Err(invalid(f, "robot.watchdog_hz", r.watchdog_hz, "1 to 100"));
         }
@@ -350,12 +355,16 @@ impl RigConfig {
             ("y_mm", l.workspace.y_mm),
             ("z_mm", l.workspace.z_mm),
         ] {
-            if !(v[0].is_finite() && v[1].is_finite() && v[0] < v[1]) {
+            // A UR5 reaches 850 mm: a box beyond 2 m bounds nothing.
+            if !(v[0].is_finite() && v[1].is_finite() && v[0] < v[1])
+                || v[0].abs() > 2000.0
+                || v[1].abs() > 2000.0
+            {
                 return Err(invalid(
                     f,
                     &format!("limits.workspace.{k}"),
                     format!("{v:?}"),
-                    "[min, max] with min < max",
+                    "[min, max] with min < max, each within ±2000 mm",
                 ));
             }
         }
@@ -485,6 +494,19 @@ workspace = { x_mm = [-50, 50], y_mm = [-10, 400], z_mm = [-30, 60] }
         assert!(r.robot.stop_on_reduced_mode);
         assert_eq!(r.robot.dashboard_port, 29999);
         assert_eq!(r.limits.f_crit_n, 30.0);
+    }
+
+    #[test]
+    fn an_empty_host_and_an_unbounded_workspace_are_named() {
+        let base = "[robot]\nhost = \"h\"\n[force]\nlink = \"urcap\"\n[frames]\nsource = \"openigtlink\"\n";
+        let e = RigConfig::from_toml_str(&base.replace("host = \"h\"", "host = \"\""), "r.toml")
+            .unwrap_err();
+        assert!(e.to_string().contains("robot.host"), "{e}");
+        let wide = format!(
+            "{base}[limits]\nf_crit_n = 30\nworkspace = {{ x_mm = [-1e9, 1e9], y_mm = [0, 400], z_mm = [-40, 60] }}\n"
+        );
+        let e = RigConfig::from_toml_str(&wide, "r.toml").unwrap_err();
+        assert!(e.to_string().contains("limits.workspace.x_mm"), "{e}");
     }
 
     #[test]

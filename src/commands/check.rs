@@ -22,6 +22,21 @@ pub fn run(args: CheckArgs) -> Result<()> {
     let mut failed = 0usize;
     for f in &args.files {
         match load_sim_scenario(f) {
+            // What `scan` would load must load: the scenario's model file too.
+            Ok(s)
+                if s.localizer.model.is_some()
+                    && crate::localizer_arg::load_model(
+                        s.localizer.model.as_deref().map(std::path::Path::new),
+                    )
+                    .is_err() =>
+            {
+                failed += 1;
+                let m = s.localizer.model.as_deref().map(std::path::Path::new);
+                let e = crate::localizer_arg::load_model(m)
+                    .err()
+                    .map_or_else(String::new, |e| format!("{e:#}"));
+                println!("FAIL {}: key `localizer.model`: {e}", f.display());
+            }
             Ok(s) => {
                 println!("ok   {} ({})", f.display(), s.name);
                 if args.resolved {

@@ -10,6 +10,17 @@ pub enum ConfigError {
         #[source]
         source: std::io::Error,
     },
+    /// Not a text file: a control byte where TOML allows none (so nothing of it is
+    /// echoed to the terminal).
+    #[error("{file}: not a text file: byte {offset} is the control character {byte:#04x}")]
+    NotText {
+        /// The file.
+        file: String,
+        /// Where (bytes from the start).
+        offset: usize,
+        /// The byte.
+        byte: u8,
+    },
     /// Not valid TOML.
     #[error("{file}: invalid TOML")]
     Syntax {

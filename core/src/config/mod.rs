@@ -139,6 +139,19 @@ pub fn parse_toml<T: for<'de> Deserialize<'de>>(
     text: &str,
     origin: &str,
 ) -> Result<T, ConfigError> {
+    // TOML allows no control characters but tab and line ends: refuse them before the
+    // parser would echo them back in its excerpt.
+    if let Some((offset, byte)) = text
+        .bytes()
+        .enumerate()
+        .find(|(_, b)| (*b < 0x20 && !matches!(b, b'\t' | b'\n' | b'\r')) || *b == 0x7f)
+    {
+        return Err(ConfigError::NotText {
+            file: origin.to_owned(),
+            offset,
+            byte,
+        });
+    }
     let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Syntax {
         file: origin.to_owned(),
         source: Box::new(e),

@@ -271,7 +271,8 @@ impl Scenario {
         )?;
         above("scan.stop_decel_mm_s2", s.stop_decel_mm_s2, 0.0, 10000.0)?;
         if let Some(d) = s.max_duration_s {
-            above("scan.max_duration_s", d, 0.0, 7200.0)?;
+            // Under a second no scan can reach the skin; `scan` would trip at once.
+            within("scan.max_duration_s", d, 1.0, 7200.0)?;
         }
         above(
             "scan.min_level_spacing_mm",

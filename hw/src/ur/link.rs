@@ -65,10 +65,33 @@ pub(super) fn exchange(
                 _ => {} // data from an earlier start: ignored during setup
             }
         }
-        let n = stream.read(&mut buf).map_err(link(
-            DeviceKind::Arm,
-            format!("RTDE: no reply to `{}`", char::from(want)),
-        ))?;
+        let n = match stream.read(&mut buf) {
+            Ok(n) => n,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                let after = stream.read_timeout().ok().flatten().map_or_else(
+                    || "the read timeout".to_owned(),
+                    |d| format!("{:.1} s", d.as_secs_f64()),
+                );
+                let at = stream
+                    .peer_addr()
+                    .map_or_else(|_| "the controller".to_owned(), |a| a.to_string());
+                return Err(err(format!(
+                    "timed out after {after} waiting for the controller at {at} to answer `{}`",
+                    char::from(want)
+                )));
+            }
+            Err(e) => {
+                return Err(link(
+                    DeviceKind::Arm,
+                    format!("RTDE: no reply to `{}`", char::from(want)),
+                )(e));
+            }
+        };
         if n == 0 {
             return Err(err("RTDE: the controller closed the connection"));
         }
