@@ -293,3 +293,29 @@ fn check_refuses_what_scan_would() {
     assert!(out.contains("scan.max_duration_s"), "{out}");
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn a_rig_that_requires_its_recording_refuses_a_scan_without_one() {
+    let d = dir("required");
+    let rig = d.join("rig.toml");
+    std::fs::write(
+        &rig,
+        "[robot]\nhost = \"127.0.0.1\"\n[force]\nlink = \"urcap\"\n[frames]\nsource = \"openigtlink\"\n[recording]\nrequired = true\n",
+    )
+    .unwrap();
+    let r = Command::new(env!("CARGO_BIN_EXE_spinetwin"))
+        .args(["scan", "--backend", "hw", "--rig"])
+        .arg(&rig)
+        .arg("--report")
+        .arg(d.join("r.json"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("recording.required = true") && err.contains("--record"),
+        "{err}"
+    );
+    assert!(err.contains("nothing was moved"), "{err}");
+    std::fs::remove_dir_all(&d).ok();
+}

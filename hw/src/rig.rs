@@ -29,6 +29,18 @@ pub struct RigConfig {
     /// Limits of this rig (the scan uses the stricter of these and the scenario's).
     #[serde(default)]
     pub limits: RigLimits,
+    /// Whether this rig's scans must be recorded.
+    #[serde(default)]
+    pub recording: RecordingPolicy,
+}
+
+/// `[recording]`: whether every scan on this rig must be recorded.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(deny_unknown_fields)]
+pub struct RecordingPolicy {
+    /// A scan needs `--record`, and stops (a recorder fault) if the recording fails.
+    #[serde(default)]
+    pub required: bool,
 }
 
 fn default_name() -> String {

@@ -6,8 +6,8 @@ use super::{
     nanos,
 };
 use spinetwin_core::hal::{
-    Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, SpeedCommand, StopRequest,
-    UltrasoundFrame, WrenchSample,
+    Arm, ArmState, Clock, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource, SpeedCommand,
+    StopRequest, UltrasoundFrame, WrenchSample,
 };
 use spinetwin_core::scan_loop::{DeviceLayer, Devices, ScanOutcome};
 use spinetwin_core::truth::{FrameTruth, TruthSource};
@@ -53,6 +53,7 @@ struct Inner<W: Write + Seek> {
     last_flush_t: f64,
     error: Option<RecordError>,
     messages: u64,
+    required: bool,
 }
 
 /// The MCAP writer the device wrappers share.
@@ -97,7 +98,32 @@ impl<W: Write + Seek> Recorder<W> {
                 last_flush_t: 0.0,
                 error: None,
                 messages: 1,
+                required: false,
             }),
+        })
+    }
+
+    /// Make the recording required: once it fails, the recorded arm reports a recorder
+    /// fault on its next state, so the scan stops (a rig whose protocol needs every
+    /// scan recorded).
+    pub fn required(self) -> Self {
+        self.inner.borrow_mut().required = true;
+        self
+    }
+
+    /// Why the scan must stop, when the recording is required and has failed.
+    fn required_failure(&self) -> Option<DeviceError> {
+        let i = self.inner.try_borrow().ok()?;
+        if !i.required {
+            return None;
+        }
+        let why = i
+            .error
+            .as_ref()
+            .map(|e| spinetwin_core::hal::error_chain(e))?;
+        Some(DeviceError::Fault {
+            device: DeviceKind::Recorder,
+            detail: format!("the recording this rig requires failed: {why}"),
         })
     }
 
@@ -265,7 +291,10 @@ impl<W: Write + Seek> Arm for RecordingArm<'_, W> {
         let s = self.inner.state()?;
         self.last_t = s.t;
         self.rec.write_json(|c| c.arm, s.t, &s);
-        Ok(s)
+        match self.rec.required_failure() {
+            Some(e) => Err(e),
+            None => Ok(s),
+        }
     }
     fn speed_tcp(&mut self, c: &SpeedCommand) -> Result<(), DeviceError> {
         self.rec.write_json(|ch| ch.command, self.last_t, c);
@@ -300,5 +329,92 @@ impl<W: Write + Seek> FrameSource for RecordingFrames<'_, W> {
                 .write_frame(f, self.truth.and_then(|t| t.frame_truth(f)));
         }
         r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use spinetwin_core::hal::{DummyArm, DummyForceSensor, DummyFrames, MockClock};
+
+    /// A disk that fills after `room` bytes.
+    struct Full {
+        written: usize,
+        room: usize,
+    }
+    impl Write for Full {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            if self.written + b.len() > self.room {
+                return Err(std::io::Error::other("no space left on device"));
+            }
+            self.written += b.len();
+            Ok(b.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+    impl Seek for Full {
+        fn seek(&mut self, _: std::io::SeekFrom) -> std::io::Result<u64> {
+            Ok(self.written as u64)
+        }
+    }
+
+    fn states_until_error(required: bool) -> (usize, Option<DeviceError>, Option<String>) {
+        let mut rec = Recorder::new(
+            Full {
+                written: 0,
+                room: 4000,
+            },
+            "name = \"t\"",
+        )
+        .unwrap();
+        if required {
+            rec = rec.required();
+        }
+        let (mut arm, mut force, mut frames) = (
+            DummyArm::default(),
+            DummyForceSensor::default(),
+            DummyFrames::default(),
+        );
+        let (mut clock, _h) = MockClock::mock();
+        let mut d = RecordingDevices::new(
+            Devices {
+                arm: &mut arm,
+                force: &mut force,
+                frames: &mut frames,
+                clock: &mut clock,
+                stop: None,
+                truth: None,
+            },
+            &rec,
+        );
+        let mut ok = 0;
+        let mut err = None;
+        for _ in 0..200 {
+            match d.devices().arm.state() {
+                Ok(_) => ok += 1,
+                Err(e) => {
+                    err = Some(e);
+                    break;
+                }
+            }
+        }
+        let failure = rec.failure();
+        (ok, err, failure)
+    }
+
+    #[test]
+    fn a_required_recording_that_fails_stops_the_scan_an_optional_one_is_said() {
+        let (ok, err, failure) = states_until_error(true);
+        assert!(failure.is_some_and(|f| f.contains("no space left")));
+        let e = err.unwrap();
+        assert_eq!(e.device(), DeviceKind::Recorder);
+        assert!(e.to_string().contains("requires"), "{e}");
+        assert!(ok > 0 && ok < 200);
+        let (ok, err, failure) = states_until_error(false);
+        assert!(failure.is_some(), "the failure is known at once");
+        assert!(err.is_none() && ok == 200, "the scan goes on");
     }
 }

@@ -12,6 +12,8 @@ pub enum DeviceKind {
     Ultrasound,
     /// The clock.
     Clock,
+    /// The recorder of the device stream (a rig that requires its recording).
+    Recorder,
 }
 
 impl fmt::Display for DeviceKind {
@@ -21,6 +23,7 @@ impl fmt::Display for DeviceKind {
             Self::ForceSensor => "force/torque sensor",
             Self::Ultrasound => "ultrasound",
             Self::Clock => "clock",
+            Self::Recorder => "recorder",
         })
     }
 }

@@ -36,6 +36,12 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<bool> {
         .as_ref()
         .context("--backend hw needs --rig RIG.toml (README: connecting a real rig)")?;
     let rig = RigConfig::load(rig_path)?;
+    if rig.recording.required && args.record.is_none() {
+        bail!(
+            "{} requires every scan recorded (`recording.required = true`): pass --record FILE.mcap; nothing was moved",
+            rig_path.display()
+        );
+    }
     rig.apply(&mut scenario);
     scenario.check(&rig_path.display().to_string())?;
     if args.localizer == Some(LocalizerChoice::Oracle) {
@@ -100,7 +106,15 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<bool> {
     let recorder = open_recorder(
         args,
         &toml::to_string(&scenario).context("the scenario as TOML")?,
-    )?;
+    )?
+    // A rig that requires its recording stops the scan when the recording fails.
+    .map(|r| {
+        if rig.recording.required {
+            r.required()
+        } else {
+            r
+        }
+    });
     let mut clock = hw.clock;
     let wall = Instant::now();
     let session = {
