@@ -364,6 +364,38 @@ fn a_missing_file_is_a_read_error_naming_it() {
 }
 
 #[test]
+fn a_gains_file_changes_only_the_keys_it_names_and_an_empty_one_is_refused() {
+    let dir = std::env::temp_dir().join(format!("spinetwin-gains-overlay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let base = load_sim_scenario(&root.join("scenarios/mild.toml"))
+        .unwrap()
+        .gains
+        .clone();
+    let path = dir.join("partial.toml");
+    std::fs::write(&path, "[force]\nkp = 1e-3\n").unwrap();
+    let g = spinetwin_core::config::apply_gains_file(&base, &path).unwrap();
+    assert_eq!(g.force.kp, 1e-3);
+    // Everything else is the scenario's, not the paper's defaults (the old reading).
+    let mut expected = base.clone();
+    expected.force.kp = 1e-3;
+    assert_eq!(g, expected);
+    assert_ne!(
+        base.force.ki,
+        spinetwin_core::config::Gains::default().force.ki
+    );
+    let empty = dir.join("empty.toml");
+    std::fs::write(&empty, "# nothing\n").unwrap();
+    let e = spinetwin_core::config::apply_gains_file(&base, &empty).unwrap_err();
+    assert!(e.to_string().contains("at least one gain"), "{e}");
+    let unknown = dir.join("unknown.toml");
+    std::fs::write(&unknown, "[force]\nkpp = 1\n").unwrap();
+    let e = spinetwin_core::config::apply_gains_file(&base, &unknown).unwrap_err();
+    assert_eq!(e.key(), Some("force.kpp"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn a_gains_file_cannot_carry_a_safety_limit_and_limits_have_their_own_table() {
     let dir = std::env::temp_dir().join(format!("spinetwin-gains-limit-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -4,7 +4,7 @@
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use spinetwin_core::config::{Gains, load_gains};
+use spinetwin_core::config::Gains;
 use spinetwin_sim::scenario::load_sim_scenario;
 use spinetwin_sim::tune::{
     Shard, TuneRun, TuneSpace, convergence_png, read_results, report_markdown, write_results,
@@ -109,8 +109,9 @@ pub fn run(args: TuneArgs) -> Result<()> {
         .iter()
         .map(|p| load_sim_scenario(p))
         .collect::<Result<Vec<_>, _>>()?;
+    // A start file changes only the gains it names, over the first scenario's.
     let start: Gains = match &a.start {
-        Some(p) => load_gains(p)?,
+        Some(p) => spinetwin_core::config::apply_gains_file(&scenarios[0].gains, p)?,
         None => scenarios[0].gains.clone(),
     };
     let shard = a.shard.as_deref().map(parse_shard).transpose()?;

@@ -124,6 +124,52 @@ pub fn load_gains(path: &Path) -> Result<Gains, ConfigError> {
     parse_toml(&text, &origin)
 }
 
+/// Read a gains file and lay it over `base`: the file changes only the keys it names
+/// (a `[force]` table with `kp` changes `kp`, nothing else); its keys are checked as in
+/// a scenario's `[gains]`; an empty file (no gain named) is an error, not a silent reset.
+pub fn apply_gains_file(base: &Gains, path: &Path) -> Result<Gains, ConfigError> {
+    let origin = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        file: origin.clone(),
+        source,
+    })?;
+    // Keys and types checked (unknown keys named) before anything is laid over.
+    let _: Gains = parse_toml(&text, &origin)?;
+    let overlay: toml::Table = text.parse().map_err(|e| ConfigError::Syntax {
+        file: origin.clone(),
+        source: Box::new(e),
+    })?;
+    if overlay.is_empty() {
+        return Err(ConfigError::Invalid {
+            file: origin,
+            key: ".".into(),
+            value: "(no gain)".into(),
+            allowed: "at least one gain table, e.g. [force] kp = 3e-3 (a gains file changes only the keys it names)".into(),
+        });
+    }
+    let as_key_error = |e: &dyn std::fmt::Display| ConfigError::Key {
+        file: origin.clone(),
+        key: ".".into(),
+        message: e.to_string(),
+    };
+    let mut merged = toml::Table::try_from(base).map_err(|e| as_key_error(&e))?;
+    overlay_table(&mut merged, overlay);
+    let text = toml::to_string(&merged).map_err(|e| as_key_error(&e))?;
+    parse_toml(&text, &origin)
+}
+
+/// Lay `over` onto `base`, table by table: a key in `over` replaces the one in `base`.
+fn overlay_table(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => overlay_table(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
 /// Read, parse and validate a scenario file.
 pub fn load_scenario(path: &Path) -> Result<Scenario, ConfigError> {
     let origin = path.display().to_string();

@@ -28,7 +28,7 @@ pub fn run(args: ScanArgs) -> Result<bool> {
     outputs::check(&args)?;
     let mut scenario = scenario_arg::load(args.scenario.as_deref())?;
     if let Some(path) = &args.gains {
-        scenario.gains = spinetwin_core::config::load_gains(path)?;
+        scenario.gains = spinetwin_core::config::apply_gains_file(&scenario.gains, path)?;
         scenario.check(&path.display().to_string())?;
     }
     match args.backend {

@@ -24,7 +24,7 @@ pub fn run(args: &ScanArgs) -> Result<bool> {
         None => SimScenario::from_toml_str(&recording.scenario_toml, &format!("{shown} (config)"))?,
     };
     if let Some(g) = &args.gains {
-        scenario.gains = spinetwin_core::config::load_gains(g)?;
+        scenario.gains = spinetwin_core::config::apply_gains_file(&scenario.gains, g)?;
         scenario.check(&g.display().to_string())?;
     }
     let mut localizer = localizer_arg::build(args.localizer, args.model.as_deref(), &mut scenario)?;
