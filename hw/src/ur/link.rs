@@ -18,11 +18,12 @@ use super::{codec, err};
 /// Why the RTDE reader thread stopped.
 #[derive(Debug, thiserror::Error)]
 pub(super) enum ReaderFailure {
-    /// The byte stream is not RTDE framing.
-    #[error("RTDE framing")]
+    /// The byte stream is not RTDE framing: corrupt (RTDE has no resynchronisation, so
+    /// the link is given up).
+    #[error("the RTDE stream is corrupt (no resynchronisation after a bad package size)")]
     Framing(#[source] spinetwin_protocols::rtde::wire::FrameError),
     /// A package could not be decoded.
-    #[error("RTDE package")]
+    #[error("an RTDE package is corrupt")]
     Package(#[source] spinetwin_protocols::rtde::message::MessageError),
     /// A data package does not fit the output recipe.
     #[error("RTDE data package does not match the output recipe")]
@@ -157,5 +158,51 @@ pub(super) fn reader_loop(
             Err(e) if crate::net::is_retry(&e) => {}
             Err(e) => return fail(ReaderFailure::Read(e)),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use std::net::TcpListener;
+
+    #[test]
+    fn a_bad_package_size_is_reported_as_corruption_not_as_a_closed_link() {
+        let l = TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = l.local_addr().unwrap();
+        let client = TcpStream::connect(addr).unwrap();
+        client
+            .set_read_timeout(Some(std::time::Duration::from_millis(50)))
+            .unwrap();
+        let (mut server, _) = l.accept().unwrap();
+        // A package header declaring 1 byte (less than its own 3-byte header).
+        server.write_all(&[0, 1, b'U', 0xAA, 0xBB]).unwrap();
+        let recipe =
+            Recipe::from_reply(1, &["timestamp".to_owned()], &["DOUBLE".to_owned()]).unwrap();
+        let shared = Arc::new(Mutex::new(Shared::default()));
+        let quit = Arc::new(AtomicBool::new(false));
+        let reader = {
+            let (shared, quit) = (Arc::clone(&shared), Arc::clone(&quit));
+            std::thread::spawn(move || {
+                reader_loop(
+                    client,
+                    Deframer::new(),
+                    recipe,
+                    shared,
+                    quit,
+                    WallClock::new(),
+                )
+            })
+        };
+        reader.join().unwrap();
+        let failure = shared.lock().unwrap().link_error.clone().unwrap();
+        assert!(matches!(*failure, ReaderFailure::Framing(_)), "{failure:?}");
+        let shown = spinetwin_core::hal::error_chain(&*failure);
+        assert!(
+            shown.contains("corrupt") && !shown.contains("closed"),
+            "{shown}"
+        );
+        drop(server);
     }
 }
