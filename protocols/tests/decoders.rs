@@ -14,7 +14,16 @@ use spinetwin_protocols::rtde::message::{Reply, Request, Text};
 use spinetwin_protocols::rtde::recipe::{Recipe, VarType};
 use spinetwin_protocols::rtde::wire::{Deframer, Package};
 
-const CASES: usize = 3000;
+/// Cases per decoder: 3000 in CI; the long run sets `SPINETWIN_DECODER_CASES`
+/// (`SPINETWIN_DECODER_CASES=1000000 cargo test --release -p spinetwin-protocols --test
+/// decoders`, README: Connecting a real rig).
+fn cases() -> usize {
+    std::env::var("SPINETWIN_DECODER_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|n| *n > 0)
+        .unwrap_or(3000)
+}
 
 fn random_bytes(rng: &mut ChaCha8Rng, max: usize) -> Vec<u8> {
     let n = rng.random_range(0..=max);
@@ -92,7 +101,7 @@ fn rtde_packages(rng: &mut ChaCha8Rng, bytes: &[u8]) -> Vec<Package> {
 fn rtde_decoders_take_any_bytes() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut accepted = 0;
-    for case in 0..CASES {
+    for case in 0..cases() {
         let bytes = if case % 2 == 0 {
             random_bytes(&mut rng, 200)
         } else {
@@ -116,7 +125,7 @@ fn rtde_decoders_take_any_bytes() {
         }
     }
     assert!(
-        accepted > CASES / 4,
+        accepted > cases() / 4,
         "only {accepted} messages survived: the mutations are too harsh to test acceptance"
     );
 }
@@ -136,7 +145,7 @@ fn rtde_recipes_take_any_bytes() {
         "VECTOR6INT32",
         "VECTOR6UINT32",
     ];
-    for _ in 0..CASES {
+    for _ in 0..cases() {
         let n = rng.random_range(0..8);
         let types: Vec<String> = (0..n)
             .map(|_| all[rng.random_range(0..all.len())].to_owned())
@@ -173,7 +182,7 @@ fn rtde_recipes_take_any_bytes() {
 #[test]
 fn ft300_stream_recovers_every_frame_from_noise_and_takes_any_bytes() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    for _ in 0..CASES / 3 {
+    for _ in 0..cases() / 3 {
         // Frames separated by noise free of the first sync byte: all must come out.
         let n = rng.random_range(1..6);
         let mut stream = Vec::new();
@@ -218,7 +227,7 @@ fn ft300_stream_recovers_every_frame_from_noise_and_takes_any_bytes() {
 #[test]
 fn ft300_urcap_text_takes_any_bytes() {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
-    for _ in 0..CASES {
+    for _ in 0..cases() {
         let mut s = format_tuple(&[1.0, 2.0, 3.0, 0.1, 0.2, 0.3]).into_bytes();
         s.extend(random_bytes(&mut rng, 40));
         let s = mutate(&mut rng, s);
@@ -235,7 +244,7 @@ fn ft300_urcap_text_takes_any_bytes() {
 fn openigtlink_decoders_take_any_bytes() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut images = 0;
-    for case in 0..CASES {
+    for case in 0..cases() {
         let bytes = if case % 3 == 0 {
             random_bytes(&mut rng, 300)
         } else {
@@ -269,13 +278,13 @@ fn openigtlink_decoders_take_any_bytes() {
             }
         }
     }
-    assert!(images > CASES / 4, "only {images} images decoded");
+    assert!(images > cases() / 4, "only {images} images decoded");
 }
 
 #[test]
 fn sonoptek_frames_are_exactly_header_and_pixels() {
     let mut rng = ChaCha8Rng::seed_from_u64(6);
-    for _ in 0..CASES {
+    for _ in 0..cases() {
         let (w, h) = (rng.random_range(1..64u32), rng.random_range(1..64u32));
         let exact = 129 + (w * h) as usize;
         let len = if rng.random() {
@@ -301,7 +310,7 @@ fn ft300_modbus_replies_and_requests_take_any_bytes() {
     };
     let mut rng = ChaCha8Rng::seed_from_u64(31);
     let regs = [0x4654u16, 0x5303, 5];
-    for _ in 0..CASES {
+    for _ in 0..cases() {
         let valid = match rng.random_range(0..3) {
             0 => read_reply(&regs),
             1 => start_echo(),
@@ -330,7 +339,7 @@ fn ur_secondary_headers_and_dashboard_replies_take_any_bytes() {
     use spinetwin_protocols::ur::secondary::{PackageHeader, RobotState, robot_state_message};
     let mut rng = ChaCha8Rng::seed_from_u64(37);
     let valid = robot_state_message(&RobotState::default());
-    for _ in 0..CASES {
+    for _ in 0..cases() {
         for b in [random_bytes(&mut rng, 200), mutate(&mut rng, valid.clone())] {
             if let Ok(h) = PackageHeader::decode(&b) {
                 assert!(h.length >= 5 && h.kind < 30);

@@ -47,6 +47,14 @@ pub enum ModbusError {
         /// The CRC of the bytes.
         computed: u16,
     },
+    /// The reply's byte count is not the registers asked for.
+    #[error("a reply of {got} data bytes to a read of {want}")]
+    ByteCount {
+        /// The byte count the reply says.
+        got: u8,
+        /// Bytes asked for.
+        want: usize,
+    },
     /// The echo names another register or count.
     #[error("echo of register {register}, {count} registers; expected {STREAM_REGISTER}, 1")]
     WrongEcho {
@@ -98,6 +106,12 @@ pub fn decode_read_reply(b: &[u8], count: u16) -> Result<Vec<u16>, ModbusError> 
         return Err(ModbusError::Unexpected {
             slave: b[0],
             function: b[1],
+        });
+    }
+    if b.len() >= 3 && usize::from(b[2]) != 2 * usize::from(count) {
+        return Err(ModbusError::ByteCount {
+            got: b[2],
+            want: 2 * usize::from(count),
         });
     }
     if b.len() < want {
