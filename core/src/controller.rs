@@ -222,12 +222,8 @@ impl ScanController {
         detection: Option<&Detection>,
         arm: &ArmState,
     ) -> KalmanStep {
-        let m_per_px = self.geometry.lateral_m_per_px();
-        // A fixed target moves by +dx/px in the image when the probe moves by dx along TCP x.
         let shift_px = self.last_frame_base_from_tcp.map_or(0.0, |prev| {
-            let moved_base = arm.base_from_tcp.translation.vector - prev.translation.vector;
-            let x_axis = arm.base_from_tcp.rotation * Vector3::x();
-            moved_base.dot(&x_axis) / m_per_px
+            self.geometry.image_shift_px(&prev, &arm.base_from_tcp)
         });
         self.last_frame_base_from_tcp = Some(arm.base_from_tcp);
         self.last_frame_t = Some(t);

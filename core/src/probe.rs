@@ -45,6 +45,19 @@ impl ProbeGeometry {
         self.width / f64::from(self.width_px)
     }
 
+    /// How far (px) a target fixed in the base frame moves across the image when the
+    /// probe moves from `prev_base_from_tcp` to `base_from_tcp`: by +dx/px for a move
+    /// of dx along the TCP's x (what the Kalman filter's motion compensation adds).
+    pub fn image_shift_px(
+        &self,
+        prev_base_from_tcp: &nalgebra::Isometry3<f64>,
+        base_from_tcp: &nalgebra::Isometry3<f64>,
+    ) -> f64 {
+        let moved_base = base_from_tcp.translation.vector - prev_base_from_tcp.translation.vector;
+        let x_axis = base_from_tcp.rotation * nalgebra::Vector3::x();
+        moved_base.dot(&x_axis) / self.lateral_m_per_px()
+    }
+
     /// Axial pixel size (m/px): 0.125 mm for 60 mm over 480 px.
     pub fn axial_m_per_px(&self) -> f64 {
         self.depth / f64::from(self.height_px)

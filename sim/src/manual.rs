@@ -301,10 +301,8 @@ impl Pilot for Sonographer {
         arm: &ArmState,
     ) -> KalmanStep {
         // Tracked as the robot tracks it, for the record only.
-        let m_per_px = self.geometry.lateral_m_per_px();
         let shift_px = self.last_frame_base_from_tcp.map_or(0.0, |prev| {
-            let moved = arm.base_from_tcp.translation.vector - prev.translation.vector;
-            moved.dot(&(arm.base_from_tcp.rotation * nalgebra::Vector3::x())) / m_per_px
+            self.geometry.image_shift_px(&prev, &arm.base_from_tcp)
         });
         self.last_frame_base_from_tcp = Some(arm.base_from_tcp);
         self.last_frame_t = Some(t);

@@ -138,6 +138,36 @@ impl<W: std::io::Write + std::io::Seek> spinetwin_core::scan_loop::ScanObserver
     }
 }
 
+/// After the report is written: close the Rerun stream and finish the recording, each
+/// failure said (with `failures`, those found before), as one error that says the
+/// report was written.
+pub fn finish_outputs(
+    viz: Option<crate::viz::RerunLogger>,
+    recorder: Option<Recorder<std::io::BufWriter<std::fs::File>>>,
+    record_path: Option<&std::path::Path>,
+    mut failures: Vec<String>,
+) -> Result<()> {
+    if let Some(v) = viz {
+        if let Err(e) = v.finish() {
+            failures.push(format!("{e:#}"));
+        }
+    }
+    if let (Some(rec), Some(path)) = (recorder, record_path) {
+        match rec.finish() {
+            Ok(n) => println!("  recorded {n} messages to {}", path.display()),
+            Err(e) => failures.push(format!(
+                "recording {}: {}",
+                path.display(),
+                spinetwin_core::hal::error_chain(&e)
+            )),
+        }
+    }
+    if !failures.is_empty() {
+        anyhow::bail!("{} (the report was written)", failures.join("; "));
+    }
+    Ok(())
+}
+
 /// Where `--rrd`, `--spawn` or `--connect` send the Rerun stream, if anywhere.
 pub fn rerun_sink(args: &ScanArgs) -> Option<crate::viz::Sink> {
     match (&args.rrd, args.spawn, &args.connect) {

@@ -2,7 +2,7 @@
 //! Connect, run the preflight checklist, move only after the operator confirms (or
 //! `--yes`), stop the arm on Ctrl-C.
 
-use super::args::{ScanArgs, open_recorder, rerun_sink};
+use super::args::{ScanArgs, finish_outputs, open_recorder, rerun_sink};
 use super::summary::{print_summary, write_report};
 use crate::localizer_arg::{self, LocalizerChoice};
 use anyhow::{Context, Result, bail};
@@ -155,24 +155,6 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<bool> {
     // The report first, whatever the recording and the stream do.
     print_summary(&report);
     write_report(&args.report, &serde_json::to_value(&report)?)?;
-    let mut failures = Vec::new();
-    if let Some(v) = viz {
-        if let Err(e) = v.finish() {
-            failures.push(format!("{e:#}"));
-        }
-    }
-    if let (Some(rec), Some(path)) = (recorder, &args.record) {
-        match rec.finish() {
-            Ok(n) => println!("  recorded {n} messages to {}", path.display()),
-            Err(e) => failures.push(format!(
-                "recording {}: {}",
-                path.display(),
-                spinetwin_core::hal::error_chain(&e)
-            )),
-        }
-    }
-    if !failures.is_empty() {
-        bail!("{} (the report was written)", failures.join("; "));
-    }
+    finish_outputs(viz, recorder, args.record.as_deref(), Vec::new())?;
     Ok(report.completed)
 }

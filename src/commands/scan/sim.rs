@@ -1,7 +1,7 @@
 //! `spinetwin scan` on the simulated twin: the progress bar, the trace, the Rerun
 //! stream, the recording and the reconstruction outputs around one simulated scan.
 
-use super::args::{Operator, RecorderWatch, ScanArgs, open_recorder, rerun_sink};
+use super::args::{Operator, RecorderWatch, ScanArgs, finish_outputs, open_recorder, rerun_sink};
 use super::summary::{angles_text, print_summary, write_report};
 use crate::localizer_arg;
 use anyhow::{Context, Result, bail};
@@ -239,23 +239,11 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<bool> {
             failures.push(format!("writing the trace: {e}"));
         }
     }
-    if let Some(v) = progress.viz.take() {
-        if let Err(e) = v.finish() {
-            failures.push(format!("{e:#}"));
-        }
-    }
-    if let (Some(rec), Some(path)) = (recorder, &args.record) {
-        match rec.finish() {
-            Ok(n) => println!("  recorded {n} messages to {}", path.display()),
-            Err(e) => failures.push(format!(
-                "recording {}: {}",
-                path.display(),
-                spinetwin_core::hal::error_chain(&e)
-            )),
-        }
-    }
-    if !failures.is_empty() {
-        bail!("{} (the report was written)", failures.join("; "));
-    }
+    finish_outputs(
+        progress.viz.take(),
+        recorder,
+        args.record.as_deref(),
+        failures,
+    )?;
     Ok(result.report.completed)
 }
