@@ -85,7 +85,18 @@ pub struct CycleOutput {
 #[derive(Clone, Debug)]
 pub struct ScanController {
     geometry: ProbeGeometry,
+    /// The loop's period: the force law's (s).
     control_dt: f64,
+    /// The image and moment laws' period (s); equal to `control_dt` single-rate.
+    image_dt: f64,
+    /// When the image laws last ran, and what they commanded (held in between).
+    image_laws: Option<(f64, ImageLaws)>,
+    /// The back-off after an abort in contact: decided once, on the first aborted cycle.
+    backoff: Option<Backoff>,
+    backoff_speed: f64,
+    backoff_accel: f64,
+    backoff_max: f64,
+    contact_threshold_n: f64,
     first_contact_n: f64,
     touch_n: f64,
     approach_speed: f64,
@@ -115,6 +126,30 @@ pub struct ScanController {
     last_seen_climbed: f64,
 }
 
+/// What the image and moment laws command: every twist component but the force law's.
+#[derive(Clone, Copy, Debug, Default)]
+struct ImageLaws {
+    v_x: f64,
+    v_y: f64,
+    r_x: f64,
+    r_y: f64,
+    r_z: f64,
+}
+
+/// The probe backing off the patient after an abort.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Backoff {
+    /// Not needed (no contact at the abort, or the arm itself failed).
+    None,
+    /// Moving away along the probe axis from this TCP position (base frame, m).
+    Moving {
+        /// Where it started.
+        from_base: Vector3<f64>,
+    },
+    /// Done: the force fell below the contact threshold or the distance ran out.
+    Held,
+}
+
 /// What one cycle's force samples (and the arm's state) say.
 #[derive(Clone, Copy, Debug)]
 struct Sensed {
@@ -141,7 +176,17 @@ impl ScanController {
         let geometry = ProbeGeometry::from(&scenario.probe);
         Self {
             geometry,
-            control_dt: 1.0 / s.control_hz,
+            control_dt: 1.0 / s.force_hz.unwrap_or(s.control_hz),
+            image_dt: 1.0 / s.control_hz,
+            image_laws: None,
+            backoff: None,
+            backoff_speed: s.abort_backoff_speed_mm_s * 1e-3,
+            backoff_accel: s
+                .stop_decel_mm_s2
+                .min(scenario.limits.max_linear_accel_mm_s2)
+                * 1e-3,
+            backoff_max: s.abort_backoff_mm * 1e-3,
+            contact_threshold_n: s.contact_threshold_n,
             first_contact_n: s.first_contact_n,
             touch_n: s.touch_n,
             approach_speed: s.approach_speed_mm_s * 1e-3,
@@ -181,7 +226,7 @@ impl ScanController {
         &self.geometry
     }
 
-    /// The control period (s).
+    /// The control period (s): the loop's, at which the force law runs.
     pub fn control_dt(&self) -> f64 {
         self.control_dt
     }
@@ -261,7 +306,7 @@ impl ScanController {
         let mut transition = self.step_procedure(t, &sensed, position_init, frame_age_s);
         let setting = self.schedule.step(dt);
         let (mut twist, force_limit) =
-            self.compose_twist(&sensed, &init_from_tcp, setting, frame_age_s, dt);
+            self.compose_twist(t, &sensed, &init_from_tcp, setting, frame_age_s, dt);
         if !twist.is_finite() {
             twist = Twist::zero();
             let reason = AbortReason::NonFinite {
@@ -270,6 +315,9 @@ impl ScanController {
             transition = self.procedure.abort(t, reason, position_init).cloned();
         }
         let state = self.procedure.state();
+        if state == ScanState::Aborted {
+            self.back_off(arm, &sensed, &mut twist);
+        }
         let command = self.command_for(state, &mut twist);
         let record = CycleRecord {
             t,
@@ -383,6 +431,7 @@ impl ScanController {
     /// yaw; the retract's speed.
     fn compose_twist(
         &mut self,
+        t: f64,
         sensed: &Sensed,
         init_from_tcp: &Isometry3<f64>,
         setting: RegionSetting,
@@ -406,23 +455,39 @@ impl ScanController {
                 };
             }
             ScanState::Scan => {
-                let frames_late = frame_age_s > self.frame_hold_s;
-                twist.linear.x = if frames_late {
-                    0.0
-                } else {
-                    self.lateral.step(self.track.kalman().estimate())
+                let laws = match self.image_laws {
+                    // Between image-law ticks their command is held.
+                    Some((last, laws)) if t - last < self.image_dt - 0.25 * self.control_dt => laws,
+                    last => {
+                        let image_dt = last.map_or(self.image_dt, |(l, _)| t - l);
+                        let frames_late = frame_age_s > self.frame_hold_s;
+                        let y_axis = init_from_tcp.rotation * Vector3::y();
+                        let probe_heading = y_axis.x.atan2(y_axis.y);
+                        let laws = ImageLaws {
+                            v_x: if frames_late {
+                                0.0
+                            } else {
+                                self.lateral.step(self.track.kalman().estimate())
+                            },
+                            v_y: self.climb.step(image_dt, frames_late),
+                            r_x: self.pitch.step_with_gain(pitch_moment, setting.pitch_gain),
+                            r_y: self.roll.step(roll_moment),
+                            r_z: self
+                                .yaw
+                                .step(self.heading.heading().map(|h| h - probe_heading)),
+                        };
+                        self.image_laws = Some((t, laws));
+                        laws
+                    }
                 };
-                twist.linear.y = self.climb.step(dt, frames_late);
+                twist.linear.x = laws.v_x;
+                twist.linear.y = laws.v_y;
                 let out = self.pid.step(setting.force_n, force, dt);
                 force_limit = Some(out.limit);
                 twist.linear.z = out.v_z;
-                twist.angular.x = self.pitch.step_with_gain(pitch_moment, setting.pitch_gain);
-                twist.angular.y = self.roll.step(roll_moment);
-                let y_axis = init_from_tcp.rotation * Vector3::y();
-                let probe_heading = y_axis.x.atan2(y_axis.y);
-                twist.angular.z = self
-                    .yaw
-                    .step(self.heading.heading().map(|h| h - probe_heading));
+                twist.angular.x = laws.r_x;
+                twist.angular.y = laws.r_y;
+                twist.angular.z = laws.r_z;
             }
             ScanState::Retract => twist.linear.z = -self.retract_speed,
             ScanState::Idle | ScanState::Done | ScanState::Aborted => {}
@@ -430,10 +495,58 @@ impl ScanController {
         (twist, force_limit)
     }
 
-    /// The arm command for `state`: the twist while moving, else a stop (and the twist
-    /// recorded as zero, the servos reset).
+    /// After an abort: decide once whether the probe must back off (it was in contact and
+    /// the arm itself did not fail), then move it away along its axis until a fresh force
+    /// sample is below the contact threshold or the back-off distance is spent, then hold.
+    /// `twist` is the back-off's while it moves.
+    fn back_off(&mut self, arm: &ArmState, sensed: &Sensed, twist: &mut Twist) {
+        let position = arm.base_from_tcp.translation.vector;
+        let backoff = *self.backoff.get_or_insert_with(|| {
+            let arm_failed = matches!(
+                self.procedure.abort_reason(),
+                Some(
+                    AbortReason::NonFinite {
+                        device: DeviceKind::Arm
+                    } | AbortReason::Device {
+                        device: DeviceKind::Arm,
+                        ..
+                    }
+                )
+            ) || sensed.non_finite == Some(DeviceKind::Arm);
+            let force = sensed.peak_n.or(sensed.force_n).unwrap_or(0.0);
+            if arm_failed || force < self.contact_threshold_n {
+                Backoff::None
+            } else {
+                Backoff::Moving {
+                    from_base: position,
+                }
+            }
+        });
+        let Backoff::Moving { from_base } = backoff else {
+            return;
+        };
+        let released = sensed.peak_n.is_some_and(|f| f < self.contact_threshold_n);
+        if released || (position - from_base).norm() >= self.backoff_max {
+            self.backoff = Some(Backoff::Held);
+            return;
+        }
+        *twist = Twist::zero();
+        twist.linear.z = -self.backoff_speed;
+    }
+
+    /// The arm command for `state`: the twist while moving (and backing off after an
+    /// abort), else a stop (and the twist recorded as zero, the servos reset).
     fn command_for(&mut self, state: ScanState, twist: &mut Twist) -> Command {
+        let backing_off =
+            state == ScanState::Aborted && matches!(self.backoff, Some(Backoff::Moving { .. }));
         match state {
+            // Away from the patient as promptly as a stop brakes.
+            _ if backing_off => Command::Speed(SpeedCommand {
+                twist_tcp: *twist,
+                linear_accel: self.backoff_accel,
+                angular_accel: self.angular_accel,
+                hold: 3.0 * self.control_dt,
+            }),
             ScanState::Approach | ScanState::Scan | ScanState::Retract => {
                 Command::Speed(SpeedCommand {
                     twist_tcp: *twist,

@@ -185,7 +185,7 @@ impl ScanOutcome {
 }
 
 /// Seconds the loop keeps cycling after the end, waiting for the arm to come to rest.
-const SETTLE_S: f64 = 3.0;
+const SETTLE_S: f64 = 6.0;
 /// The arm is at rest once its TCP has stayed within this distance (m) ...
 const REST_DISTANCE: f64 = 1.5e-3;
 /// ... for this long (s). A stopped probe against a breathing back still yields a little

@@ -11,6 +11,7 @@ pub mod config;
 pub mod contact;
 pub mod dataset;
 pub mod error;
+pub mod evaluation;
 pub mod expect;
 pub mod force_watch;
 pub mod ft300;

@@ -1,14 +1,20 @@
-//! `spinetwin evaluate`: robotic against manual scans per scenario, as in the paper's
-//! evaluation (simulated: synthetic patients, oracle localizer, simulated sonographer).
+//! `spinetwin evaluate`: closed-loop scans over scenario files and generated cohorts,
+//! judged from the twin's truth and aggregated by severity class; for scenario files
+//! also robotic against manual scans, as in the paper's evaluation (simulated: synthetic
+//! patients and images, a simulated sonographer).
 
+use crate::localizer_arg::{LocalizerChoice, build};
 use anyhow::{Context, Result};
 use clap::Args;
 use image::{Rgb, RgbImage};
+use indicatif::{ProgressBar, ProgressStyle};
 use spinetwin_core::procedure::ScanState;
 use spinetwin_core::report::ScanReport;
 use spinetwin_core::scan_loop::{FrameRecord, ScanObserver};
+use spinetwin_sim::evaluation;
 use spinetwin_sim::manual::run_manual_scan;
 use spinetwin_sim::scan::run_sim_scan;
+use spinetwin_sim::scenario::SimScenario;
 use spinetwin_sim::scenario::load_sim_scenario;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -16,10 +22,34 @@ use std::path::PathBuf;
 /// Arguments of `spinetwin evaluate`.
 #[derive(Args, Debug)]
 pub struct EvaluateArgs {
-    /// Scenario files (one or more).
-    #[arg(long = "scenario", required = true)]
+    /// Scenario files (zero or more; with `--cohort`, both are evaluated).
+    #[arg(long = "scenario")]
     pub scenarios: Vec<PathBuf>,
-    /// Output folder: evaluation.md, evaluation.csv, path_<scenario>.png.
+    /// Generated patients to add (the clinical cohort generator; see `sim::cohort::clinical`).
+    #[arg(long, default_value_t = 0)]
+    pub cohort: usize,
+    /// The cohort's seed (1601 training, 1602 validation, 1603 the tests' cohort).
+    #[arg(long, default_value_t = spinetwin_sim::cohort::clinical::VALIDATION_SEED)]
+    pub cohort_seed: u64,
+    /// The localizer: `oracle` (truth with noise, fast) or `model` (the learned network
+    /// on rendered frames, the honest case); default: each scenario's own.
+    #[arg(long, value_enum)]
+    pub localizer: Option<LocalizerChoice>,
+    /// A model file for `--localizer model` (default: the shipped one).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Gains file (TOML, the `[gains]` tables at top level) laid over every patient's gains.
+    #[arg(long)]
+    pub gains: Option<PathBuf>,
+    /// Run the force law at the image laws' rate (`scan.control_hz`), the paper's
+    /// single-rate loop, instead of at `scan.force_hz`.
+    #[arg(long)]
+    pub single_rate: bool,
+    /// Skip the manual (simulated sonographer) baseline of the scenario files.
+    #[arg(long)]
+    pub no_manual: bool,
+    /// Output folder: patients.md, patients.csv, distributions.svg, success.svg; for
+    /// scenario files also evaluation.md, evaluation.csv, path_<scenario>.png.
     #[arg(long, default_value = "out/evaluate")]
     pub out: PathBuf,
 }
@@ -72,10 +102,98 @@ fn plot(robot: &[Option<f64>], manual: &[Option<f64>], path: &std::path::Path) -
         .with_context(|| format!("writing {}", path.display()))
 }
 
+/// Deviation targets per severity class (mm; the bounds after the paper's
+/// 1.0 mm mild and 2.8 mm moderate on people), the force RMS-error bound (N) drawn on
+/// the distributions.
+const DEVIATION_TARGETS_MM: [f64; 3] = [1.0, 2.0, 3.0];
+const FORCE_RMS_TARGET_N: f64 = 1.5;
+
+fn write_file(path: &std::path::Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Every patient closed-loop, the table, CSV and figures.
+fn closed_loop(args: &EvaluateArgs, patients: &[SimScenario]) -> Result<()> {
+    let bar = ProgressBar::new(patients.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} scans  {elapsed} elapsed, {eta} left")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let (choice, model) = (args.localizer, args.model.clone());
+    let factory =
+        move |s: &mut SimScenario| build(choice, model.as_deref(), s).map_err(|e| format!("{e:#}"));
+    let wall = std::time::Instant::now();
+    let rows = evaluation::evaluate(patients, &factory, &|n| bar.set_position(n as u64));
+    bar.finish_and_clear();
+    let f_max_n = patients.first().map_or(30.0, |s| s.gains.force.f_max_n);
+    let localizer = match args.localizer {
+        Some(LocalizerChoice::Model) => "learned network on rendered frames",
+        Some(LocalizerChoice::Oracle) => "oracle",
+        None => "each scenario's own localizer",
+    };
+    let title = format!(
+        "Closed-loop evaluation: {} patients ({} scenario files, {} generated with seed {}), {localizer}",
+        rows.len(),
+        args.scenarios.len(),
+        args.cohort,
+        args.cohort_seed
+    );
+    let md = evaluation::markdown(&title, &rows, f_max_n);
+    write_file(&args.out.join("patients.md"), &md)?;
+    write_file(&args.out.join("patients.csv"), &evaluation::csv(&rows))?;
+    let svg =
+        evaluation::distributions_svg(&rows, DEVIATION_TARGETS_MM, FORCE_RMS_TARGET_N, f_max_n)?;
+    write_file(&args.out.join("distributions.svg"), &svg)?;
+    write_file(
+        &args.out.join("success.svg"),
+        &evaluation::success_svg(&rows)?,
+    )?;
+    let secs = wall.elapsed().as_secs_f64();
+    let table_end = md.find("\n## Every patient").unwrap_or(md.len());
+    println!("{}", &md[..table_end]);
+    println!(
+        "{} scans in {secs:.0} s wall ({:.0} scans per hour); written: {} (patients.md, patients.csv, distributions.svg, success.svg)",
+        rows.len(),
+        rows.len() as f64 / secs.max(1e-9) * 3600.0,
+        args.out.display()
+    );
+    Ok(())
+}
+
 /// Run the subcommand.
 pub fn run(args: EvaluateArgs) -> Result<()> {
+    if args.scenarios.is_empty() && args.cohort == 0 {
+        anyhow::bail!("nothing to evaluate: give --scenario FILE (one or more) and/or --cohort N");
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
+    let mut patients = Vec::new();
+    for path in &args.scenarios {
+        patients.push(load_sim_scenario(path)?);
+    }
+    patients.extend(spinetwin_sim::cohort::clinical_cohort(
+        args.cohort_seed,
+        args.cohort,
+    ));
+    if args.single_rate {
+        for p in &mut patients {
+            p.scenario.scan.force_hz = None;
+        }
+    }
+    if let Some(g) = &args.gains {
+        for p in &mut patients {
+            p.scenario.gains = spinetwin_core::config::apply_gains_file(&p.scenario.gains, g)?;
+        }
+    }
+    closed_loop(&args, &patients)?;
+    if args.no_manual || args.scenarios.is_empty() {
+        return Ok(());
+    }
+    manual_comparison(&args, &patients[..args.scenarios.len()])
+}
+
+/// Robotic against manual scans per scenario file, as in the paper.
+fn manual_comparison(args: &EvaluateArgs, scenarios: &[SimScenario]) -> Result<()> {
     let mut md = String::from(
         "# Robotic against manual scans (simulated)\n\nSynthetic patients, oracle localizer, simulated sonographer; deviation of the true spinous process from the image centre.\n\n| scenario | operator | deviation mean (px) | mean abs (mm) | STD (px) | STD (mm) | force RMS error (N) | force max (N) | SPA measured (deg) | SPA true (deg) | Cobb (deg) |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
@@ -83,11 +201,10 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
     let mut csv = String::from(
         "scenario,operator,deviation_mean_px,deviation_mean_abs_mm,deviation_std_px,deviation_std_mm,force_rms_error_n,force_max_n,spa_measured_deg,spa_true_deg\n",
     );
-    for path in &args.scenarios {
-        let s = load_sim_scenario(path)?;
+    for s in scenarios {
         let (mut cr, mut cm) = (Columns::default(), Columns::default());
-        let robot = run_sim_scan(&s, &mut cr).context("robotic scan")?.report;
-        let manual = run_manual_scan(&s, &Default::default(), &mut cm)
+        let robot = run_sim_scan(s, &mut cr).context("robotic scan")?.report;
+        let manual = run_manual_scan(s, &Default::default(), &mut cm)
             .context("manual scan")?
             .report;
         for (label, r) in [("robot", &robot), ("manual", &manual)] {

@@ -58,8 +58,18 @@ pub struct ScanConfig {
     pub retract_speed_mm_s: f64,
     /// Retract distance (mm).
     pub retract_mm: f64,
-    /// Control rate (Hz).
+    /// After an abort with the probe in contact, the probe backs off along its axis at
+    /// this speed (mm/s) ...
+    pub abort_backoff_speed_mm_s: f64,
+    /// ... until a force sample is below `contact_threshold_n`, or this far (mm).
+    pub abort_backoff_mm: f64,
+    /// Rate of the image and moment laws: lateral servo, climb, pitch, roll, yaw (Hz);
+    /// the paper's single loop ran everything at 30 Hz.
     pub control_hz: f64,
+    /// Rate of the force law (Hz): the loop runs at this rate and the image laws at
+    /// `control_hz`, held in between; `None` runs the force law at `control_hz` too
+    /// (the paper's single-rate loop). The FT300 streams at 100 Hz.
+    pub force_hz: Option<f64>,
     /// Linear acceleration of the speed commands (mm/s^2).
     pub linear_accel_mm_s2: f64,
     /// Angular acceleration of the speed commands (deg/s^2).
@@ -92,7 +102,10 @@ impl Default for ScanConfig {
             frame_timeout_s: 2.0,
             retract_speed_mm_s: 10.0,
             retract_mm: 30.0,
+            abort_backoff_speed_mm_s: 10.0,
+            abort_backoff_mm: 30.0,
             control_hz: 30.0,
+            force_hz: Some(100.0),
             linear_accel_mm_s2: 50.0,
             angular_accel_deg_s2: 30.0,
             stop_decel_mm_s2: 200.0,

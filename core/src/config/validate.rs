@@ -139,6 +139,12 @@ impl Scenario {
         above("scan.approach_speed_mm_s", s.approach_speed_mm_s, 0.0, v)?;
         above("scan.retract_speed_mm_s", s.retract_speed_mm_s, 0.0, v)?;
         above(
+            "scan.abort_backoff_speed_mm_s",
+            s.abort_backoff_speed_mm_s,
+            0.0,
+            v,
+        )?;
+        above(
             "scan.linear_accel_mm_s2",
             s.linear_accel_mm_s2,
             0.0,
@@ -285,6 +291,16 @@ impl Scenario {
         above("scan.retract_speed_mm_s", s.retract_speed_mm_s, 0.0, 100.0)?;
         above("scan.retract_mm", s.retract_mm, 0.0, 300.0)?;
         within("scan.control_hz", s.control_hz, 1.0, 1000.0)?;
+        above(
+            "scan.abort_backoff_speed_mm_s",
+            s.abort_backoff_speed_mm_s,
+            0.0,
+            100.0,
+        )?;
+        above("scan.abort_backoff_mm", s.abort_backoff_mm, 0.0, 100.0)?;
+        if let Some(f) = s.force_hz {
+            within("scan.force_hz", f, s.control_hz, 1000.0)?;
+        }
         above("scan.linear_accel_mm_s2", s.linear_accel_mm_s2, 0.0, 5000.0)?;
         above(
             "scan.angular_accel_deg_s2",

@@ -1,6 +1,11 @@
 //! Synthetic patient cohorts for training and evaluating the learned localizer: patients
 //! drawn at random from a straight spine (phantom-like) to severe double curves, with
 //! varied height, sagittal profile and tissue. Every image made from them is synthetic.
+//! [`clinical`] draws the patients the controller is validated on.
+
+pub mod clinical;
+
+pub use clinical::{Severity, clinical_cohort, clinical_patient};
 
 use crate::scenario::SimScenario;
 use rand::{RngExt, SeedableRng};

@@ -1,0 +1,172 @@
+//! Closed-loop evaluation over many patients: one row per scan, judged from the twin's
+//! truth, then aggregated as distributions (median, 95th percentile, worst) per severity
+//! class, with an aborted scan counted as a failure in every aggregate. Simulated.
+
+mod plots;
+mod summary;
+
+pub use plots::PlotError;
+pub use plots::{distributions_svg, success_svg};
+pub use summary::{Aggregate, Distribution, aggregate, by_severity, csv, markdown};
+
+use crate::cohort::Severity;
+use crate::scan::{SimScanResult, run_sim_scan_with};
+use crate::scenario::SimScenario;
+use rayon::prelude::*;
+use serde::Serialize;
+use spinetwin_core::anatomy::VertebraLevel;
+use spinetwin_core::localizer::Localizer;
+
+/// One patient's scan, from the twin's truth.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PatientRow {
+    /// Scenario name.
+    pub name: String,
+    /// Severity class by the largest true Cobb angle.
+    #[serde(skip)]
+    pub severity: Severity,
+    /// Largest true Cobb angle (deg, measured on the generated spine).
+    pub cobb_max_deg: f64,
+    /// Finished without an abort.
+    pub completed: bool,
+    /// Why it aborted, or why the run failed.
+    pub abort: Option<String>,
+    /// The abort was F_crit.
+    pub f_crit_abort: bool,
+    /// Mean absolute deviation of the true spinous process from the image centre (mm).
+    pub deviation_mean_abs_mm: Option<f64>,
+    /// Force RMS error over the climb, from the true contact force (N).
+    pub force_rms_error_n: Option<f64>,
+    /// Largest true contact force at any physics step, abort and retreat included (N).
+    pub force_max_n: Option<f64>,
+    /// Physics steps at or above F_crit.
+    pub steps_over_f_crit: u64,
+    /// Contact lost during the climb (s).
+    pub contact_lost_s: f64,
+    /// Largest |measured - true| SPA over the patient's curves (deg); `None` without a
+    /// curve or where a curve was not measured.
+    pub spa_error_abs_max_deg: Option<f64>,
+    /// Curves the measurement missed (no measured curve overlapped a true one).
+    pub spa_missed: usize,
+    /// The level the perception counted to.
+    pub levels_counted: Option<VertebraLevel>,
+    /// The true level under the probe at the end.
+    pub top_level_truth: Option<VertebraLevel>,
+    /// The true level at the end is within one level of the scan's top.
+    pub reached_top: bool,
+    /// Simulated scan time (s).
+    pub sim_time_s: f64,
+    /// Wall time (s).
+    pub wall_time_s: f64,
+}
+
+impl PatientRow {
+    /// A scan counts as successful when it completed and truly ended at the top.
+    pub fn success(&self) -> bool {
+        self.completed && self.reached_top
+    }
+
+    /// The row of one scan.
+    pub fn of_scan(s: &SimScenario, r: &SimScanResult) -> Self {
+        let rep = &r.report;
+        let cobb_max_deg = rep
+            .truth
+            .as_ref()
+            .map_or(0.0, |t| t.cobb_deg.iter().copied().fold(0.0, f64::max));
+        let errors: Vec<Option<f64>> = rep.spa_error_deg.clone().unwrap_or_default();
+        let spa_missed = errors.iter().filter(|e| e.is_none()).count();
+        let spa_error_abs_max_deg = errors
+            .iter()
+            .flatten()
+            .map(|e| e.abs())
+            .reduce(f64::max)
+            .filter(|_| spa_missed == 0);
+        let top = s.scan.top.index() as i64;
+        let reached_top = rep
+            .top_level_truth
+            .is_some_and(|l| (l.index() as i64 - top).abs() <= 1);
+        Self {
+            name: s.name.clone(),
+            severity: Severity::of_cobb(cobb_max_deg),
+            cobb_max_deg,
+            completed: rep.completed,
+            abort: rep.abort_reason.clone(),
+            f_crit_abort: matches!(
+                rep.outcome.abort_reason,
+                Some(spinetwin_core::procedure::AbortReason::ForceCritical { .. })
+            ),
+            deviation_mean_abs_mm: rep.deviation_mean_abs_mm,
+            force_rms_error_n: rep.force_true_rms_error_n,
+            force_max_n: (r.true_force.steps > 0).then_some(r.true_force.max_n),
+            steps_over_f_crit: r.true_force.over_threshold,
+            contact_lost_s: rep.contact_lost_s,
+            spa_error_abs_max_deg,
+            spa_missed,
+            levels_counted: rep.levels_counted,
+            top_level_truth: rep.top_level_truth,
+            reached_top,
+            sim_time_s: rep.sim_time_s,
+            wall_time_s: rep.wall_time_s,
+        }
+    }
+
+    /// The row of a run that failed before or while scanning.
+    pub fn failed(s: &SimScenario, why: String) -> Self {
+        let cobb = s
+            .patient
+            .curve
+            .iter()
+            .map(|c| c.cobb_deg)
+            .fold(0.0, f64::max);
+        Self {
+            name: s.name.clone(),
+            severity: Severity::of_cobb(cobb),
+            cobb_max_deg: cobb,
+            completed: false,
+            abort: Some(why),
+            f_crit_abort: false,
+            deviation_mean_abs_mm: None,
+            force_rms_error_n: None,
+            force_max_n: None,
+            steps_over_f_crit: 0,
+            contact_lost_s: 0.0,
+            spa_error_abs_max_deg: None,
+            spa_missed: s.patient.curve.len(),
+            levels_counted: None,
+            top_level_truth: None,
+            reached_top: false,
+            sim_time_s: 0.0,
+            wall_time_s: 0.0,
+        }
+    }
+}
+
+/// Makes the localizer of one scan (the oracle, or a network on rendered frames, which
+/// turns the renderer on in the scenario it is given).
+pub type LocalizerFactory<'a> =
+    dyn Fn(&mut SimScenario) -> Result<Box<dyn Localizer>, String> + Sync + 'a;
+
+/// Scan every scenario (in parallel), calling `progress` after each with the number
+/// done; rows come back in the scenarios' order.
+pub fn evaluate(
+    scenarios: &[SimScenario],
+    localizer: &LocalizerFactory<'_>,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Vec<PatientRow> {
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    scenarios
+        .par_iter()
+        .map(|s| {
+            let mut s = s.clone();
+            let row = match localizer(&mut s) {
+                Ok(mut l) => match run_sim_scan_with(&s, l.as_mut(), &mut ()) {
+                    Ok(r) => PatientRow::of_scan(&s, &r),
+                    Err(e) => PatientRow::failed(&s, spinetwin_core::hal::error_chain(&e)),
+                },
+                Err(e) => PatientRow::failed(&s, e),
+            };
+            progress(done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1);
+            row
+        })
+        .collect()
+}
