@@ -165,13 +165,18 @@ fn a_force_spike_above_f_crit_aborts_within_one_cycle_and_the_arm_comes_to_rest(
         t - 40.0
     );
     assert!(r.report.outcome.came_to_rest, "the arm reported rest");
-    // From the abort on, every command is a stop (zero twist).
+    // From the abort on, every command is a stop or the back-off: straight away from the
+    // patient along the probe axis, nothing else.
+    let after: Vec<&CycleRecord> = cycles.iter().filter(|c| c.t >= t).collect();
+    assert!(after.iter().all(|c| {
+        let (v, w) = (c.command_tcp.linear, c.command_tcp.angular);
+        v.x == 0.0 && v.y == 0.0 && v.z <= 0.0 && w.norm() == 0.0
+    }));
     assert!(
-        cycles
-            .iter()
-            .filter(|c| c.t >= t)
-            .all(|c| c.command_tcp.linear.norm() == 0.0)
+        after.iter().any(|c| c.command_tcp.linear.z < 0.0),
+        "the probe, in contact at the abort, backed off"
     );
+    assert!(after.last().unwrap().command_tcp.linear.norm() == 0.0);
 }
 
 #[test]

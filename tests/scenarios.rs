@@ -36,9 +36,24 @@ fn every_scenario_file_parses_and_validates() {
 }
 
 #[test]
-fn defaults_are_the_papers_and_the_authors_settings() {
+fn paper_gains_are_the_authors_and_the_defaults_differ_only_where_documented() {
     let s = SimScenario::from_toml_str("name = \"x\"\n[patient]\n", "min.toml").unwrap();
-    let g = &s.gains;
+    // The defaults differ from the paper in the force loop, the lateral gains and the
+    // outlier gate only (chosen on the training cohort; README, "Default gains").
+    let d = &s.gains;
+    let paper = spinetwin_core::config::Gains::paper();
+    let mut same = d.clone();
+    same.force.kp = paper.force.kp;
+    same.force.ki = paper.force.ki;
+    same.force.kd = paper.force.kd;
+    same.force.v_lim_mm_s = paper.force.v_lim_mm_s;
+    same.force.moving_average = paper.force.moving_average;
+    same.lateral.gain_near = paper.lateral.gain_near;
+    same.lateral.gain_far = paper.lateral.gain_far;
+    same.kalman.gate_sigma = paper.kalman.gate_sigma;
+    assert_eq!(same, paper);
+    assert_ne!(d.force.v_lim_mm_s, paper.force.v_lim_mm_s);
+    let g = &paper;
     assert_eq!((g.force.kp, g.force.ki, g.force.kd), (3e-4, 3e-5, 3e-5));
     assert_eq!(
         (
@@ -72,8 +87,14 @@ fn defaults_are_the_papers_and_the_authors_settings() {
         "probe-axis alignment is off by default (not in the paper)"
     );
     assert_eq!(
-        (s.scan.speed_mm_s, s.scan.first_contact_n, s.scan.control_hz),
-        (4.0, 15.0, 30.0)
+        (
+            s.scan.speed_mm_s,
+            s.scan.first_contact_n,
+            s.scan.control_hz,
+            s.scan.force_hz
+        ),
+        (4.0, 15.0, 30.0, Some(100.0)),
+        "image laws at the paper's 30 Hz, the force law at the FT300's 100 Hz"
     );
     assert_eq!(
         (
@@ -375,7 +396,7 @@ fn a_gains_file_changes_only_the_keys_it_names_and_an_empty_one_is_refused() {
     let dir = std::env::temp_dir().join(format!("spinetwin-gains-overlay-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let base = load_sim_scenario(&root.join("scenarios/mild.toml"))
+    let base = load_sim_scenario(&root.join("scenarios/phantom.toml"))
         .unwrap()
         .gains
         .clone();

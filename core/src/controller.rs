@@ -566,3 +566,7 @@ impl ScanController {
         }
     }
 }
+
+#[cfg(test)]
+#[path = "controller_tests.rs"]
+mod tests;

@@ -45,6 +45,10 @@ pub struct EvaluateArgs {
     /// single-rate loop, instead of at `scan.force_hz`.
     #[arg(long)]
     pub single_rate: bool,
+    /// Also write every generated patient as a scenario file into this folder (to scan
+    /// one alone with `spinetwin scan --scenario`).
+    #[arg(long)]
+    pub export: Option<PathBuf>,
     /// Skip the manual (simulated sonographer) baseline of the scenario files.
     #[arg(long)]
     pub no_manual: bool,
@@ -175,6 +179,15 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         args.cohort_seed,
         args.cohort,
     ));
+    if let Some(dir) = &args.export {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        for p in &patients[args.scenarios.len()..] {
+            let text = p
+                .to_toml()
+                .with_context(|| format!("writing {} as TOML", p.name))?;
+            write_file(&dir.join(format!("{}.toml", p.name)), &text)?;
+        }
+    }
     if args.single_rate {
         for p in &mut patients {
             p.scenario.scan.force_hz = None;

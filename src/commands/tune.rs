@@ -41,9 +41,22 @@ pub struct MergeArgs {
 /// Arguments of a tuning run.
 #[derive(Args, Debug)]
 pub struct TuneRunArgs {
-    /// Scenario files of the cohort (one or more).
+    /// Scenario files of the cohort (zero or more; with `--cohort`, both).
     #[arg(long = "scenario")]
     scenarios: Vec<PathBuf>,
+    /// Generated patients to tune on (the clinical generator).
+    #[arg(long, default_value_t = 0)]
+    cohort: usize,
+    /// The tuning cohort's seed (1601 is the documented training cohort).
+    #[arg(long, default_value_t = spinetwin_sim::cohort::clinical::TRAINING_SEED)]
+    cohort_seed: u64,
+    /// After tuning, evaluate the start and the best gains on this many generated
+    /// patients of `--validate-seed` (never tuned on).
+    #[arg(long, default_value_t = 0)]
+    validate: usize,
+    /// The validation cohort's seed; must differ from `--cohort-seed`.
+    #[arg(long, default_value_t = spinetwin_sim::cohort::clinical::VALIDATION_SEED)]
+    validate_seed: u64,
     /// The search space file.
     #[arg(long)]
     space: Option<PathBuf>,
@@ -99,16 +112,29 @@ pub fn run(args: TuneArgs) -> Result<()> {
         return Ok(());
     }
     let a = args.run;
-    if a.scenarios.is_empty() {
-        bail!("give at least one --scenario");
+    if a.scenarios.is_empty() && a.cohort == 0 {
+        bail!("nothing to tune on: give --scenario FILE (one or more) and/or --cohort N");
     }
-    let space_path = a.space.context("give the search space with --space FILE")?;
+    if a.validate > 0 && a.cohort > 0 && a.validate_seed == a.cohort_seed {
+        bail!(
+            "--validate-seed {} is the tuning cohort's seed: validate on patients the tuning never saw",
+            a.validate_seed
+        );
+    }
+    let space_path = a
+        .space
+        .clone()
+        .context("give the search space with --space FILE")?;
     let space = TuneSpace::load(&space_path)?;
-    let scenarios = a
+    let mut scenarios = a
         .scenarios
         .iter()
         .map(|p| load_sim_scenario(p))
         .collect::<Result<Vec<_>, _>>()?;
+    scenarios.extend(spinetwin_sim::cohort::clinical_cohort(
+        a.cohort_seed,
+        a.cohort,
+    ));
     // A start file changes only the gains it names, over the first scenario's.
     let start: Gains = match &a.start {
         Some(p) => spinetwin_core::config::apply_gains_file(&scenarios[0].gains, p)?,
@@ -202,10 +228,53 @@ pub fn run(args: TuneArgs) -> Result<()> {
         }
         None => println!("no feasible candidate: no gains written"),
     }
+    if a.validate > 0 {
+        validate(&a, &dir, &scenarios[0].gains, outcome.best_gains.as_ref())?;
+    }
     println!(
         "report: {}, convergence plot: {}",
         dir.join("report.md").display(),
         dir.join("convergence.png").display()
     );
     Ok(())
+}
+
+/// The start and the best gains on a validation cohort the tuning never saw.
+fn validate(a: &TuneRunArgs, dir: &Path, start: &Gains, best: Option<&Gains>) -> Result<()> {
+    use spinetwin_sim::evaluation;
+    let cohort = spinetwin_sim::cohort::clinical_cohort(a.validate_seed, a.validate);
+    let mut md = format!(
+        "# Validation (simulated, oracle localizer)\n\n{} generated patients of seed {}, none of them tuned on.\n",
+        a.validate, a.validate_seed
+    );
+    for (label, gains) in [("start gains", Some(start)), ("best gains", best)] {
+        let Some(gains) = gains else { continue };
+        let patients: Vec<_> = cohort
+            .iter()
+            .map(|p| {
+                let mut p = p.clone();
+                p.scenario.gains = gains.clone();
+                p
+            })
+            .collect();
+        let bar = ProgressBar::new(patients.len() as u64);
+        bar.set_message(format!("validating the {label}"));
+        let oracle = |s: &mut spinetwin_sim::scenario::SimScenario| {
+            Ok(Box::new(spinetwin_sim::scan::oracle_for(s))
+                as Box<dyn spinetwin_core::localizer::Localizer>)
+        };
+        let rows = evaluation::evaluate(&patients, &oracle, &|n| bar.set_position(n as u64));
+        bar.finish_and_clear();
+        let table =
+            evaluation::markdown(&format!("Validation, {label}"), &rows, gains.force.f_max_n);
+        let end = table.find("\n## Every patient").unwrap_or(table.len());
+        println!("{}", &table[..end]);
+        md.push_str(&format!(
+            "\n{}",
+            table
+                .replacen("# ", "## ", 1)
+                .replace("\n## Every patient", "\n### Every patient")
+        ));
+    }
+    write(&dir.join("validation.md"), md.as_bytes())
 }

@@ -20,14 +20,29 @@ pub struct ForceGains {
     pub f_max_n: f64,
 }
 
-impl Default for ForceGains {
-    fn default() -> Self {
+impl ForceGains {
+    /// The authors' human settings (the paper and facts.md).
+    pub fn paper() -> Self {
         Self {
             kp: 3e-4,
             ki: 3e-5,
             kd: 3e-5,
             v_lim_mm_s: 2.0,
             moving_average: 15,
+            f_max_n: 30.0,
+        }
+    }
+}
+
+impl Default for ForceGains {
+    /// Chosen on the training cohort (see [`Gains::default`]).
+    fn default() -> Self {
+        Self {
+            kp: TUNED.force_kp,
+            ki: TUNED.force_ki,
+            kd: 0.0,
+            v_lim_mm_s: TUNED.force_v_lim_mm_s,
+            moving_average: 5,
             f_max_n: 30.0,
         }
     }
@@ -49,14 +64,26 @@ pub struct LateralGains {
     pub v_max_mm_s: f64,
 }
 
-impl Default for LateralGains {
-    fn default() -> Self {
+impl LateralGains {
+    /// The authors' settings.
+    pub fn paper() -> Self {
         Self {
             gain_near: 0.2,
             gain_far: 0.5,
             switch_px: 100.0,
             alpha: 0.5,
             v_max_mm_s: 10.0,
+        }
+    }
+}
+
+impl Default for LateralGains {
+    /// Chosen on the training cohort (see [`Gains::default`]).
+    fn default() -> Self {
+        Self {
+            gain_near: TUNED.lateral_gain_near,
+            gain_far: TUNED.lateral_gain_far,
+            ..Self::paper()
         }
     }
 }
@@ -137,14 +164,25 @@ pub struct KalmanGains {
     pub gate_sigma: f64,
 }
 
-impl Default for KalmanGains {
-    fn default() -> Self {
+impl KalmanGains {
+    /// The paper's filter (Q = 0.5, R = 500, threshold 0.5, no gate).
+    pub fn paper() -> Self {
         Self {
             q: 0.5,
             r: 500.0,
             threshold: 0.5,
             motion_compensation: false,
             gate_sigma: 0.0,
+        }
+    }
+}
+
+impl Default for KalmanGains {
+    /// The paper's filter with the outlier gate chosen on the training cohort.
+    fn default() -> Self {
+        Self {
+            gate_sigma: TUNED.kalman_gate_sigma,
+            ..Self::paper()
         }
     }
 }
@@ -202,6 +240,18 @@ impl Default for RegionGains {
     }
 }
 
+impl Gains {
+    /// The authors' human settings, for comparison with the defaults.
+    pub fn paper() -> Self {
+        Self {
+            force: ForceGains::paper(),
+            lateral: LateralGains::paper(),
+            kalman: KalmanGains::paper(),
+            ..Self::default()
+        }
+    }
+}
+
 impl RegionGains {
     /// The settings for `region`.
     pub fn setting(&self, region: SpineRegion) -> RegionSetting {
@@ -213,7 +263,35 @@ impl RegionGains {
     }
 }
 
-/// All controller gains.
+/// The values the cohort tuning chose (see [`Gains::default`]).
+struct Tuned {
+    force_kp: f64,
+    force_ki: f64,
+    force_v_lim_mm_s: f64,
+    lateral_gain_near: f64,
+    lateral_gain_far: f64,
+    kalman_gate_sigma: f64,
+}
+
+/// From `spinetwin tune --cohort 24 --cohort-seed 1601 --space
+/// examples/tune/cohort-space.toml --start examples/tune/cohort-start.toml` (README,
+/// "Default gains"), rounded.
+const TUNED: Tuned = Tuned {
+    force_kp: 3e-3,
+    force_ki: 3e-3,
+    force_v_lim_mm_s: 15.0,
+    lateral_gain_near: 1.0,
+    lateral_gain_far: 1.5,
+    kalman_gate_sigma: 3.0,
+};
+
+/// All controller gains. The defaults are chosen in the twin on a training cohort of
+/// generated patients (seed 1601, 24 patients) and reported on a validation cohort of
+/// other seeds (README, "Default gains"); [`Gains::paper`] gives the authors' human
+/// settings. Which differ from the paper, and why: the force loop's kp, ki and v_lim
+/// (the simulated back breathes faster than a 2 mm/s clip follows), no derivative, a
+/// 5-sample average; the lateral gains (the paper's lag a curving spine by several mm);
+/// an outlier gate on the filter.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Gains {

@@ -48,6 +48,10 @@ pub struct ScanConfig {
     /// Climbing this far without an accepted detection aborts (mm): the spine is lost
     /// (intervertebral gaps are 5-20 mm; the Kalman filter bridges those).
     pub spine_lost_mm: f64,
+    /// Past this fraction of the expected length (`length_mm` or the typical arc to
+    /// `top`), climbing `spine_lost_mm` without an accepted detection finishes the scan
+    /// (the spine ended) instead of aborting it.
+    pub spine_end_fraction: f64,
     /// A force sample older than this aborts (s).
     pub sensor_timeout_s: f64,
     /// No frame for this long pauses the climb (s).
@@ -97,12 +101,13 @@ impl Default for ScanConfig {
             contact_threshold_n: 2.0,
             contact_grace_s: 0.5,
             spine_lost_mm: 60.0,
+            spine_end_fraction: 0.85,
             sensor_timeout_s: 0.1,
             frame_hold_s: 0.5,
             frame_timeout_s: 2.0,
             retract_speed_mm_s: 10.0,
             retract_mm: 30.0,
-            abort_backoff_speed_mm_s: 10.0,
+            abort_backoff_speed_mm_s: 25.0,
             abort_backoff_mm: 30.0,
             control_hz: 30.0,
             force_hz: Some(100.0),

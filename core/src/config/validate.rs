@@ -280,6 +280,7 @@ impl Scenario {
         )?;
         above("scan.contact_grace_s", s.contact_grace_s, 0.0, 10.0)?;
         above("scan.spine_lost_mm", s.spine_lost_mm, 0.0, 1000.0)?;
+        within("scan.spine_end_fraction", s.spine_end_fraction, 0.5, 1.0)?;
         above("scan.sensor_timeout_s", s.sensor_timeout_s, 0.0, 5.0)?;
         above("scan.frame_hold_s", s.frame_hold_s, 0.0, 10.0)?;
         above(

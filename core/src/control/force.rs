@@ -123,7 +123,7 @@ mod tests {
 
     #[test]
     fn step_response_settles_at_setpoint_without_overshoot_past_fmax() {
-        let mut pid = ForcePid::new(ForceGains::default());
+        let mut pid = ForcePid::new(ForceGains::paper());
         let trace = simulate(&mut pid, |_| 15.0, 1000.0, 30 * 60);
         let last = trace.last().unwrap().0;
         assert!((last - 15.0).abs() < 0.2, "settles: {last}");
@@ -137,7 +137,7 @@ mod tests {
 
     #[test]
     fn output_saturates_at_v_lim() {
-        let mut pid = ForcePid::new(ForceGains::default());
+        let mut pid = ForcePid::new(ForceGains::paper());
         let out = pid.step(15.0, 0.0, DT);
         assert!((out.v_z - 0.002).abs() < 1e-12);
         assert_eq!(out.limit, ForceLimit::Clipped);
@@ -154,7 +154,7 @@ mod tests {
             ki: 0.0,
             kd: 3e-3,
             v_lim_mm_s: 50.0,
-            ..ForceGains::default()
+            ..ForceGains::paper()
         };
         let mut pid = ForcePid::new(gains);
         for _ in 0..10 {
@@ -179,7 +179,7 @@ mod tests {
             ki: 0.0,
             kd: 1e-3,
             v_lim_mm_s: 100.0,
-            ..ForceGains::default()
+            ..ForceGains::paper()
         };
         let mut pid = ForcePid::new(gains);
         assert_eq!(
@@ -196,7 +196,7 @@ mod tests {
 
     #[test]
     fn anti_windup_bounds_integral_while_saturated() {
-        let mut pid = ForcePid::new(ForceGains::default());
+        let mut pid = ForcePid::new(ForceGains::paper());
         // 60 s out of contact: the error is 15 N and the output sits at v_lim.
         for _ in 0..30 * 60 {
             pid.step(15.0, 0.0, DT);
@@ -217,7 +217,7 @@ mod tests {
 
     #[test]
     fn over_fmax_retreats_however_high_and_a_non_finite_force_stops() {
-        let mut pid = ForcePid::new(ForceGains::default());
+        let mut pid = ForcePid::new(ForceGains::paper());
         // Above F_max the loop retreats at v_lim, at any force (F_crit's abort is the
         // procedure's, not the loop's).
         for f in [31.0, 35.0, 80.0] {

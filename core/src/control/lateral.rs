@@ -56,7 +56,7 @@ mod tests {
         LateralServo::new(
             LateralGains {
                 alpha,
-                ..LateralGains::default()
+                ..LateralGains::paper()
             },
             ProbeGeometry::default(),
         )

@@ -22,6 +22,9 @@ pub struct ProcedureLimits {
     pub contact_grace_s: f64,
     /// Climb without an accepted detection that aborts (m).
     pub spine_lost: f64,
+    /// Past this fraction of `length`, climbing `spine_lost` without an accepted
+    /// detection finishes the scan instead (the spine ended).
+    pub spine_end_fraction: f64,
     /// Force sample timeout (s).
     pub sensor_timeout_s: f64,
     /// Frame timeout (s).
@@ -52,6 +55,7 @@ impl ProcedureLimits {
             contact_threshold_n: c.contact_threshold_n,
             contact_grace_s: c.contact_grace_s,
             spine_lost: c.spine_lost_mm * 1e-3,
+            spine_end_fraction: c.spine_end_fraction,
             sensor_timeout_s: c.sensor_timeout_s,
             frame_timeout_s: c.frame_timeout_s,
             approach_max: c.approach_max_mm * 1e-3,

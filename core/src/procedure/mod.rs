@@ -181,6 +181,13 @@ impl Procedure {
                         length_mm: length * 1e3,
                     };
                     self.go(i.t, ScanState::Retract, reason, i.position_init)
+                } else if i.unseen_length > l.spine_lost {
+                    // Safety let it through: near the top, the spine ended.
+                    let reason = TransitionReason::SpineEnded {
+                        length_mm: length * 1e3,
+                        unseen_mm: i.unseen_length * 1e3,
+                    };
+                    self.go(i.t, ScanState::Retract, reason, i.position_init)
                 } else {
                     None
                 }

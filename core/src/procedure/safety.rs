@@ -178,7 +178,10 @@ impl Procedure {
                         limit_s: l.frame_timeout_s,
                     });
                 }
-                if i.unseen_length > l.spine_lost {
+                // Past most of the expected length the spine may simply have ended:
+                // the normal transitions finish the scan there.
+                let near_top = i.scanned_length >= l.spine_end_fraction * l.length;
+                if i.unseen_length > l.spine_lost && !near_top {
                     return Some(AbortReason::SpineLost {
                         unseen_mm: i.unseen_length * 1e3,
                         limit_mm: l.spine_lost * 1e3,

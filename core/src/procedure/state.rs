@@ -64,6 +64,15 @@ pub enum TransitionReason {
         /// Scanned length (mm).
         length_mm: f64,
     },
+    /// No spinous process was accepted over the spine-lost distance, after most of the
+    /// expected length was climbed: the spine ended above the top level (a curved spine
+    /// is shorter along the climb than the typical arc the length comes from).
+    SpineEnded {
+        /// Scanned length (mm).
+        length_mm: f64,
+        /// Of it, climbed without an accepted detection (mm).
+        unseen_mm: f64,
+    },
     /// The probe is off the skin and far enough away.
     Retracted,
     /// A safety condition.
@@ -77,6 +86,13 @@ impl fmt::Display for TransitionReason {
             Self::FirstContact { force_n } => write!(f, "first contact at {force_n:.1} N"),
             Self::TopReached { level } => write!(f, "reached {level}"),
             Self::LengthReached { length_mm } => write!(f, "scanned {length_mm:.0} mm"),
+            Self::SpineEnded {
+                length_mm,
+                unseen_mm,
+            } => write!(
+                f,
+                "spine ended: no spinous process over the last {unseen_mm:.0} mm, after {length_mm:.0} mm"
+            ),
             Self::Retracted => write!(f, "retracted"),
             Self::Abort(r) => write!(f, "abort: {r}"),
         }

@@ -204,6 +204,31 @@ fn climbing_blind_past_the_limit_aborts_with_the_distance() {
 }
 
 #[test]
+fn climbing_blind_near_the_top_finishes_the_scan_instead() {
+    let s = scenario();
+    let length = typical_arc_from_s1(s.scan.top, s.patient.height_m);
+    // Below 85 % of the expected length a lost spine aborts ...
+    let mut p = scanning();
+    let mut i = input(1.0);
+    i.scanned_length = 0.84 * length;
+    i.unseen_length = 0.061;
+    assert!(matches!(aborts(&mut p, i), AbortReason::SpineLost { .. }));
+    // ... above it the spine ended: the scan retracts and finishes normally.
+    let mut p = scanning();
+    let mut i = input(1.0);
+    i.scanned_length = 0.86 * length;
+    i.unseen_length = 0.059;
+    assert_eq!(p.step(&i), None, "still a gap");
+    i.unseen_length = 0.061;
+    let tr = p.step(&i).cloned().unwrap();
+    assert_eq!(tr.to, ScanState::Retract);
+    assert!(
+        matches!(tr.reason, TransitionReason::SpineEnded { unseen_mm, .. } if (unseen_mm - 61.0).abs() < 1e-9),
+        "{tr:?}"
+    );
+}
+
+#[test]
 fn leaving_the_workspace_aborts() {
     let mut p = scanning();
     let mut i = input(1.0);

@@ -97,7 +97,7 @@ mod tests {
     use super::*;
 
     fn filter() -> Kalman1d {
-        Kalman1d::new(KalmanGains::default(), 320.0)
+        Kalman1d::new(KalmanGains::paper(), 320.0)
     }
 
     #[test]
@@ -164,7 +164,7 @@ mod tests {
     fn gating_rejects_far_outliers_only_when_enabled() {
         let gated = KalmanGains {
             gate_sigma: 3.0,
-            ..KalmanGains::default()
+            ..KalmanGains::paper()
         };
         let mut f = Kalman1d::new(gated, 320.0);
         for _ in 0..100 {
@@ -178,7 +178,7 @@ mod tests {
             let s = f.step(0.0, Some((500.0, 0.9)));
             assert_eq!(s.estimate_px == 500.0, i + 1 == GATE_REACQUIRE_FRAMES);
         }
-        let mut open = Kalman1d::new(KalmanGains::default(), 320.0);
+        let mut open = Kalman1d::new(KalmanGains::paper(), 320.0);
         assert!(
             open.step(0.0, Some((600.0, 0.9))).accepted,
             "the paper's filter has no gate"
@@ -193,7 +193,7 @@ mod tests {
         let mut on = Kalman1d::new(
             KalmanGains {
                 motion_compensation: true,
-                ..KalmanGains::default()
+                ..KalmanGains::paper()
             },
             320.0,
         );

@@ -8,7 +8,8 @@
 //! 10-40 mm (thoracic 50-85 % of it, at least 8 mm); tissue moduli 0.6-1.6 times the
 //! published in-vivo means and trunk stiffness 5-12 N/mm lumbar, 8-18 N/mm thoracic (an
 //! assumed spread around the published means, see the `tissue` module); breathing
-//! 1-6 mm at 3-6 s with a breath-to-breath spread of 0.05-0.25; no curve (15 %), one
+//! 1-6 mm at 3-6 s with a breath-to-breath spread of 0.05-0.15 (uniform, so one breath is
+//! at most 26 % deeper or shorter than the mean); no curve (15 %), one
 //! (45 %) or two (40 %), the major 0-80 deg, a second one 40-90 % of it on the other
 //! side, at the usual levels (thoracic, thoraco-lumbar, lumbar; apex moved by up to one
 //! level).
@@ -151,7 +152,7 @@ pub fn clinical_patient(seed: u64, index: usize) -> SimScenario {
         breathing: Breathing {
             amplitude_mm: rng.random_range(1.0..6.0),
             period_s: rng.random_range(3.0..6.0),
-            period_cv: rng.random_range(0.05..0.25),
+            period_cv: rng.random_range(0.05..0.15),
         },
         curve: curves,
         ..Patient::default()

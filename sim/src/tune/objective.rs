@@ -4,10 +4,19 @@ use super::space::ObjectiveWeights;
 use serde::{Deserialize, Serialize};
 use spinetwin_core::report::ScanReport;
 
-/// The value the optimiser sees for an infeasible candidate (an aborted scan, one that
-/// reached F_crit, or settings that fail validation): worse than any feasible one, and
-/// never reported as a result.
+/// The value the optimiser sees for a candidate whose settings fail validation: worse
+/// than any scan, and never reported as a result.
 pub const INFEASIBLE: f64 = 1.0e6;
+
+/// The least cost of an infeasible scan (an abort, or F_crit reached): above any feasible
+/// cost the weights give in practice. On top of it the penalty is graded, so that the
+/// optimiser can climb out of an infeasible region: [`CLIMB_PENALTY`] times the part of
+/// the climb not done, and [`FORCE_PENALTY_PER_N`] per N the force went above F_crit.
+pub const INFEASIBLE_BASE: f64 = 1.0e3;
+/// See [`INFEASIBLE_BASE`].
+pub const CLIMB_PENALTY: f64 = 1.0e3;
+/// See [`INFEASIBLE_BASE`].
+pub const FORCE_PENALTY_PER_N: f64 = 20.0;
 
 /// One scenario's outcome for a candidate.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -16,8 +25,11 @@ pub struct ScenarioResult {
     pub scenario: String,
     /// Completed without abort and below F_crit.
     pub feasible: bool,
-    /// The weighted cost (meaningful when feasible).
+    /// The weighted cost when feasible; else the graded penalty (see [`INFEASIBLE_BASE`]).
     pub cost: f64,
+    /// The part of the climb done, 0 to 1 (scanned length over the scan's length).
+    #[serde(default)]
+    pub climb_fraction: f64,
     /// Why it is infeasible.
     pub reason: Option<String>,
     /// Mean absolute deviation (mm).
@@ -32,8 +44,22 @@ pub struct ScenarioResult {
     pub sim_time_s: f64,
 }
 
-/// Score one scan.
-pub fn scenario_result(report: &ScanReport, w: &ObjectiveWeights, f_crit_n: f64) -> ScenarioResult {
+/// The graded cost of an infeasible scan that climbed `climb_fraction` of its length
+/// and saw at most `force_max_n` (see [`INFEASIBLE_BASE`]).
+pub fn penalty(climb_fraction: f64, force_max_n: f64, f_crit_n: f64) -> f64 {
+    INFEASIBLE_BASE
+        + CLIMB_PENALTY * (1.0 - climb_fraction.clamp(0.0, 1.0))
+        + FORCE_PENALTY_PER_N * (force_max_n - f_crit_n).max(0.0)
+}
+
+/// Score one scan: `length_mm` is the scan's full climb, `f_max_n` the soft force limit.
+pub fn scenario_result(
+    report: &ScanReport,
+    w: &ObjectiveWeights,
+    f_crit_n: f64,
+    f_max_n: f64,
+    length_mm: f64,
+) -> ScenarioResult {
     let over = report.force_max_n.is_some_and(|f| f >= f_crit_n);
     let reason = if !report.completed {
         Some(
@@ -51,16 +77,28 @@ pub fn scenario_result(report: &ScanReport, w: &ObjectiveWeights, f_crit_n: f64)
         None
     };
     let dev = report.deviation_mean_abs_mm.unwrap_or(f64::INFINITY);
-    let force = report.force_rms_error_n.unwrap_or(f64::INFINITY);
+    // The true force where the backend knows it (the twin), else the sensed one.
+    let force = report
+        .force_true_rms_error_n
+        .or(report.force_rms_error_n)
+        .unwrap_or(f64::INFINITY);
+    let force_max = report
+        .force_true_max_n
+        .or(report.force_max_n)
+        .unwrap_or(0.0);
     let cost = w.deviation * dev
         + w.force * force
         + w.contact * report.contact_lost_s
-        + w.time * report.sim_time_s;
+        + w.time * report.sim_time_s
+        + w.over_f_max * (force_max - f_max_n).max(0.0);
     let feasible = reason.is_none() && cost.is_finite();
+    let climb_fraction = (report.scanned_length_mm / length_mm.max(1.0)).clamp(0.0, 1.0);
+    let penalty = penalty(climb_fraction, report.force_max_n.unwrap_or(0.0), f_crit_n);
     ScenarioResult {
         scenario: report.scenario.clone(),
         feasible,
-        cost: if feasible { cost } else { INFEASIBLE },
+        cost: if feasible { cost } else { penalty },
+        climb_fraction,
         reason: if feasible {
             None
         } else {
@@ -80,13 +118,25 @@ pub fn aggregate(results: &[ScenarioResult], w: &ObjectiveWeights) -> Option<f64
     if results.is_empty() || results.iter().any(|r| !r.feasible) {
         return None;
     }
+    Some(score(results, w))
+}
+
+/// What the optimiser minimises: [`aggregate`] when every scan is feasible; otherwise the
+/// same mean and worst-case blend of the costs, in which each infeasible scan carries its
+/// graded penalty, plus [`INFEASIBLE_BASE`] per infeasible scan: fewer failures always
+/// score better, then longer climbs and smaller overshoots.
+pub fn score(results: &[ScenarioResult], w: &ObjectiveWeights) -> f64 {
+    if results.is_empty() {
+        return INFEASIBLE;
+    }
     let n = results.len() as f64;
     let mean = results.iter().map(|r| r.cost).sum::<f64>() / n;
     let max = results
         .iter()
         .map(|r| r.cost)
         .fold(f64::NEG_INFINITY, f64::max);
-    Some((1.0 - w.worst_case) * mean + w.worst_case * max)
+    let failed = results.iter().filter(|r| !r.feasible).count() as f64;
+    (1.0 - w.worst_case) * mean + w.worst_case * max + INFEASIBLE_BASE * failed
 }
 
 #[cfg(test)]
@@ -98,6 +148,7 @@ mod tests {
             scenario: "s".into(),
             feasible,
             cost,
+            climb_fraction: 1.0,
             reason: None,
             deviation_mean_abs_mm: None,
             force_rms_error_n: None,
@@ -121,5 +172,31 @@ mod tests {
             "never just expensive"
         );
         assert_eq!(aggregate(&[], &w), None);
+    }
+
+    #[test]
+    fn infeasible_scans_are_graded_by_how_far_they_got() {
+        let w = ObjectiveWeights::default();
+        let short = penalty(0.25, 36.0, 35.0);
+        let long = penalty(0.75, 36.0, 35.0);
+        let harder = penalty(0.75, 40.0, 35.0);
+        assert!(long < short && long < harder && INFEASIBLE_BASE <= long);
+        let failed = |cost| ScenarioResult {
+            climb_fraction: 0.5,
+            ..result(cost, false)
+        };
+        let (done, long, short) = (result(3.0, true), failed(long), failed(short));
+        assert!(
+            score(&[done.clone(), long.clone()], &w) < score(&[done.clone(), short.clone()], &w)
+        );
+        assert!(
+            score(&[done.clone(), done.clone()], &w) < score(&[done.clone(), long.clone()], &w)
+        );
+        // Fewer failures first, however far the failures got.
+        let late = failed(penalty(0.99, 35.1, 35.0));
+        assert!(
+            score(&[done.clone(), short.clone(), done.clone()], &w)
+                < score(&[done, late.clone(), late], &w)
+        );
     }
 }

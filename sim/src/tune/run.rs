@@ -1,10 +1,11 @@
 //! Running the optimiser: candidates, parallel evaluation, sharding and replay.
 
-use super::objective::{INFEASIBLE, ScenarioResult, aggregate, scenario_result};
+use super::objective::{INFEASIBLE, ScenarioResult, aggregate, scenario_result, score};
 use super::space::{TuneSpace, set_param};
 use crate::scan::run_sim_scan;
 use crate::scenario::SimScenario;
 use cmaes::{CMAESOptions, DVector};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use spinetwin_core::config::Gains;
 use std::collections::HashMap;
@@ -26,8 +27,16 @@ pub struct Evaluation {
     pub values: Vec<f64>,
     /// The cohort objective, `None` when infeasible.
     pub objective: Option<f64>,
+    /// What the optimiser saw: the objective when feasible, else the graded blend of
+    /// costs and penalties (see `objective::score`).
+    #[serde(default = "unscored")]
+    pub score: f64,
     /// Per scenario.
     pub scenarios: Vec<ScenarioResult>,
+}
+
+fn unscored() -> f64 {
+    INFEASIBLE
 }
 
 /// A deterministic slice `index` of `count` of each generation's candidates.
@@ -144,7 +153,7 @@ impl TuneRun<'_> {
         let w = &self.space.objective;
         let scenarios: Vec<ScenarioResult> = self
             .scenarios
-            .iter()
+            .par_iter()
             .map(|base| {
                 let mut s = base.clone();
                 s.gains = self.start.clone();
@@ -155,6 +164,7 @@ impl TuneRun<'_> {
                     scenario: s.name.clone(),
                     feasible: false,
                     cost: INFEASIBLE,
+                    climb_fraction: 0.0,
                     reason: Some(reason),
                     deviation_mean_abs_mm: None,
                     force_rms_error_n: None,
@@ -166,7 +176,21 @@ impl TuneRun<'_> {
                     return invalid(spinetwin_core::hal::error_chain(&e));
                 }
                 match run_sim_scan(&s, &mut ()) {
-                    Ok(r) => scenario_result(&r.report, w, s.limits.f_crit_n),
+                    Ok(r) => {
+                        let length_mm = s.scan.length_mm.unwrap_or_else(|| {
+                            1e3 * spinetwin_core::anatomy::typical_arc_from_s1(
+                                s.scan.top,
+                                s.patient.height_m,
+                            )
+                        });
+                        scenario_result(
+                            &r.report,
+                            w,
+                            s.limits.f_crit_n,
+                            s.gains.force.f_max_n,
+                            length_mm,
+                        )
+                    }
                     Err(e) => invalid(spinetwin_core::hal::error_chain(&e)),
                 }
             })
@@ -176,6 +200,7 @@ impl TuneRun<'_> {
             generation,
             unit: unit.to_vec(),
             objective: aggregate(&scenarios, w),
+            score: score(&scenarios, w),
             values,
             scenarios,
         }
@@ -233,7 +258,7 @@ impl TuneRun<'_> {
             };
             // Keep the search inside the box: clamping plus a penalty for leaving it.
             let outside: f64 = unit.iter().map(|u| (u - u.clamp(0.0, 1.0)).powi(2)).sum();
-            let value = e.objective.unwrap_or(INFEASIBLE) + 1e3 * outside;
+            let value = e.score + 1e3 * outside;
             if let Ok(mut b) = best_so_far.lock()
                 && let Some(o) = e.objective
                 && b.is_none_or(|v| o < v)
@@ -334,6 +359,11 @@ pub fn read_results(paths: &[&Path]) -> Result<HashMap<String, Evaluation>, Tune
                     line: i + 1,
                     source,
                 })?;
+            let mut e = e;
+            if !e.score.is_finite() || e.score == super::objective::INFEASIBLE {
+                // Written before scores were kept: the objective where feasible.
+                e.score = e.objective.unwrap_or(super::objective::INFEASIBLE);
+            }
             out.insert(e.key.clone(), e);
         }
     }

@@ -51,6 +51,8 @@ pub struct ObjectiveWeights {
     pub contact: f64,
     /// Per second of scan time.
     pub time: f64,
+    /// Per N of true force above F_max (the gains' `force.f_max_n`) at any cycle.
+    pub over_f_max: f64,
     /// Weight of the worst scenario against the mean, in [0, 1].
     pub worst_case: f64,
 }
@@ -62,6 +64,7 @@ impl Default for ObjectiveWeights {
             force: 1.0,
             contact: 10.0,
             time: 0.0,
+            over_f_max: 10.0,
             worst_case: 0.5,
         }
     }
