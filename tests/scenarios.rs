@@ -39,7 +39,7 @@ fn every_scenario_file_parses_and_validates() {
 fn paper_gains_are_the_authors_and_the_defaults_differ_only_where_documented() {
     let s = SimScenario::from_toml_str("name = \"x\"\n[patient]\n", "min.toml").unwrap();
     // The defaults differ from the paper in the force loop, the lateral gains and the
-    // outlier gate only (chosen on the training cohort; README, "Default gains").
+    // filter only (chosen on the training cohort; README, "Default gains").
     let d = &s.gains;
     let paper = spinetwin_core::config::Gains::paper();
     let mut same = d.clone();
@@ -51,6 +51,9 @@ fn paper_gains_are_the_authors_and_the_defaults_differ_only_where_documented() {
     same.lateral.gain_near = paper.lateral.gain_near;
     same.lateral.gain_far = paper.lateral.gain_far;
     same.kalman.gate_sigma = paper.kalman.gate_sigma;
+    same.kalman.q = paper.kalman.q;
+    same.kalman.motion_compensation = paper.kalman.motion_compensation;
+    same.kalman.path_prediction = paper.kalman.path_prediction;
     assert_eq!(same, paper);
     assert_ne!(d.force.v_lim_mm_s, paper.force.v_lim_mm_s);
     let g = &paper;
@@ -457,4 +460,18 @@ fn a_gains_file_cannot_carry_a_safety_limit_and_limits_have_their_own_table() {
     )
     .unwrap();
     assert_eq!(s.limits.f_crit_n, 28.0);
+}
+
+#[test]
+fn the_paper_gains_file_gives_the_papers_gains_over_the_defaults() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let defaults = spinetwin_core::config::Gains::default();
+    let paper = spinetwin_core::config::Gains::paper();
+    assert_ne!(defaults, paper);
+    let g = spinetwin_core::config::apply_gains_file(
+        &defaults,
+        &root.join("examples/gains/paper.toml"),
+    )
+    .unwrap();
+    assert_eq!(g, paper);
 }

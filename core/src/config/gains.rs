@@ -160,8 +160,12 @@ pub struct KalmanGains {
     /// (not in the paper; off by default).
     pub motion_compensation: bool,
     /// Reject detections further than this many standard deviations of the innovation
-    /// from the prediction (outlier gating; not in the paper; 0 = off, the default).
+    /// from the prediction (outlier gating; not in the paper; 0 = off in the paper).
     pub gate_sigma: f64,
+    /// Also shift the prediction along the spinous-process path's slope, fitted to the
+    /// recent accepted detections, by the climb since the last frame: through a gap the
+    /// estimate follows a curving spine instead of standing still (not in the paper).
+    pub path_prediction: bool,
 }
 
 impl KalmanGains {
@@ -173,15 +177,20 @@ impl KalmanGains {
             threshold: 0.5,
             motion_compensation: false,
             gate_sigma: 0.0,
+            path_prediction: false,
         }
     }
 }
 
 impl Default for KalmanGains {
-    /// The paper's filter with the outlier gate chosen on the training cohort.
+    /// The paper's filter with a larger process noise, an outlier gate, the probe's own
+    /// motion and the path's slope in the prediction, chosen on the training cohort.
     fn default() -> Self {
         Self {
+            q: TUNED.kalman_q,
             gate_sigma: TUNED.kalman_gate_sigma,
+            motion_compensation: true,
+            path_prediction: true,
             ..Self::paper()
         }
     }
@@ -271,27 +280,32 @@ struct Tuned {
     lateral_gain_near: f64,
     lateral_gain_far: f64,
     kalman_gate_sigma: f64,
+    kalman_q: f64,
 }
 
-/// From `spinetwin tune --cohort 24 --cohort-seed 1601 --space
-/// examples/tune/cohort-space.toml --start examples/tune/cohort-start.toml` (README,
-/// "Default gains"), rounded.
+/// From the two-stage search on the training cohort (24 generated patients of seed
+/// 1601; `examples/tune/cohort-space.toml` from `cohort-start.toml`, then
+/// `cohort-space-stage2.toml` from `cohort-stage2-start.toml`; README, "Default gains"),
+/// rounded.
 const TUNED: Tuned = Tuned {
-    force_kp: 3e-3,
-    force_ki: 3e-3,
-    force_v_lim_mm_s: 15.0,
-    lateral_gain_near: 1.0,
-    lateral_gain_far: 1.5,
+    force_kp: 4e-3,
+    force_ki: 8e-4,
+    force_v_lim_mm_s: 17.0,
+    lateral_gain_near: 1.5,
+    lateral_gain_far: 4.0,
     kalman_gate_sigma: 3.0,
+    kalman_q: 100.0,
 };
 
 /// All controller gains. The defaults are chosen in the twin on a training cohort of
 /// generated patients (seed 1601, 24 patients) and reported on a validation cohort of
 /// other seeds (README, "Default gains"); [`Gains::paper`] gives the authors' human
 /// settings. Which differ from the paper, and why: the force loop's kp, ki and v_lim
-/// (the simulated back breathes faster than a 2 mm/s clip follows), no derivative, a
-/// 5-sample average; the lateral gains (the paper's lag a curving spine by several mm);
-/// an outlier gate on the filter.
+/// (a breathing back moves faster than a 2 mm/s clip follows), no derivative, a 5-sample
+/// average; the lateral gains (the paper's lag a curving spine by several mm); the filter
+/// (process noise 100 instead of 0.5 px^2, which weighs a detection by about 36 % instead
+/// of 3 %; an outlier gate; the probe's own motion and the path's slope in the
+/// prediction, without which a held estimate keeps the servo moving through a gap).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Gains {

@@ -41,6 +41,11 @@ impl Kalman1d {
         }
     }
 
+    /// The gains in use.
+    pub fn gains(&self) -> &KalmanGains {
+        &self.gains
+    }
+
     /// Current estimate (px).
     pub fn estimate(&self) -> f64 {
         self.x

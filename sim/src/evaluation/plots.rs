@@ -142,7 +142,7 @@ pub fn distributions_svg(
         root.fill(&WHITE).map_err(err("the background"))?;
         let root = root
             .titled(
-                "Simulated cohort: per scan (blue), failed scans (red crosses), targets (green)",
+                "Simulated cohort: per scan (blue); failed scans or curves not measured (red crosses, at the top); targets (green)",
                 ("sans-serif", 19),
             )
             .map_err(err("the title"))?;
