@@ -26,6 +26,15 @@ use std::rc::Rc;
 /// patient stands facing away from the robot, the back 0.8 m in front of its base.
 pub const S1_SKIN_IN_BASE: [f64; 3] = [0.80, 0.0, -0.20];
 
+/// Time constant (s) of the tool acceleration the sensor feels. The arm's deflection is
+/// quasi-static (a compliance without mass), so a stick-slip step moves the probe within
+/// one 2 ms physics step and its second difference is a spike no massive structure makes
+/// (25 m/s^2 for 0.1 mm): 0.1 mm in one step read 25 N on a 1 kg tool and aborted a scan on
+/// F_crit with the true contact force at 15 N. A real wrist and holder, whose lowest
+/// modes lie around 10-20 Hz, band-limit it; a first-order lag of 15 ms (about 11 Hz)
+/// stands in for them. Steady accelerations (the arm's own, at most 0.5 m/s^2) pass.
+pub const TOOL_ACCEL_TAU_S: f64 = 0.015;
+
 /// Derive an independent seed for one random stream of a run.
 pub fn sub_seed(seed: u64, stream: u64) -> u64 {
     // SplitMix64 of (seed, stream).
@@ -86,6 +95,8 @@ pub struct SimRig {
     /// acceleration.
     last_position: Option<Vector3<f64>>,
     last_velocity: Vector3<f64>,
+    /// The tool's acceleration as the sensor feels it: band-limited (see [`TOOL_ACCEL_TAU_S`]).
+    tool_accel: Vector3<f64>,
     /// Frames on their way to the loop: when each arrives, and the contact it was
     /// acquired with.
     in_flight: std::collections::VecDeque<(f64, UltrasoundFrame, FrameContact)>,
@@ -201,6 +212,7 @@ impl SimRig {
             sensed: Wrench::default(),
             last_position: None,
             last_velocity: Vector3::zeros(),
+            tool_accel: Vector3::zeros(),
             in_flight: std::collections::VecDeque::new(),
             frame_delay: (sim.latency.frame_ms + sim.latency.inference_ms) * 1e-3,
             commands: std::collections::VecDeque::new(),
@@ -283,6 +295,7 @@ impl SimRig {
             // acceleration), and the sensor feels the tool and contact there.
             self.last_position = None;
             self.last_velocity = Vector3::zeros();
+            self.tool_accel = Vector3::zeros();
             self.solve_contact(self.t);
         }
     }
@@ -350,7 +363,7 @@ impl SimRig {
 
     /// The sensor's load at time `t`: the contact, plus the tool's weight at the probe's
     /// pose and its inertia, `m a` at its centre of gravity (rotational inertia left out:
-    /// the probe turns by fractions of a degree per second).
+    /// the probe turns by fractions of a degree per second), `a` band-limited.
     fn sense(&mut self, t: f64) {
         let pose = self.probe_pose();
         let position = pose.translation.vector;
@@ -363,8 +376,10 @@ impl SimRig {
         };
         self.last_position = Some(position);
         self.last_velocity = velocity;
+        let k = self.dt / (TOOL_ACCEL_TAU_S + self.dt);
+        self.tool_accel += (accel - self.tool_accel) * k;
         let weight = self.tool.reading(&pose);
-        let inertia = pose.rotation.inverse() * accel * self.tool.mass_kg;
+        let inertia = pose.rotation.inverse() * self.tool_accel * self.tool.mass_kg;
         self.sensed = Wrench {
             force: self.contact.wrench_tcp.force + weight.force + inertia,
             torque: self.contact.wrench_tcp.torque
