@@ -106,8 +106,11 @@ fn a_short_scan_writes_an_rrd_with_the_expected_entities_and_rows() {
     assert_eq!(n("/procedure"), transitions, "{rows:?}");
     let sim_s = r["sim_time_s"].as_f64().unwrap();
     let cycles = n("/command_mm_s") as f64;
+    // One command row per loop cycle, at the force law's rate.
+    let scan = spinetwin_core::config::ScanConfig::default();
+    let hz = scan.force_hz.unwrap_or(scan.control_hz);
     assert!(
-        (cycles - 30.0 * sim_s).abs() < 30.0,
+        (cycles - hz * sim_s).abs() < hz,
         "{cycles} cycles in {sim_s} s"
     );
     std::fs::remove_dir_all(&dir).ok();

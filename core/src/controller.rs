@@ -180,7 +180,11 @@ impl ScanController {
             image_dt: 1.0 / s.control_hz,
             image_laws: None,
             backoff: None,
-            backoff_speed: s.abort_backoff_speed_mm_s * 1e-3,
+            // Never faster than the command boundary lets through.
+            backoff_speed: s
+                .abort_backoff_speed_mm_s
+                .min(scenario.limits.max_tcp_speed_mm_s)
+                * 1e-3,
             backoff_accel: s
                 .stop_decel_mm_s2
                 .min(scenario.limits.max_linear_accel_mm_s2)

@@ -139,12 +139,6 @@ impl Scenario {
         above("scan.approach_speed_mm_s", s.approach_speed_mm_s, 0.0, v)?;
         above("scan.retract_speed_mm_s", s.retract_speed_mm_s, 0.0, v)?;
         above(
-            "scan.abort_backoff_speed_mm_s",
-            s.abort_backoff_speed_mm_s,
-            0.0,
-            v,
-        )?;
-        above(
             "scan.linear_accel_mm_s2",
             s.linear_accel_mm_s2,
             0.0,
