@@ -7,7 +7,8 @@
 //! `cargo bench --bench twin_physics` (add `-- --quick` for 10 cohort patients).
 //! Cohort: `cohort_patient(COHORT_SEED, i)` for i in 0..30, breathing amplitude
 //! 6 mm x i / 29 and period 3 + 2 (i mod 5) / 4 s; every patient scanned twice, with the
-//! paper's default gains and with the moderate file's gains.
+//! default gains (chosen on the clinical training cohort) and with the paper's gains in
+//! the paper's single-rate loop.
 
 use spinetwin_sim::cohort::cohort_patient;
 use spinetwin_sim::scan::run_sim_scan;
@@ -100,13 +101,9 @@ fn main() {
         })
         .collect();
     let rows: Vec<Row> = scenarios.iter().map(scan).collect();
-    println!("the five scenario files (their own gains):");
+    println!("the five scenario files (the phantom's own gains, the others the defaults):");
     print(&rows);
     summary("scenario files", &rows);
-    let Some(moderate) = scenarios.iter().find(|s| s.name.starts_with("moderate")) else {
-        eprintln!("the moderate scenario did not load");
-        return;
-    };
     let n = if quick { 10 } else { 30 };
     let cohort: Vec<SimScenario> = (0..n)
         .map(|i| {
@@ -117,8 +114,11 @@ fn main() {
         })
         .collect();
     for (label, gains) in [
-        ("the paper's default gains", None),
-        ("the moderate file's gains", Some(moderate.gains.clone())),
+        ("the default gains", None),
+        (
+            "the paper's gains and single-rate loop",
+            Some(spinetwin_core::config::Gains::paper()),
+        ),
     ] {
         let rows: Vec<Row> = cohort
             .iter()
@@ -126,6 +126,7 @@ fn main() {
                 let mut s = s.clone();
                 if let Some(g) = &gains {
                     s.scenario.gains = g.clone();
+                    s.scenario.scan.force_hz = None;
                 }
                 scan(&s)
             })
