@@ -59,3 +59,51 @@ fn evaluate_compares_robot_and_manual_and_writes_table_csv_and_figure() {
     );
     std::fs::remove_dir_all(&out).ok();
 }
+
+#[test]
+fn evaluate_over_a_generated_cohort_writes_aggregates_csv_and_plots() {
+    let out =
+        std::env::temp_dir().join(format!("spinetwin-evaluate-cohort-{}", std::process::id()));
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_spinetwin"))
+        .args([
+            "evaluate",
+            "--cohort",
+            "2",
+            "--cohort-seed",
+            "1603",
+            "--localizer",
+            "oracle",
+            "--out",
+        ])
+        .arg(&out)
+        .arg("--export")
+        .arg(out.join("patients"))
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let csv = std::fs::read_to_string(out.join("patients.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2, "{csv}");
+    assert!(rows[0].starts_with("clinical1603-000,"));
+    let md = std::fs::read_to_string(out.join("patients.md")).unwrap();
+    assert!(md.contains("| all | 2 |") && md.contains("median / 95th percentile / worst"));
+    for (svg, mark) in [("distributions.svg", "<circle"), ("success.svg", "<rect")] {
+        let text = std::fs::read_to_string(out.join(svg)).unwrap();
+        assert!(text.starts_with("<svg") && text.contains(mark), "{svg}");
+    }
+    // The exported patient scans alone as the cohort's did.
+    assert!(out.join("patients/clinical1603-001.toml").exists());
+    // Nothing to evaluate is an error that says what to give.
+    let none = std::process::Command::new(env!("CARGO_BIN_EXE_spinetwin"))
+        .args(["evaluate", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!none.status.success());
+    assert!(String::from_utf8_lossy(&none.stderr).contains("--cohort N"));
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -190,3 +190,81 @@ fn the_cli_writes_gains_that_scan_accepts_and_a_report_and_plot() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("param[0].name"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn tuning_from_the_papers_gains_on_a_hard_generated_patient_reaches_a_feasible_set() {
+    // A patient of the tests' cohort on which the paper's gains reach F_crit: with a flat
+    // penalty every candidate near the start looks the same; graded by how far the climb
+    // got and how far over F_crit it went, the search climbs out.
+    let dir = std::env::temp_dir().join(format!("spinetwin-tune-hard-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let space = dir.join("space.toml");
+    std::fs::write(
+        &space,
+        "seed = 3\npopulation = 6\nsigma = 0.3\n[[param]]\nname = \"force.kp\"\nmin = 1e-4\nmax = 2e-2\nscale = \"log\"\n[[param]]\nname = \"force.v_lim_mm_s\"\nmin = 1\nmax = 40\n",
+    )
+    .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_spinetwin"))
+        .args([
+            "tune",
+            "--cohort",
+            "1",
+            "--cohort-seed",
+            "1603",
+            "--budget",
+            "12",
+            "--validate",
+            "2",
+            "--validate-seed",
+            "1602",
+            "--space",
+        ])
+        .arg(&space)
+        .arg("--start")
+        .arg(root().join("examples/gains/paper.toml"))
+        .arg("--out")
+        .arg(dir.join("gains.toml"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    println!("{stdout}");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("start objective infeasible"),
+        "the paper's gains were meant to fail here"
+    );
+    assert!(
+        dir.join("gains.toml").exists() && !stdout.contains("best infeasible"),
+        "no feasible candidate found"
+    );
+    let validation = std::fs::read_to_string(dir.join("validation.md")).unwrap();
+    assert!(
+        validation.contains("Validation, start gains")
+            && validation.contains("Validation, best gains"),
+        "{validation}"
+    );
+    // The validation seed must differ from the tuning seed.
+    let refused = std::process::Command::new(env!("CARGO_BIN_EXE_spinetwin"))
+        .args([
+            "tune",
+            "--cohort",
+            "1",
+            "--cohort-seed",
+            "7",
+            "--validate",
+            "1",
+            "--validate-seed",
+            "7",
+            "--space",
+        ])
+        .arg(&space)
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("never saw"));
+    std::fs::remove_dir_all(&dir).ok();
+}
