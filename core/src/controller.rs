@@ -140,7 +140,7 @@ struct ImageLaws {
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Backoff {
     /// Not needed (no contact at the abort, or the arm itself failed).
-    None,
+    NotNeeded,
     /// Moving away along the probe axis from this TCP position (base frame, m).
     Moving {
         /// Where it started.
@@ -519,7 +519,7 @@ impl ScanController {
             ) || sensed.non_finite == Some(DeviceKind::Arm);
             let force = sensed.peak_n.or(sensed.force_n).unwrap_or(0.0);
             if arm_failed || force < self.contact_threshold_n {
-                Backoff::None
+                Backoff::NotNeeded
             } else {
                 Backoff::Moving {
                     from_base: position,

@@ -32,6 +32,9 @@ struct Panel<'a> {
     target: [Option<f64>; 3],
     /// Only rows this keeps.
     applies: fn(&PatientRow) -> bool,
+    /// The value counts for every scan, aborted or not (the force maximum); otherwise a
+    /// scan that did not succeed is drawn as a failure.
+    whole_scan: bool,
 }
 
 fn class_x(s: Severity) -> f64 {
@@ -57,7 +60,7 @@ fn draw_panel(
     let kept: Vec<&PatientRow> = rows.iter().filter(|r| (p.applies)(r)).collect();
     let finite: Vec<f64> = kept
         .iter()
-        .filter(|r| r.success() || p.title.starts_with("True force"))
+        .filter(|r| r.success() || p.whole_scan)
         .filter_map(|r| (p.value)(r))
         .collect();
     let top = finite
@@ -104,7 +107,7 @@ fn draw_panel(
         }
     }
     let ok_dots = kept.iter().filter_map(|r| {
-        let counts = r.success() || p.title.starts_with("True force");
+        let counts = r.success() || p.whole_scan;
         let v = (p.value)(r).filter(|_| counts)?;
         Some(Circle::new(
             (class_x(r.severity) + jitter(&r.name), v),
@@ -114,7 +117,7 @@ fn draw_panel(
     });
     chart.draw_series(ok_dots).map_err(err("the scans"))?;
     let failed = kept.iter().filter_map(|r| {
-        let counts = r.success() || p.title.starts_with("True force");
+        let counts = r.success() || p.whole_scan;
         ((p.value)(r).is_none() || !counts).then(|| {
             Cross::new(
                 (class_x(r.severity) + jitter(&r.name), top * 1.02),
@@ -155,6 +158,7 @@ pub fn distributions_svg(
                 value: |r| r.deviation_mean_abs_mm,
                 target: dev,
                 applies: |_| true,
+                whole_scan: false,
             },
             Panel {
                 title: "Force RMS error (true force)",
@@ -162,6 +166,7 @@ pub fn distributions_svg(
                 value: |r| r.force_rms_error_n,
                 target: [Some(force_rms_target_n); 3],
                 applies: |_| true,
+                whole_scan: false,
             },
             Panel {
                 title: "True force maximum (whole scan)",
@@ -169,6 +174,7 @@ pub fn distributions_svg(
                 value: |r| r.force_max_n,
                 target: [Some(f_max_n); 3],
                 applies: |_| true,
+                whole_scan: true,
             },
             Panel {
                 title: "SPA error, largest abs per patient",
@@ -176,6 +182,7 @@ pub fn distributions_svg(
                 value: |r| r.spa_error_abs_max_deg,
                 target: [None; 3],
                 applies: |r| r.cobb_max_deg > 1.0 || r.spa_missed > 0,
+                whole_scan: false,
             },
         ];
         for (area, p) in areas.iter().zip(&panels) {

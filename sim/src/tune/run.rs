@@ -177,12 +177,12 @@ impl TuneRun<'_> {
                 }
                 match run_sim_scan(&s, &mut ()) {
                     Ok(r) => {
-                        let length_mm = s.scan.length_mm.unwrap_or_else(|| {
-                            1e3 * spinetwin_core::anatomy::typical_arc_from_s1(
-                                s.scan.top,
-                                s.patient.height_m,
+                        // The length the procedure finishes at, as it computes it.
+                        let length_mm = 1e3
+                            * spinetwin_core::procedure::ProcedureLimits::from_scenario(
+                                &s.scenario,
                             )
-                        });
+                            .length;
                         scenario_result(
                             &r.report,
                             w,
