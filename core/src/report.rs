@@ -10,8 +10,47 @@ use serde::Serialize;
 pub struct ReportTruth {
     /// Cobb angle of each curve, measured on the generated geometry (deg).
     pub cobb_deg: Vec<f64>,
-    /// Spinous-process angle of each curve (deg).
-    pub spa_deg: Vec<f64>,
+    /// Spinous-process angle of each curve by the same code as the measurement, run on the
+    /// true tips over the stretch the scan covered, in the scan's coronal plane (deg);
+    /// `null` where that code found no curve there. The SPA error is against this.
+    pub spa_deg: Vec<Option<f64>>,
+    /// Spinous-process angle by the geometric definition: the chords between neighbouring
+    /// tips over the curve's end vertebrae, in the patient's coronal plane (deg).
+    pub spa_geometric_deg: Vec<f64>,
+    /// Every curve that code found on the true tips.
+    pub curves: Vec<crate::reconstruction::SpaCurve>,
+}
+
+/// A curve found on the scan's path, with the end vertebrae as the perception counted
+/// them ("T5-T12, 31 deg").
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ReportedCurve {
+    /// The curve.
+    #[serde(flatten)]
+    pub curve: crate::reconstruction::SpaCurve,
+    /// The counted level at its lower end.
+    pub lower_level: Option<VertebraLevel>,
+    /// The counted level at its upper end.
+    pub upper_level: Option<VertebraLevel>,
+}
+
+impl ReportedCurve {
+    /// "T5-T12, 31.2 +/- 0.8 deg", cranial end first as clinicians write it.
+    pub fn label(&self) -> String {
+        let name = |l: Option<VertebraLevel>| l.map_or("?".to_owned(), |l| l.to_string());
+        let open = if self.curve.open_lower || self.curve.open_upper {
+            " (runs off the scan: at least)"
+        } else {
+            ""
+        };
+        format!(
+            "{}-{}, {:.1} +/- {:.1} deg{open}",
+            name(self.upper_level),
+            name(self.lower_level),
+            self.curve.angle_deg,
+            self.curve.angle_sd_deg
+        )
+    }
 }
 
 /// Curvature measured on the scan's spinous-process path.
@@ -20,13 +59,15 @@ pub struct Measured {
     /// Spinous-process angle per truth curve (deg), matched by position; `null` where no
     /// measured curve overlaps it. Without truth: every measured curve, caudal first.
     pub spa_deg: Vec<Option<f64>>,
-    /// Every curve found on the path.
-    pub curves: Vec<crate::reconstruction::MeasuredCurve>,
-    /// Largest distance between the smoothed path and a true tip it passes (mm), where
+    /// The standard deviation of each of those angles (deg).
+    pub spa_sd_deg: Vec<Option<f64>>,
+    /// Every curve found on the path, caudal first.
+    pub curves: Vec<ReportedCurve>,
+    /// Largest distance between the fitted path and a true tip it passes (mm), where
     /// truth is known.
     pub path_error_max_mm: Option<f64>,
     /// Where each true curve lies along the spine, from its lower to its upper end
-    /// vertebra's tip (m, init-frame y); empty without truth.
+    /// vertebra's tip (m, along the scan's coronal plane); empty without truth.
     pub truth_curve_y_m: Vec<[f64; 2]>,
     /// The lamina-line angle on the coronal image, where a coronal image was made.
     pub lamina: Option<LaminaMeasured>,
@@ -46,6 +87,23 @@ pub struct LaminaMeasured {
     pub error_vs_cobb_deg: Option<Vec<Option<f64>>>,
 }
 
+/// For each wanted range `[lower, upper]` (m), the index of the found range that overlaps
+/// it most, or `None` where none overlaps.
+pub fn match_ranges(found: &[[f64; 2]], wanted: &[[f64; 2]]) -> Vec<Option<usize>> {
+    wanted
+        .iter()
+        .map(|&[lo, hi]| {
+            found
+                .iter()
+                .enumerate()
+                .map(|(k, m)| (k, (m[1].min(hi) - m[0].max(lo)).max(0.0)))
+                .filter(|(_, overlap)| *overlap > 0.0)
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .map(|(k, _)| k)
+        })
+        .collect()
+}
+
 /// The angle of the found curve that overlaps each range `[lower, upper]` (m, init y)
 /// most, or `None` where none overlaps; with no ranges, every found curve's angle.
 pub fn match_curves(
@@ -55,16 +113,10 @@ pub fn match_curves(
     if ranges.is_empty() {
         return found.iter().map(|c| Some(c.angle_deg)).collect();
     }
-    ranges
-        .iter()
-        .map(|&[lo, hi]| {
-            found
-                .iter()
-                .map(|m| (m, (m.y_upper.min(hi) - m.y_lower.max(lo)).max(0.0)))
-                .filter(|(_, overlap)| *overlap > 0.0)
-                .max_by(|a, b| a.1.total_cmp(&b.1))
-                .map(|(m, _)| m.angle_deg)
-        })
+    let spans: Vec<[f64; 2]> = found.iter().map(|c| [c.y_lower, c.y_upper]).collect();
+    match_ranges(&spans, ranges)
+        .into_iter()
+        .map(|k| k.map(|k| found[k].angle_deg))
         .collect()
 }
 
@@ -223,7 +275,7 @@ impl ScanReport {
                     m.spa_deg
                         .iter()
                         .zip(&t.spa_deg)
-                        .map(|(m, t)| m.map(|m| m - t))
+                        .map(|(m, t)| m.zip(*t).map(|(m, t)| m - t))
                         .collect(),
                 ),
                 _ => None,

@@ -13,8 +13,13 @@ use spinetwin_core::hal::{Arm, StopRequest};
 use spinetwin_core::localizer::Localizer;
 use spinetwin_core::pilot::Pilot;
 use spinetwin_core::probe::ProbeGeometry;
-use spinetwin_core::reconstruction::{PathRecorder, measure_curves, smooth_path};
-use spinetwin_core::report::{Measured, ReportContext, ReportTruth, ScanReport, match_curves};
+use spinetwin_core::reconstruction::{
+    CoronalPlane, PathRecorder, SpaCurve, SpaParams, fit_range, smooth_path, spa_curves,
+    spa_curves_within,
+};
+use spinetwin_core::report::{
+    Measured, ReportContext, ReportTruth, ReportedCurve, ScanReport, match_ranges,
+};
 use spinetwin_core::scan_loop::{DeviceLayer, Devices, Fanout, FrameRecord, ScanObserver};
 use spinetwin_core::session::{run_piloted_session, run_session};
 use std::time::Instant;
@@ -30,6 +35,8 @@ pub struct SimScanResult {
     pub frame_contacts: Vec<FrameContact>,
     /// The spinous-process path (accepted detections placed in space).
     pub path: Vec<spinetwin_core::reconstruction::PathPoint>,
+    /// The true spinous-process tips in the base frame, S1 first (the patient at rest).
+    pub tips_base: Vec<[f64; 3]>,
     /// Each fault the scenario injected, and when it took effect.
     pub faults: Vec<InjectedFault>,
     /// The true contact force at every physics step: its maximum, the steps above F_crit
@@ -99,40 +106,72 @@ impl ScanObserver for Levels {
     }
 }
 
-/// Smoothing of the spinous-process path before the angles are measured (m).
-pub const PATH_SIGMA: f64 = 0.017;
 /// Lighter smoothing for comparing the path with the true tips (m).
 pub const PATH_CHECK_SIGMA: f64 = 0.006;
-/// Smallest tangent-angle swing that counts as a curve (deg).
-pub const MIN_CURVE_DEG: f64 = 3.0;
 
-/// Measure the curvature on the recorded path and compare with the rig's truth.
-pub(crate) fn measure(
-    rig: &SimRig,
-    path: &PathRecorder,
+/// The counted level at `y` along the plane: that of the path point nearest in `y`.
+fn level_at(
+    ys: &[(f64, VertebraLevel)],
+    y: f64,
+) -> Option<VertebraLevel> {
+    ys.iter()
+        .min_by(|a, b| (a.0 - y).abs().total_cmp(&(b.0 - y).abs()))
+        .map(|p| p.1)
+}
+
+/// The true spinous-process tips in the robot base frame (the patient at rest), S1 first.
+fn tips_in_base(rig: &SimRig) -> Vec<[f64; 3]> {
+    let base_from_patient = rig.base_from_patient_rest();
+    rig.anatomy
+        .vertebrae
+        .iter()
+        .map(|v| {
+            let b = base_from_patient * v.sp_tip;
+            [b.x, b.y, b.z]
+        })
+        .collect()
+}
+
+/// Measure the curvature on a scan's path (`points`), and the truth by the same code on
+/// the true tips (`tips_base`, S1 first, base frame) over the stretch the scan covered.
+/// `truth` comes with its Cobb and geometric SPA; its SPA by the measuring code is
+/// filled in here.
+pub fn measure_curvature(
+    points: &[spinetwin_core::reconstruction::PathPoint],
+    tips_base: &[[f64; 3]],
     curves: &[spinetwin_core::config::Curve],
-) -> Measured {
-    let pts: Vec<(f64, f64)> = path.points.iter().map(|p| (p.init[0], p.init[1])).collect();
-    let smooth = smooth_path(&pts, 0.001, PATH_SIGMA);
-    let found = measure_curves(&smooth, MIN_CURVE_DEG);
-    let Some(init_from_base) = path.init_from_base() else {
-        return Measured {
+    mut truth: ReportTruth,
+    params: &SpaParams,
+) -> (Measured, ReportTruth) {
+    let params = *params;
+    truth.spa_deg = vec![None; curves.len()];
+    truth.curves = Vec::new();
+    let base: Vec<[f64; 3]> = points.iter().map(|p| p.base).collect();
+    let lateral: Vec<[f64; 3]> = points.iter().map(|p| p.lateral_base).collect();
+    let Some(plane) = CoronalPlane::fit(&base, &lateral) else {
+        let measured = Measured {
             spa_deg: vec![None; curves.len()],
-            curves: found,
+            spa_sd_deg: vec![None; curves.len()],
+            curves: Vec::new(),
             path_error_max_mm: None,
             truth_curve_y_m: Vec::new(),
             lamina: None,
         };
+        return (measured, truth);
     };
-    // True tips in the init frame (the patient at rest; breathing moves it by millimetres
-    // along the probe axis, which does not change lateral positions).
-    let init_from_patient = init_from_base * rig.base_from_patient_rest();
-    let tips: Vec<nalgebra::Point3<f64>> = rig
-        .anatomy
-        .vertebrae
+    let pts: Vec<(f64, f64)> = base.iter().map(|b| plane.project(*b)).collect();
+    let levels: Vec<(f64, VertebraLevel)> = pts
         .iter()
-        .map(|v| init_from_patient * v.sp_tip)
+        .zip(points)
+        .map(|(p, q)| (p.1, q.level))
         .collect();
+    let found = spa_curves(&pts, &params);
+    // True tips in the same plane (the patient at rest; breathing moves it by
+    // millimetres along the probe axis, which does not change lateral positions).
+    let tips: Vec<(f64, f64)> = tips_base.iter().map(|b| plane.project(*b)).collect();
+    let truth_found = fit_range(&pts, &params)
+        .map(|(y0, y1)| spa_curves_within(&tips, &params, y0, y1))
+        .unwrap_or_default();
     let fine = smooth_path(&pts, 0.001, PATH_CHECK_SIGMA);
     let x_at = |y: f64| {
         fine.iter()
@@ -142,19 +181,47 @@ pub(crate) fn measure(
     };
     let path_error_max_mm = tips
         .iter()
-        .filter_map(|t| x_at(t.y).map(|x| (x - t.x).abs() * 1e3))
+        .filter_map(|t| x_at(t.1).map(|x| (x - t.0).abs() * 1e3))
         .reduce(f64::max);
     let truth_curve_y_m: Vec<[f64; 2]> = curves
         .iter()
-        .map(|c| [tips[c.lower.index()].y, tips[c.upper.index()].y])
+        .filter_map(|c| Some([tips.get(c.lower.index())?.1, tips.get(c.upper.index())?.1]))
         .collect();
-    Measured {
-        spa_deg: match_curves(&found, &truth_curve_y_m),
-        curves: found,
+    // Each true curve: the curve the same code finds on the tips over it, then the
+    // measured curve over that one.
+    let span = |c: &SpaCurve| [c.y_lower, c.y_upper];
+    let truth_spans: Vec<[f64; 2]> = truth_found.curves.iter().map(span).collect();
+    let found_spans: Vec<[f64; 2]> = found.curves.iter().map(span).collect();
+    let truth_match = match_ranges(&truth_spans, &truth_curve_y_m);
+    let mut spa_deg = Vec::with_capacity(curves.len());
+    let mut spa_sd_deg = Vec::with_capacity(curves.len());
+    for (k, want) in truth_curve_y_m.iter().enumerate() {
+        let t = truth_match[k].map(|i| truth_found.curves[i]);
+        truth.spa_deg[k] = t.map(|c| c.angle_deg);
+        let target = t.map_or(*want, |c| span(&c));
+        let m = match_ranges(&found_spans, &[target])[0].map(|i| found.curves[i]);
+        spa_deg.push(m.map(|c| c.angle_deg));
+        spa_sd_deg.push(m.map(|c| c.angle_sd_deg));
+    }
+    truth.curves = truth_found.curves;
+    let reported = found
+        .curves
+        .iter()
+        .map(|c| ReportedCurve {
+            curve: *c,
+            lower_level: level_at(&levels, c.y_lower),
+            upper_level: level_at(&levels, c.y_upper),
+        })
+        .collect();
+    let measured = Measured {
+        spa_deg,
+        spa_sd_deg,
+        curves: reported,
         path_error_max_mm,
         truth_curve_y_m,
         lamina: None,
-    }
+    };
+    (measured, truth)
 }
 
 /// The scenario's oracle localizer (ground truth with the noise of `[sim.oracle]`).
@@ -231,10 +298,6 @@ pub(crate) fn run_on_rig(
     stop: Option<&dyn StopRequest>,
 ) -> Result<SimScanResult, SimError> {
     let wall = Instant::now();
-    let truth = ReportTruth {
-        cobb_deg: rig.anatomy.truth.cobb_deg.clone(),
-        spa_deg: rig.anatomy.truth.spa_deg.clone(),
-    };
     let handles = SimHandles::new(rig);
     let (mut ft, mut us, mut clock) = (handles.clone(), handles.clone(), handles.clone());
     let (mut robot, mut hand) = (handles.clone(), HandHeld(handles.clone()));
@@ -279,7 +342,20 @@ pub(crate) fn run_on_rig(
         }
     };
     let rig = handles.0.borrow();
-    let measured = measure(&rig, &path, &scenario.patient.curve);
+    let tips_base = tips_in_base(&rig);
+    let truth = ReportTruth {
+        cobb_deg: rig.anatomy.truth.cobb_deg.clone(),
+        spa_deg: Vec::new(),
+        spa_geometric_deg: rig.anatomy.truth.spa_deg.clone(),
+        curves: Vec::new(),
+    };
+    let (measured, truth) = measure_curvature(
+        &path.points,
+        &tips_base,
+        &scenario.patient.curve,
+        truth,
+        &SpaParams::default(),
+    );
     let ctx = ReportContext {
         scenario: scenario.name.clone(),
         backend: backend.into(),
@@ -296,6 +372,7 @@ pub(crate) fn run_on_rig(
         arm: rig.arm.diagnostics(),
         frame_contacts: rig.frame_contacts().to_vec(),
         path: path.points.clone(),
+        tips_base,
         faults: rig
             .fault_log()
             .into_iter()

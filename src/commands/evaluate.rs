@@ -142,8 +142,18 @@ fn closed_loop(args: &EvaluateArgs, patients: &[SimScenario]) -> Result<()> {
         args.cohort,
         args.cohort_seed
     );
-    let md = evaluation::markdown(&title, &rows, f_max_n);
+    let mut md = evaluation::markdown(&title, &rows, f_max_n);
+    let curves: Vec<evaluation::curvature::CurveRow> =
+        rows.iter().flat_map(|r| r.curves.iter().cloned()).collect();
+    let curvature = evaluation::curvature::summarise(&curves, &rows);
+    let curvature_md = evaluation::curvature::markdown(&curves, &curvature);
+    md.push_str("\n");
+    md.push_str(&curvature_md);
     write_file(&args.out.join("patients.md"), &md)?;
+    write_file(
+        &args.out.join("curves.csv"),
+        &evaluation::curvature::csv(&curves),
+    )?;
     write_file(&args.out.join("patients.csv"), &evaluation::csv(&rows))?;
     let svg =
         evaluation::distributions_svg(&rows, DEVIATION_TARGETS_MM, FORCE_RMS_TARGET_N, f_max_n)?;
@@ -155,6 +165,10 @@ fn closed_loop(args: &EvaluateArgs, patients: &[SimScenario]) -> Result<()> {
     let secs = wall.elapsed().as_secs_f64();
     let table_end = md.find("\n## Every patient").unwrap_or(md.len());
     println!("{}", &md[..table_end]);
+    let curve_table_end = curvature_md
+        .find("| patient |")
+        .unwrap_or(curvature_md.len());
+    println!("{}", &curvature_md[..curve_table_end]);
     println!(
         "{} scans in {secs:.0} s wall ({:.0} scans per hour); written: {} (patients.md, patients.csv, distributions.svg, success.svg)",
         rows.len(),
@@ -224,7 +238,7 @@ fn manual_comparison(args: &EvaluateArgs, scenarios: &[SimScenario]) -> Result<(
             let truth = r.truth.as_ref().map_or("-".into(), |t| {
                 t.spa_deg
                     .iter()
-                    .map(|v| format!("{v:.1}"))
+                    .map(|v| opt(*v, 1))
                     .collect::<Vec<_>>()
                     .join(" / ")
             });

@@ -4,6 +4,8 @@
 mod coronal;
 mod lamina;
 mod path;
+mod plane;
+mod spa;
 mod volume;
 
 pub use coronal::{Coronal, coronal_projection};
@@ -11,4 +13,6 @@ pub use lamina::{LaminaPair, LaminaParams, lamina_cover, lamina_curves, lamina_p
 pub use path::{
     MeasuredCurve, PathPoint, PathRecorder, curves_of_angles, measure_curves, smooth_path,
 };
+pub use plane::CoronalPlane;
+pub use spa::{FittedStep, SpaCurve, SpaParams, SpaResult, fit_range, spa_curves, spa_curves_within};
 pub use volume::{Compounding, Volume, VolumeRecorder};

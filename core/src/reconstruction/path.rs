@@ -17,8 +17,12 @@ pub struct PathPoint {
     pub init: [f64; 3],
     /// Position in the robot base frame (m).
     pub base: [f64; 3],
+    /// The probe's lateral axis (the image's u direction) in the base frame.
+    pub lateral_base: [f64; 3],
     /// Detection confidence.
     pub confidence: f64,
+    /// The level the perception had counted to at this frame.
+    pub level: crate::anatomy::VertebraLevel,
 }
 
 /// Collects the path during a scan (a [`ScanObserver`]).
@@ -26,6 +30,7 @@ pub struct PathPoint {
 pub struct PathRecorder {
     geometry: ProbeGeometry,
     init_from_base: Option<Isometry3<f64>>,
+    level: crate::anatomy::VertebraLevel,
     /// The points, in frame order.
     pub points: Vec<PathPoint>,
 }
@@ -36,6 +41,7 @@ impl PathRecorder {
         Self {
             geometry,
             init_from_base: None,
+            level: crate::anatomy::VertebraLevel::S1,
             points: Vec::new(),
         }
     }
@@ -47,6 +53,9 @@ impl PathRecorder {
 }
 
 impl ScanObserver for PathRecorder {
+    fn on_cycle(&mut self, r: &crate::controller::CycleRecord) {
+        self.level = r.level;
+    }
     fn on_frame(&mut self, f: &FrameRecord<'_>) {
         let init = *self
             .init_from_base
@@ -57,11 +66,14 @@ impl ScanObserver for PathRecorder {
         let Some(d) = f.detection else { return };
         let base = f.arm.base_from_tcp * self.geometry.tcp_from_image(d.u_px, d.v_px);
         let i: Point3<f64> = init * base;
+        let lateral = f.arm.base_from_tcp.rotation * nalgebra::Vector3::x();
         self.points.push(PathPoint {
             t: f.frame.t,
             init: [i.x, i.y, i.z],
             base: [base.x, base.y, base.z],
+            lateral_base: [lateral.x, lateral.y, lateral.z],
             confidence: d.confidence,
+            level: self.level,
         });
     }
 }

@@ -2,6 +2,7 @@
 //! truth, then aggregated as distributions (median, 95th percentile, worst) per severity
 //! class, with an aborted scan counted as a failure in every aggregate. Simulated.
 
+pub mod curvature;
 mod plots;
 mod summary;
 
@@ -58,6 +59,9 @@ pub struct PatientRow {
     pub sim_time_s: f64,
     /// Wall time (s).
     pub wall_time_s: f64,
+    /// Each true curve's angles.
+    #[serde(skip)]
+    pub curves: Vec<curvature::CurveRow>,
 }
 
 impl PatientRow {
@@ -107,6 +111,7 @@ impl PatientRow {
             reached_top,
             sim_time_s: rep.sim_time_s,
             wall_time_s: rep.wall_time_s,
+            curves: curvature::CurveRow::of_scan(&s.name, r),
         }
     }
 
@@ -137,6 +142,7 @@ impl PatientRow {
             reached_top: false,
             sim_time_s: 0.0,
             wall_time_s: 0.0,
+            curves: Vec::new(),
         }
     }
 }

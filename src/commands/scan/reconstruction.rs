@@ -3,12 +3,12 @@
 use anyhow::{Context, Result, bail};
 use spinetwin_core::config::Scenario;
 use spinetwin_core::reconstruction::{
-    Compounding, LaminaParams, VolumeRecorder, coronal_projection, lamina_cover, lamina_curves,
-    lamina_pairs, smooth_path,
+    Compounding, CoronalPlane, LaminaParams, VolumeRecorder, coronal_projection, lamina_cover,
+    lamina_curves, lamina_pairs, smooth_path,
 };
 use spinetwin_core::report::{LaminaMeasured, match_curves};
 use spinetwin_core::scan_loop::{FrameRecord, ScanObserver};
-use spinetwin_sim::scan::{PATH_SIGMA, SimScanResult};
+use spinetwin_sim::scan::SimScanResult;
 use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
@@ -21,6 +21,34 @@ pub fn recorder(s: &Scenario, voxel: f64) -> VolumeRecorder {
         spinetwin_core::probe::ProbeGeometry::from(&s.probe),
         crate::localizer_arg::wall,
     )
+}
+
+/// Smoothing of the path drawn on the coronal image (m).
+const PATH_SIGMA: f64 = 0.017;
+
+/// Maps heights along the scan's fitted coronal plane (where the curves are measured) to
+/// the init frame's (where the volume lies), through the path points, which are in both.
+struct PlaneToInit(Vec<(f64, f64)>);
+
+impl PlaneToInit {
+    fn of(path: &[spinetwin_core::reconstruction::PathPoint]) -> Self {
+        let base: Vec<[f64; 3]> = path.iter().map(|p| p.base).collect();
+        let lateral: Vec<[f64; 3]> = path.iter().map(|p| p.lateral_base).collect();
+        let pairs = CoronalPlane::fit(&base, &lateral).map_or(Vec::new(), |plane| {
+            path.iter()
+                .map(|p| (plane.project(p.base).1, p.init[1]))
+                .collect()
+        });
+        Self(pairs)
+    }
+
+    /// The init-frame height of the path point nearest to plane height `y`.
+    fn init_y(&self, y: f64) -> f64 {
+        self.0
+            .iter()
+            .min_by(|a, b| (a.0 - y).abs().total_cmp(&(b.0 - y).abs()))
+            .map_or(y, |p| p.1)
+    }
 }
 
 /// Smallest swing of the lamina tilts that counts as a curve (deg): larger than the
@@ -186,10 +214,17 @@ pub fn write(
     if let Some(m) = result.report.measured.as_mut() {
         // Where truth is known its curves, else the curves found on the path, are where
         // an angle is wanted; an angle is given only where the laminae cover the curve.
+        let to_init = PlaneToInit::of(&result.path);
         let ranges: Vec<[f64; 2]> = if m.truth_curve_y_m.is_empty() {
-            m.curves.iter().map(|c| [c.y_lower, c.y_upper]).collect()
+            m.curves
+                .iter()
+                .map(|c| [to_init.init_y(c.curve.y_lower), to_init.init_y(c.curve.y_upper)])
+                .collect()
         } else {
-            m.truth_curve_y_m.clone()
+            m.truth_curve_y_m
+                .iter()
+                .map(|r| [to_init.init_y(r[0]), to_init.init_y(r[1])])
+                .collect()
         };
         let angle_deg: Vec<Option<f64>> = match_curves(&curves, &ranges)
             .into_iter()
@@ -211,8 +246,9 @@ pub fn write(
         });
     }
     if let Some(m) = &result.report.measured {
+        let to_init = PlaneToInit::of(&result.path);
         for c in &m.curves {
-            for y in [c.y_lower, c.y_upper] {
+            for y in [to_init.init_y(c.curve.y_lower), to_init.init_y(c.curve.y_upper)] {
                 if let Some((_, v)) = coronal.pixel_of(vol, 0.0, y) {
                     for u in 0..coronal.width {
                         rgb.put_pixel(u as u32, v as u32, image::Rgb([40, 220, 40]));

@@ -108,9 +108,19 @@ fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
             format!("{:.2} s / {:.2} s", r.contact_lost_s, r.contact_lost_max_s),
         ),
         (
-            "truth Cobb / SPA",
+            "truth Cobb / SPA (same code on the true tips) / SPA (tip chords)",
             r.truth.as_ref().map_or("-".into(), |t| {
-                format!("{:.1?} deg / {:.1?} deg", t.cobb_deg, t.spa_deg)
+                let spa: Vec<String> = t
+                    .spa_deg
+                    .iter()
+                    .map(|a| a.map_or("-".into(), |a| format!("{a:.1}")))
+                    .collect();
+                format!(
+                    "{:.1?} deg / [{}] deg / {:.1?} deg",
+                    t.cobb_deg,
+                    spa.join(", "),
+                    t.spa_geometric_deg
+                )
             }),
         ),
         (
@@ -119,9 +129,28 @@ fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
                 let v: Vec<String> = m
                     .spa_deg
                     .iter()
-                    .map(|a| a.map_or("-".into(), |a| format!("{a:.1}")))
+                    .zip(&m.spa_sd_deg)
+                    .map(|(a, sd)| match (a, sd) {
+                        (Some(a), Some(sd)) => format!("{a:.1} +/- {sd:.1}"),
+                        (Some(a), None) => format!("{a:.1}"),
+                        _ => "-".into(),
+                    })
                     .collect();
                 format!("[{}] deg", v.join(", "))
+            }),
+        ),
+        (
+            "curves found (levels as counted)",
+            r.measured.as_ref().map_or("-".into(), |m| {
+                if m.curves.is_empty() {
+                    "none".into()
+                } else {
+                    m.curves
+                        .iter()
+                        .map(|c| c.label())
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                }
             }),
         ),
         (

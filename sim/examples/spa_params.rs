@@ -1,0 +1,94 @@
+//! Choose the SPA measurement's widths on a cohort: scan each patient once (oracle
+//! localizer), then measure the curvature of the same paths with every setting of a
+//! grid and print the error figures of each. Simulated.
+//!
+//! `cargo run --release -p spinetwin-sim --example spa_params -- SEED N`
+//! (the training cohort is seed 1601; report on another seed).
+
+use rayon::prelude::*;
+use spinetwin_core::reconstruction::SpaParams;
+use spinetwin_core::report::ReportTruth;
+use spinetwin_sim::cohort::clinical_cohort;
+use spinetwin_sim::scan::{measure_curvature, run_sim_scan};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let seed: u64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(1601);
+    let n: usize = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(24);
+    let cohort = clinical_cohort(seed, n);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let runs: Vec<_> = cohort
+        .par_iter()
+        .filter_map(|s| {
+            let r = run_sim_scan(s, &mut ()).ok()?;
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+            eprintln!("{k}/{n} scanned");
+            let truth = r.report.truth.clone()?;
+            r.report
+                .completed
+                .then(|| (s.name.clone(), s.patient.curve.clone(), r.path, r.tips_base, truth))
+        })
+        .collect();
+    println!(
+        "seed {seed}: {} of {n} scans completed; errors against the same code on the true tips",
+        runs.len()
+    );
+    println!("fine_mm coarse_mm floor_deg | curves measured | bias mean_abs max_abs | within_2sd");
+    for fine in [0.012, 0.017, 0.022] {
+        for coarse in [0.025, 0.035, 0.05] {
+            for floor in [1.0, 2.0, 3.0] {
+                let params = SpaParams {
+                    fine_sigma_m: fine,
+                    coarse_sigma_m: coarse,
+                    min_persistence_deg: floor,
+                    ..SpaParams::default()
+                };
+                let mut errors = Vec::new();
+                let mut within = 0usize;
+                let mut curves = 0usize;
+                for (_, c, path, tips, truth) in &runs {
+                    let t = ReportTruth { ..truth.clone() };
+                    let (m, t) = measure_curvature(path, tips, c, t, &params);
+                    curves += c.len();
+                    for k in 0..c.len() {
+                        if let (Some(a), Some(b)) = (m.spa_deg[k], t.spa_deg[k]) {
+                            errors.push(a - b);
+                            if (a - b).abs() <= 2.0 * m.spa_sd_deg[k].unwrap_or(0.0) {
+                                within += 1;
+                            }
+                        }
+                    }
+                }
+                let ne = errors.len().max(1) as f64;
+                let bias = errors.iter().sum::<f64>() / ne;
+                let mae = errors.iter().map(|e| e.abs()).sum::<f64>() / ne;
+                let max = errors.iter().map(|e| e.abs()).fold(0.0, f64::max);
+                println!(
+                    "{:5.0} {:5.0} {:4.1} | {curves} {} | {bias:+.2} {mae:.2} {max:.2} | {:.0} %",
+                    fine * 1e3,
+                    coarse * 1e3,
+                    floor,
+                    errors.len(),
+                    100.0 * within as f64 / ne
+                );
+            }
+        }
+    }
+    // The worst curves at the default setting.
+    let params = SpaParams::default();
+    for (name, c, path, tips, truth) in &runs {
+        let (m, t) = measure_curvature(path, tips, c, truth.clone(), &params);
+        for k in 0..c.len() {
+            if let (Some(a), Some(b)) = (m.spa_deg[k], t.spa_deg[k])
+                && (a - b).abs() > 1.5
+            {
+                println!(
+                    "{name} curve {k}: Cobb {:.1} measured {a:.1} truth {b:.1} ({} found, {} on tips)",
+                    truth.cobb_deg[k],
+                    m.curves.len(),
+                    t.curves.len()
+                );
+            }
+        }
+    }
+}
