@@ -201,6 +201,19 @@ pub fn typical_level_at(arc: f64, height_m: f64) -> VertebraLevel {
         .unwrap_or(VertebraLevel::S1)
 }
 
+/// The typical climb from each level to the next (m, S1 first; the last repeats the one
+/// below it), for a patient of `height_m`.
+pub fn typical_spacings(height_m: f64) -> Vec<f64> {
+    let arc: Vec<f64> = VertebraLevel::all()
+        .map(|l| typical_arc_from_s1(l, height_m))
+        .collect();
+    let mut s: Vec<f64> = arc.windows(2).map(|w| w[1] - w[0]).collect();
+    if let Some(&last) = s.last() {
+        s.push(last);
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

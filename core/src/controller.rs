@@ -2,7 +2,7 @@
 //! into one TCP twist. It has no devices and no clock: the loop in
 //! [`crate::scan_loop`] (or a test) feeds it time, arm state, wrenches and detections.
 
-use crate::anatomy::{SpineRegion, VertebraLevel};
+use crate::anatomy::{SpineRegion, VertebraLevel, typical_spacings};
 use crate::config::{RegionSetting, Scenario};
 use crate::control::{
     Climb, ForceLimit, ForcePid, LateralServo, MomentRotation, MovingAverage, RegionSchedule,
@@ -212,7 +212,9 @@ impl ScanController {
                 VertebraLevel::S1,
                 g.kalman.threshold,
                 s.min_level_spacing_mm * 1e-3,
-            ),
+            )
+            .with_depth_drop(s.level_depth_drop_mm * 1e-3)
+            .with_prior(typical_spacings(scenario.patient.height_m)),
             heading: PathHeading::new(g.yaw.window_mm * 1e-3),
             procedure: Procedure::new(ProcedureLimits::from_scenario(scenario)),
             init_from_base: None,
@@ -275,7 +277,8 @@ impl ScanController {
             .observe(t, detection, &arm.base_from_tcp, &self.geometry);
         let init_from_tcp = self.init_from_tcp(arm);
         let confidence = detection.map_or(0.0, |d| d.confidence);
-        self.levels.observe(confidence, self.climbed);
+        let depth = detection.map(|d| self.geometry.tcp_from_image(d.u_px, d.v_px).z);
+        self.levels.observe_depth(confidence, depth, self.climbed);
         match detection.and_then(|d| d.region) {
             Some(p) => {
                 let (class, prob) = p.argmax();

@@ -6,7 +6,7 @@ use crate::scan_loop::ScanOutcome;
 use serde::Serialize;
 
 /// Ground truth of the patient, where the backend knows it (simulation).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct ReportTruth {
     /// Cobb angle of each curve, measured on the generated geometry (deg).
     pub cobb_deg: Vec<f64>,

@@ -15,27 +15,78 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let seed: u64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(1601);
     let n: usize = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(24);
-    let cohort = clinical_cohort(seed, n);
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let runs: Vec<_> = cohort
-        .par_iter()
-        .filter_map(|s| {
-            let r = run_sim_scan(s, &mut ()).ok()?;
-            let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
-            eprintln!("{k}/{n} scanned");
-            let truth = r.report.truth.clone()?;
-            r.report
-                .completed
-                .then(|| (s.name.clone(), s.patient.curve.clone(), r.path, r.tips_base, truth))
-        })
-        .collect();
+    type Run = (
+        String,
+        Vec<spinetwin_core::config::Curve>,
+        Vec<spinetwin_core::reconstruction::PathPoint>,
+        Vec<[f64; 3]>,
+        ReportTruth,
+    );
+    // The scans are cached: the sweep below is what changes between runs.
+    let cache = std::env::temp_dir().join(format!("spinetwin-spa-runs-{seed}-{n}.json"));
+    let cached: Option<Vec<Run>> = std::fs::read(&cache)
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok());
+    let runs: Vec<Run> = match cached {
+        Some(r) => r,
+        None => {
+            let cohort = clinical_cohort(seed, n);
+            let done = std::sync::atomic::AtomicUsize::new(0);
+            let runs: Vec<Run> = cohort
+                .par_iter()
+                .filter_map(|s| {
+                    let r = run_sim_scan(s, &mut ()).ok()?;
+                    let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+                    eprintln!("{k}/{n} scanned");
+                    let truth = r.report.truth.clone()?;
+                    r.report.completed.then(|| {
+                        (
+                            s.name.clone(),
+                            s.patient.curve.clone(),
+                            r.path,
+                            r.tips_base,
+                            truth,
+                        )
+                    })
+                })
+                .collect();
+            if let Ok(text) = serde_json::to_vec(&runs) {
+                let _ = std::fs::write(&cache, text);
+            }
+            runs
+        }
+    };
+    if let Ok(name) = std::env::var("SPA_DEBUG") {
+        for (nm, c, path, tips, truth) in &runs {
+            if *nm != name {
+                continue;
+            }
+            let (m, t) = measure_curvature(path, tips, c, truth.clone(), &SpaParams::default());
+            println!(
+                "measured {:?}\ntruth {:?}\nranges {:?}",
+                m.curves, t.curves, m.truth_curve_y_m
+            );
+            let base: Vec<[f64; 3]> = path.iter().map(|p| p.base).collect();
+            let lat: Vec<[f64; 3]> = path.iter().map(|p| p.lateral_base).collect();
+            let plane = spinetwin_core::reconstruction::CoronalPlane::fit(&base, &lat).unwrap();
+            for b in tips {
+                let (x, y) = plane.project(*b);
+                println!("tip {y:.4} {x:.4}");
+            }
+            for (k, p) in path.iter().enumerate().step_by(5) {
+                let (x, y) = plane.project(p.base);
+                println!("pt {k} {y:.4} {x:.4} {:.2}", p.confidence);
+            }
+        }
+        return;
+    }
     println!(
         "seed {seed}: {} of {n} scans completed; errors against the same code on the true tips",
         runs.len()
     );
     println!("fine_mm coarse_mm floor_deg | curves measured | bias mean_abs max_abs | within_2sd");
-    for fine in [0.012, 0.017, 0.022] {
-        for coarse in [0.025, 0.035, 0.05] {
+    for fine in [0.012, 0.017, 0.022, 0.027] {
+        for coarse in [0.02, 0.025, 0.035] {
             for floor in [1.0, 2.0, 3.0] {
                 let params = SpaParams {
                     fine_sigma_m: fine,

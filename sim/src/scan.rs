@@ -14,8 +14,8 @@ use spinetwin_core::localizer::Localizer;
 use spinetwin_core::pilot::Pilot;
 use spinetwin_core::probe::ProbeGeometry;
 use spinetwin_core::reconstruction::{
-    CoronalPlane, PathRecorder, SpaCurve, SpaParams, fit_range, smooth_path, spa_curves,
-    spa_curves_within,
+    CoronalPlane, PathRecorder, SpaCurve, SpaParams, fit_range, polyline_samples, smooth_path,
+    spa_curves, spa_curves_within,
 };
 use spinetwin_core::report::{
     Measured, ReportContext, ReportTruth, ReportedCurve, ScanReport, match_ranges,
@@ -110,10 +110,7 @@ impl ScanObserver for Levels {
 pub const PATH_CHECK_SIGMA: f64 = 0.006;
 
 /// The counted level at `y` along the plane: that of the path point nearest in `y`.
-fn level_at(
-    ys: &[(f64, VertebraLevel)],
-    y: f64,
-) -> Option<VertebraLevel> {
+fn level_at(ys: &[(f64, VertebraLevel)], y: f64) -> Option<VertebraLevel> {
     ys.iter()
         .min_by(|a, b| (a.0 - y).abs().total_cmp(&(b.0 - y).abs()))
         .map(|p| p.1)
@@ -169,8 +166,19 @@ pub fn measure_curvature(
     // True tips in the same plane (the patient at rest; breathing moves it by
     // millimetres along the probe axis, which does not change lateral positions).
     let tips: Vec<(f64, f64)> = tips_base.iter().map(|b| plane.project(*b)).collect();
+    // The tips' polyline over the same stretch as the scanned points, so that both fits
+    // see data over the same heights (at an open end, data beyond it would tilt one).
+    let (lo, hi) = pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.1), b.max(p.1))
+        });
+    let tip_line: Vec<(f64, f64)> = polyline_samples(&tips, 0.001)
+        .into_iter()
+        .filter(|p| p.1 >= lo && p.1 <= hi)
+        .collect();
     let truth_found = fit_range(&pts, &params)
-        .map(|(y0, y1)| spa_curves_within(&tips, &params, y0, y1))
+        .map(|(y0, y1)| spa_curves_within(&tip_line, &params, y0, y1))
         .unwrap_or_default();
     let fine = smooth_path(&pts, 0.001, PATH_CHECK_SIGMA);
     let x_at = |y: f64| {

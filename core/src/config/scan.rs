@@ -84,6 +84,9 @@ pub struct ScanConfig {
     pub max_duration_s: Option<f64>,
     /// Least travel between two counted vertebrae (mm): shorter passages are flicker.
     pub min_level_spacing_mm: f64,
+    /// A drop of the detected tip depth this large marks the next overlapping thoracic
+    /// process (mm; 0 turns the cue off).
+    pub level_depth_drop_mm: f64,
     /// Abort box around the start pose.
     pub workspace: Workspace,
 }
@@ -116,6 +119,7 @@ impl Default for ScanConfig {
             stop_decel_mm_s2: 200.0,
             max_duration_s: None,
             min_level_spacing_mm: 10.0,
+            level_depth_drop_mm: 6.0,
             workspace: Workspace::default(),
         }
     }

@@ -314,6 +314,7 @@ impl Scenario {
             0.0,
             50.0,
         )?;
+        within("scan.level_depth_drop_mm", s.level_depth_drop_mm, 0.0, 50.0)?;
         range("scan.workspace.x_mm", s.workspace.x_mm)?;
         range("scan.workspace.y_mm", s.workspace.y_mm)?;
         range("scan.workspace.z_mm", s.workspace.z_mm)?;

@@ -14,5 +14,8 @@ pub use path::{
     MeasuredCurve, PathPoint, PathRecorder, curves_of_angles, measure_curves, smooth_path,
 };
 pub use plane::CoronalPlane;
-pub use spa::{FittedStep, SpaCurve, SpaParams, SpaResult, fit_range, spa_curves, spa_curves_within};
+pub use spa::{
+    FittedStep, SpaCurve, SpaParams, SpaResult, fit_range, polyline_samples, spa_curves,
+    spa_curves_within,
+};
 pub use volume::{Compounding, Volume, VolumeRecorder};

@@ -9,7 +9,7 @@ use nalgebra::{Isometry3, Point3};
 use serde::Serialize;
 
 /// One detection placed in space.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct PathPoint {
     /// Frame time (s).
     pub t: f64,

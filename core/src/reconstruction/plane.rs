@@ -36,7 +36,10 @@ impl CoronalPlane {
         if cranial.dot(&(last - first)) < 0.0 {
             cranial = -cranial;
         }
-        let l = lateral.iter().map(|a| Vector3::from(*a)).sum::<Vector3<f64>>();
+        let l = lateral
+            .iter()
+            .map(|a| Vector3::from(*a))
+            .sum::<Vector3<f64>>();
         let l = l - cranial * l.dot(&cranial);
         let norm = l.norm();
         (norm > 1e-9 && cranial.norm() > 0.5).then(|| Self {
@@ -73,7 +76,10 @@ mod tests {
         assert!(plane.cranial.z > 0.99, "{plane:?}");
         let (x0, y0) = plane.project(base[0]);
         let (x1, y1) = plane.project(base[99]);
-        assert!((x1 - x0 - 0.005).abs() < 1e-3 && y1 - y0 > 0.44, "{x0} {x1} {y0} {y1}");
+        assert!(
+            (x1 - x0 - 0.005).abs() < 1e-3 && y1 - y0 > 0.44,
+            "{x0} {x1} {y0} {y1}"
+        );
         assert!(CoronalPlane::fit(&base[..2], &lateral).is_none());
     }
 }

@@ -4,6 +4,9 @@
 //! The same function measures the scanned path and the true tips, so that the error
 //! between the two measures the scan, not two definitions.
 //!
+//! 0. **Even design.** The points are averaged in bins of [`SpaParams::bin_m`] along the
+//!    spine, so that where the scan lingered does not weigh more; the true tips are
+//!    first joined into their polyline and sampled as densely ([`polyline_samples`]).
 //! 1. **Fine tangent.** A local-linear Gaussian-kernel fit of `x(y)` (width
 //!    [`SpaParams::fine_sigma_m`]) gives the lateral position and the slope at every grid
 //!    step; the tangent angle is `atan(slope)`. A local-linear fit follows a trend through
@@ -39,15 +42,21 @@ pub struct SpaParams {
     pub min_persistence_deg: f64,
     /// Grid step along the spine (m).
     pub step_m: f64,
+    /// Width of the bins the points are averaged in before the fit (m).
+    pub bin_m: f64,
 }
 
+/// The defaults were chosen on the training cohort (seed 1601, 24 patients, oracle
+/// localizer) by `cargo run --release -p spinetwin-sim --example spa_params -- 1601 24`,
+/// from a grid of fine 12-27 mm, coarse 20-35 mm and floor 1-3 deg.
 impl Default for SpaParams {
     fn default() -> Self {
         Self {
             fine_sigma_m: 0.017,
-            coarse_sigma_m: 0.035,
-            min_persistence_deg: 2.0,
+            coarse_sigma_m: 0.025,
+            min_persistence_deg: 1.0,
             step_m: 0.001,
+            bin_m: 0.002,
         }
     }
 }
@@ -70,7 +79,7 @@ pub struct FittedStep {
 }
 
 /// One curve found on the path.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct SpaCurve {
     /// Where the lower end (the most tilted point below the apex) lies (m).
     pub y_lower: f64,
@@ -100,6 +109,62 @@ pub struct SpaResult {
     pub curves: Vec<SpaCurve>,
     /// Standard deviation of the points about the fit (m).
     pub residual_sd_m: f64,
+}
+
+/// The points averaged in bins of `bin` along y (m), caudal first: a scan lingers where
+/// the climb slows, and a fit would weigh those stretches more than the rest; binned, the
+/// scanned path and the true tips' polyline have the same even design.
+fn binned(points: &[(f64, f64)], bin: f64) -> Vec<(f64, f64)> {
+    let mut pts: Vec<(f64, f64)> = points
+        .iter()
+        .copied()
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect();
+    pts.sort_by(|a, b| a.1.total_cmp(&b.1));
+    if !(bin > 0.0) {
+        return pts;
+    }
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    let mut acc: Option<(i64, f64, f64, usize)> = None;
+    for (x, y) in pts {
+        let k = (y / bin).floor() as i64;
+        match acc {
+            Some((kb, sx, sy, n)) if kb == k => acc = Some((kb, sx + x, sy + y, n + 1)),
+            _ => {
+                if let Some((_, sx, sy, n)) = acc {
+                    out.push((sx / n as f64, sy / n as f64));
+                }
+                acc = Some((k, x, y, 1));
+            }
+        }
+    }
+    if let Some((_, sx, sy, n)) = acc {
+        out.push((sx / n as f64, sy / n as f64));
+    }
+    out
+}
+
+/// Points every `step` (m) along y on the polyline through `tips` (x, y; any order):
+/// the true spinous-process tips, joined by the chords between neighbours, as dense as a
+/// scanned path. Tips at the same height are averaged.
+pub fn polyline_samples(tips: &[(f64, f64)], step: f64) -> Vec<(f64, f64)> {
+    let t = binned(tips, 1e-4);
+    let (Some(first), Some(last)) = (t.first(), t.last()) else {
+        return Vec::new();
+    };
+    if !(step > 0.0) || t.len() < 2 {
+        return t;
+    }
+    let n = ((last.1 - first.1) / step).floor() as usize + 1;
+    (0..n)
+        .map(|k| {
+            let y = first.1 + k as f64 * step;
+            let i = t.partition_point(|p| p.1 <= y).clamp(1, t.len() - 1);
+            let (a, b) = (t[i - 1], t[i]);
+            let f = ((y - a.1) / (b.1 - a.1)).clamp(0.0, 1.0);
+            (a.0 + f * (b.0 - a.0), y)
+        })
+        .collect()
 }
 
 /// Local-linear fit at `y` over `points` (x, y): position, slope and the slope's
@@ -323,12 +388,7 @@ pub fn spa_curves(points: &[(f64, f64)], params: &SpaParams) -> SpaResult {
 /// As [`spa_curves`], with the fit evaluated from `y0` to `y1` only (m): the true tips are
 /// measured over the stretch the scan covered, with the tips beyond it still in the fit.
 pub fn spa_curves_within(points: &[(f64, f64)], params: &SpaParams, y0: f64, y1: f64) -> SpaResult {
-    let mut pts: Vec<(f64, f64)> = points
-        .iter()
-        .copied()
-        .filter(|p| p.0.is_finite() && p.1.is_finite())
-        .collect();
-    pts.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let pts = binned(points, params.bin_m);
     let sigma = params.fine_sigma_m;
     if !(sigma > 0.0 && params.step_m > 0.0 && params.coarse_sigma_m > 0.0) || y1 <= y0 {
         return SpaResult::default();

@@ -1,11 +1,28 @@
 use crate::anatomy::VertebraLevel;
+use std::collections::VecDeque;
 
-/// Counts vertebrae as the probe climbs, from the alternation of confident detections
-/// (a spinous process in the image) and gaps, starting at S1.
+/// Frames whose median depth is compared: a misread lasting up to two frames is not a tip.
+const DEPTH_WINDOW: usize = 5;
+/// Typical spacings without a cue after which the prior counts a level.
+const PRIOR_FACTOR: f64 = 2.0;
+
+/// Counts vertebrae as the probe climbs, starting at S1, from three cues:
 ///
-/// A passage starts after `frames_in` confident frames in a row and ends after
-/// `frames_out` unconfident ones; a new passage counts as the next level up when the
-/// probe has climbed at least `min_spacing` since the last counted one.
+/// - **Passages.** Confident detections (a spinous process in the image) after a gap: a
+///   passage starts after `frames_in` confident frames in a row and ends after
+///   `frames_out` unconfident ones. The lumbar processes are apart; this is their cue.
+/// - **Depth drops** ([`LevelCounter::with_depth_drop`]). The thoracic processes overlap
+///   without gaps, but each slopes down toward its tip: climbing along one, its surface
+///   deepens, and the next one's tip appears shallower at once. A drop of the detected
+///   depth (median of five frames) by `drop` below the deepest since the last count is
+///   the next level's tip.
+/// - **The length prior** ([`LevelCounter::with_prior`]). Where neither cue came for two
+///   typical spacings of the current level, one level is counted there (the scan report
+///   says how many levels were counted this way).
+///
+/// A cue counts as the next level up only when the probe has climbed at least
+/// `min_spacing`, and half the typical spacing where the prior is given, since the last
+/// counted one.
 #[derive(Clone, Debug)]
 pub struct LevelCounter {
     level: VertebraLevel,
@@ -17,6 +34,11 @@ pub struct LevelCounter {
     run: u32,
     seen_first: bool,
     last_count_at: f64,
+    drop: Option<f64>,
+    depths: VecDeque<f64>,
+    deepest: f64,
+    spacing: Option<Vec<f64>>,
+    by_prior: u32,
 }
 
 impl LevelCounter {
@@ -32,7 +54,25 @@ impl LevelCounter {
             run: 0,
             seen_first: false,
             last_count_at: f64::NEG_INFINITY,
+            drop: None,
+            depths: VecDeque::new(),
+            deepest: f64::NEG_INFINITY,
+            spacing: None,
+            by_prior: 0,
         }
+    }
+
+    /// Also count a drop of the detected depth by `drop` (m) as the next level's tip.
+    pub fn with_depth_drop(mut self, drop: f64) -> Self {
+        self.drop = (drop > 0.0).then_some(drop);
+        self
+    }
+
+    /// The typical climb from each level to the next (m, S1 first): gates the cues at
+    /// half of it, and counts a level where no cue came for two of it.
+    pub fn with_prior(mut self, spacing: Vec<f64>) -> Self {
+        self.spacing = Some(spacing);
+        self
     }
 
     /// The level the probe is at.
@@ -40,10 +80,70 @@ impl LevelCounter {
         self.level
     }
 
+    /// Levels counted by the length prior, without a cue.
+    pub fn counted_by_prior(&self) -> u32 {
+        self.by_prior
+    }
+
+    fn typical_spacing(&self) -> Option<f64> {
+        self.spacing
+            .as_ref()
+            .and_then(|s| s.get(self.level.index()).copied())
+            .filter(|s| *s > 0.0)
+    }
+
+    fn gate(&self) -> f64 {
+        self.typical_spacing()
+            .map_or(self.min_spacing, |s| self.min_spacing.max(0.5 * s))
+    }
+
+    /// Count the next level at `at` (m climbed), if there is one.
+    fn count(&mut self, at: f64) -> Option<VertebraLevel> {
+        self.last_count_at = at;
+        self.level = self.level.above()?;
+        Some(self.level)
+    }
+
     /// One frame: the detection confidence and the climbed distance (m). Returns the new
     /// level when this frame counted one.
     pub fn observe(&mut self, confidence: f64, climbed: f64) -> Option<VertebraLevel> {
+        self.observe_depth(confidence, None, climbed)
+    }
+
+    /// One frame with the detected depth of the tip (m below the probe face), where
+    /// there is a detection.
+    pub fn observe_depth(
+        &mut self,
+        confidence: f64,
+        depth: Option<f64>,
+        climbed: f64,
+    ) -> Option<VertebraLevel> {
+        if self.seen_first
+            && let Some(s) = self.typical_spacing()
+            && climbed - self.last_count_at >= PRIOR_FACTOR * s
+        {
+            self.by_prior += 1;
+            self.depths.clear();
+            self.deepest = f64::NEG_INFINITY;
+            return self.count(climbed);
+        }
         let confident = confidence > self.threshold;
+        if let (true, Some(d), Some(drop)) = (confident && self.inside, depth, self.drop) {
+            self.depths.push_back(d);
+            if self.depths.len() > DEPTH_WINDOW {
+                self.depths.pop_front();
+            }
+            if self.depths.len() == DEPTH_WINDOW {
+                let mut v: Vec<f64> = self.depths.iter().copied().collect();
+                v.sort_by(f64::total_cmp);
+                let median = v[DEPTH_WINDOW / 2];
+                if self.deepest - median >= drop && climbed - self.last_count_at >= self.gate() {
+                    self.deepest = median;
+                    return self.count(climbed);
+                }
+                self.deepest = self.deepest.max(median);
+            }
+        }
         if confident == self.inside {
             self.run = 0;
             return None;
@@ -59,6 +159,8 @@ impl LevelCounter {
         }
         self.run = 0;
         self.inside = confident;
+        self.depths.clear();
+        self.deepest = f64::NEG_INFINITY;
         if !confident {
             return None;
         }
@@ -67,12 +169,10 @@ impl LevelCounter {
             self.last_count_at = climbed;
             return None;
         }
-        if climbed - self.last_count_at < self.min_spacing {
+        if climbed - self.last_count_at < self.gate() {
             return None;
         }
-        self.last_count_at = climbed;
-        self.level = self.level.above()?;
-        Some(self.level)
+        self.count(climbed)
     }
 }
 
@@ -120,6 +220,43 @@ mod tests {
         let mut c = LevelCounter::new(VertebraLevel::S1, 0.5, 0.010);
         let counted = run(&mut c, 7, 4, 4, 0.0005);
         assert_eq!(counted.len(), 2, "{counted:?}");
+    }
+
+    #[test]
+    fn counts_overlapping_processes_by_their_depth_drops() {
+        // No gaps: each process deepens from 5 to 20 mm over 25 mm of climb, then the
+        // next tip appears at 5 mm. Passages alone count nothing here.
+        let depth = |y: f64| 0.005 + 0.015 * ((y / 0.025).fract());
+        let mut plain = LevelCounter::new(VertebraLevel::S1, 0.5, 0.010);
+        let mut drops = LevelCounter::new(VertebraLevel::S1, 0.5, 0.010).with_depth_drop(0.006);
+        // A gap first, so that the passage starts.
+        for k in 0..4 {
+            plain.observe_depth(0.1, None, k as f64 * 0.001);
+            drops.observe_depth(0.1, None, k as f64 * 0.001);
+        }
+        for k in 0..200 {
+            let y = 0.004 + k as f64 * 0.0005;
+            plain.observe_depth(0.9, Some(depth(y)), y);
+            drops.observe_depth(0.9, Some(depth(y)), y);
+        }
+        assert_eq!(plain.level(), VertebraLevel::S1);
+        // 100 mm climbed over four tips after the first.
+        assert_eq!(drops.level().index(), 4, "{:?}", drops.level());
+        assert_eq!(drops.counted_by_prior(), 0);
+    }
+
+    #[test]
+    fn the_prior_counts_where_no_cue_comes() {
+        let mut c = LevelCounter::new(VertebraLevel::S1, 0.5, 0.010).with_prior(vec![0.03; 18]);
+        c.observe(0.9, 0.0);
+        c.observe(0.9, 0.0005);
+        // One long passage of 190 mm: a level is counted 60 mm past the last (at 60,
+        // 120 and 180 mm).
+        for k in 0..380 {
+            c.observe(0.9, 0.001 + k as f64 * 0.0005);
+        }
+        assert_eq!(c.level().index(), 3, "{:?}", c.level());
+        assert_eq!(c.counted_by_prior(), 3);
     }
 
     #[test]

@@ -218,7 +218,12 @@ pub fn write(
         let ranges: Vec<[f64; 2]> = if m.truth_curve_y_m.is_empty() {
             m.curves
                 .iter()
-                .map(|c| [to_init.init_y(c.curve.y_lower), to_init.init_y(c.curve.y_upper)])
+                .map(|c| {
+                    [
+                        to_init.init_y(c.curve.y_lower),
+                        to_init.init_y(c.curve.y_upper),
+                    ]
+                })
                 .collect()
         } else {
             m.truth_curve_y_m
@@ -248,7 +253,10 @@ pub fn write(
     if let Some(m) = &result.report.measured {
         let to_init = PlaneToInit::of(&result.path);
         for c in &m.curves {
-            for y in [to_init.init_y(c.curve.y_lower), to_init.init_y(c.curve.y_upper)] {
+            for y in [
+                to_init.init_y(c.curve.y_lower),
+                to_init.init_y(c.curve.y_upper),
+            ] {
                 if let Some((_, v)) = coronal.pixel_of(vol, 0.0, y) {
                     for u in 0..coronal.width {
                         rgb.put_pixel(u as u32, v as u32, image::Rgb([40, 220, 40]));

@@ -58,7 +58,12 @@ fn one_tip_per_vertebra_gives_the_same_angles_as_the_dense_path() {
     let dense = spa_curves(&path_of(s_theta, 0.0005), &SpaParams::default());
     let sparse_pts: Vec<(f64, f64)> = path_of(s_theta, 0.0005).into_iter().step_by(60).collect();
     let sparse = spa_curves(&sparse_pts, &SpaParams::default());
-    assert_eq!(sparse.curves.len(), dense.curves.len(), "{:?}", sparse.curves);
+    assert_eq!(
+        sparse.curves.len(),
+        dense.curves.len(),
+        "{:?}",
+        sparse.curves
+    );
     for (a, b) in sparse.curves.iter().zip(&dense.curves) {
         assert!((a.angle_deg - b.angle_deg).abs() < 1.0, "{a:?} {b:?}");
     }
@@ -77,7 +82,11 @@ fn a_sub_degree_perturbation_cannot_change_the_number_of_curves() {
     let params = SpaParams::default();
     let reference = spa_curves(&path_of(base, 0.0005), &params);
     assert_eq!(reference.curves.len(), 1, "{:?}", reference.curves);
-    assert!((reference.curves[0].angle_deg - 25.0).abs() < 1.5, "{:?}", reference.curves);
+    assert!(
+        (reference.curves[0].angle_deg - 25.0).abs() < 1.5,
+        "{:?}",
+        reference.curves
+    );
     let mut rng = Lcg(17);
     let mut hysteresis_counts = std::collections::BTreeSet::new();
     for trial in 0..60 {
@@ -85,9 +94,8 @@ fn a_sub_degree_perturbation_cannot_change_the_number_of_curves() {
         let amp = 0.9 * rng.next();
         let wavelength = 0.02 + 0.23 * rng.next();
         let phase = 6.3 * rng.next();
-        let theta = |y: f64| {
-            base(y) + amp * (2.0 * std::f64::consts::PI * y / wavelength + phase).sin()
-        };
+        let theta =
+            |y: f64| base(y) + amp * (2.0 * std::f64::consts::PI * y / wavelength + phase).sin();
         let r = spa_curves(&path_of(theta, 0.0005), &params);
         assert_eq!(
             r.curves.len(),
@@ -117,7 +125,11 @@ fn a_straight_noisy_path_has_no_curve() {
         .collect();
     let r = spa_curves(&pts, &SpaParams::default());
     assert!(r.curves.is_empty(), "{:?}", r.curves);
-    assert!(spa_curves(&pts[..1], &SpaParams::default()).curves.is_empty());
+    assert!(
+        spa_curves(&pts[..1], &SpaParams::default())
+            .curves
+            .is_empty()
+    );
     assert!(spa_curves(&[], &SpaParams::default()).steps.is_empty());
 }
 
