@@ -38,3 +38,4 @@ pub mod scan_loop;
 pub mod session;
 pub mod tracking;
 pub mod truth;
+pub mod zeroing;

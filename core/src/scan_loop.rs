@@ -4,6 +4,7 @@
 use crate::config::Scenario;
 use crate::controller::{Command, CycleRecord, ScanController};
 use crate::gravity::ToolGravity;
+use crate::zeroing::{ZeroingDevices, ZeroingError, zero_out_of_contact};
 use crate::hal::{
     Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, LimitedArm, StopRequest,
     UltrasoundFrame, WrenchSample, error_chain,
@@ -175,6 +176,9 @@ pub struct ScanOutcome {
     pub came_to_rest: bool,
     /// Errors while stopping the arm, if any (the arm may still be moving!).
     pub stop_errors: Vec<String>,
+    /// What zeroing the force sensor out of contact found (`None` where it failed or
+    /// never ran).
+    pub zeroing: Option<crate::zeroing::ZeroingReport>,
 }
 
 impl ScanOutcome {
@@ -390,6 +394,7 @@ pub fn run_piloted(
             ended_at: t0,
             came_to_rest: false,
             stop_errors: Vec::new(),
+            zeroing: None,
         },
         wrenches: Vec::new(),
         frames: Vec::new(),
@@ -399,8 +404,6 @@ pub fn run_piloted(
         Ok(arm) => {
             let tr = lp.pilot.start(t0, &arm);
             lp.note(tr);
-            // The sensor is zeroed below with the tool's weight at this pose.
-            lp.gravity.zeroed_at(&arm.base_from_tcp);
         }
         Err(e) => {
             // Abort before starting: mark started so the abort is logged.
@@ -414,9 +417,40 @@ pub fn run_piloted(
             lp.note(tr);
         }
     }
-    if let Err(e) = lp.devices.force.zero_bias() {
-        lp.device_abort(t0, &e);
+    if !lp.pilot.state().is_terminal() {
+        // Zeroed out of contact, with the tool's weight at the pose of the zero noted.
+        let limits = &scenario.limits;
+        let speed = (scenario.scan.retract_speed_mm_s.min(limits.max_tcp_speed_mm_s)) * 1e-3;
+        let accel = (scenario.scan.stop_decel_mm_s2.min(limits.max_linear_accel_mm_s2)) * 1e-3;
+        let mut z = ZeroingDevices {
+            arm: &mut *lp.devices.arm,
+            force: &mut *lp.devices.force,
+            clock: &mut *lp.devices.clock,
+            gravity: &mut lp.gravity,
+        };
+        match zero_out_of_contact(&mut z, &scenario.scan.zeroing, speed, accel, dt) {
+            Ok(report) => lp.outcome.zeroing = Some(report),
+            Err(e) => {
+                let now = lp.devices.clock.now();
+                let reason = match &e {
+                    ZeroingError::Device(d) => AbortReason::Device {
+                        device: d.device(),
+                        detail: error_chain(&e),
+                    },
+                    _ => AbortReason::NotZeroed {
+                        detail: e.to_string(),
+                    },
+                };
+                let tr = lp.pilot.abort(now, reason);
+                lp.note(tr);
+                if let Err(e) = lp.devices.arm.stop(lp.pilot.stop_decel()) {
+                    lp.outcome.stop_errors.push(error_chain(&e));
+                }
+            }
+        }
     }
+    // The control cycles run from the end of zeroing.
+    let t0 = lp.devices.clock.now();
     let max_cycles = ((scenario.scan.duration_limit_s() + SETTLE_S + 10.0) / dt).ceil() as u64;
     let mut ended_at_cycle: Option<u64> = None;
     let mut rest = RestDetector::default();

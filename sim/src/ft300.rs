@@ -42,6 +42,11 @@ pub fn tcp_from_sensor_wrench(tcp_from_sensor: &Isometry3<f64>, w: &Wrench) -> W
     }
 }
 
+/// How long raw readings are kept for zeroing (s).
+const RECENT_S: f64 = 0.5;
+/// The window a zero is averaged over (s), as on the hardware driver.
+pub const BIAS_WINDOW_S: f64 = 0.2;
+
 /// The simulated sensor and its driver.
 #[derive(Clone, Debug)]
 pub struct Ft300 {
@@ -54,6 +59,8 @@ pub struct Ft300 {
     bias: [f64; 6],
     zero: [f64; 6],
     last_raw: Option<Wrench>,
+    /// Raw readings of the last [`RECENT_S`], for zeroing on an averaged window.
+    recent: std::collections::VecDeque<(f64, [f64; 6])>,
     out: Vec<WrenchSample>,
     period: f64,
     next_t: f64,
@@ -97,6 +104,7 @@ impl Ft300 {
             bias,
             zero: [0.0; 6],
             last_raw: None,
+            recent: std::collections::VecDeque::new(),
             out: Vec::new(),
             samples: 0,
         }
@@ -164,6 +172,10 @@ impl Ft300 {
         if self.active(FaultKind::Nan, t).is_some() {
             raw[2] = f64::NAN;
         }
+        self.recent.push_back((t, raw));
+        while self.recent.front().is_some_and(|(t0, _)| *t0 < t - RECENT_S) {
+            self.recent.pop_front();
+        }
         let raw = wrench(raw);
         self.last_raw = Some(raw);
         raw
@@ -187,10 +199,28 @@ impl Ft300 {
         self.out.push(WrenchSample { t, wrench_tcp });
     }
 
-    /// Zero the sensor on a reading taken now (before contact), as the driver does.
+    /// Zero the sensor on a reading taken now (before contact).
     pub fn zero_on(&mut self, t: f64, true_wrench_tcp: &Wrench) {
         self.raw(t, true_wrench_tcp);
         self.zero_bias();
+    }
+
+    /// Zero the sensor at time `t` on the mean of the raw readings of the last
+    /// [`BIAS_WINDOW_S`], as the hardware driver does; on a reading taken now where
+    /// fewer than five came in that window.
+    pub fn zero_on_window(&mut self, t: f64, true_wrench_tcp: &Wrench) {
+        let window: Vec<[f64; 6]> = self
+            .recent
+            .iter()
+            .filter(|(ti, r)| *ti >= t - BIAS_WINDOW_S && r.iter().all(|v| v.is_finite()))
+            .map(|(_, r)| *r)
+            .collect();
+        if window.len() < 5 {
+            self.zero_on(t, true_wrench_tcp);
+            return;
+        }
+        let n = window.len() as f64;
+        self.zero = std::array::from_fn(|i| window.iter().map(|w| w[i]).sum::<f64>() / n);
     }
 
     /// Take the latest raw reading as the zero (before contact).

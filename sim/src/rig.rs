@@ -529,10 +529,11 @@ impl ForceTorqueSensor for SimHandles {
 
     fn zero_bias(&mut self) -> Result<(), DeviceError> {
         let mut r = self.0.borrow_mut();
-        // Zero on a reading of the contact now (clear of the back at the default start
-        // gap; a start in contact zeroes the load away, as a real sensor would).
+        // Zero on the mean of the last readings, as the driver does (the core's loop has
+        // checked that they are flat; a start in contact would zero the load away, as a
+        // real sensor would).
         let (t, w) = (r.t, r.sensed);
-        r.ft.zero_on(t, &w);
+        r.ft.zero_on_window(t, &w);
         Ok(())
     }
 }

@@ -17,7 +17,7 @@ pub use gains::{
 pub use limits::Limits;
 pub use localizer::{LocalizerConfig, LocalizerKind};
 pub use patient::{Breathing, Curve, Patient, RegionPair, Side};
-pub use scan::{ProbeConfig, ScanConfig, Workspace};
+pub use scan::{ProbeConfig, ScanConfig, Workspace, ZeroingConfig};
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;

@@ -89,6 +89,37 @@ pub struct ScanConfig {
     pub level_depth_drop_mm: f64,
     /// Abort box around the start pose.
     pub workspace: Workspace,
+    /// Zeroing the force sensor out of contact.
+    pub zeroing: ZeroingConfig,
+}
+
+/// How the force sensor is zeroed out of contact (`[scan.zeroing]`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ZeroingConfig {
+    /// The window the reading must stay flat over, and is checked over after zeroing (s).
+    pub window_s: f64,
+    /// Largest standard deviation of a force component over the window that counts as
+    /// flat (N): the FT300's noise (about 0.1 N) with margin.
+    pub flat_n: f64,
+    /// How far the probe retracts along its axis when the reading is not flat (mm).
+    pub retract_mm: f64,
+    /// Retracts before the scan is refused.
+    pub max_retracts: u32,
+    /// Largest mean force after zeroing, checked before the approach (N).
+    pub clear_n: f64,
+}
+
+impl Default for ZeroingConfig {
+    fn default() -> Self {
+        Self {
+            window_s: 0.5,
+            flat_n: 0.3,
+            retract_mm: 10.0,
+            max_retracts: 3,
+            clear_n: 0.5,
+        }
+    }
 }
 
 impl Default for ScanConfig {
@@ -121,6 +152,7 @@ impl Default for ScanConfig {
             min_level_spacing_mm: 10.0,
             level_depth_drop_mm: 6.0,
             workspace: Workspace::default(),
+            zeroing: ZeroingConfig::default(),
         }
     }
 }

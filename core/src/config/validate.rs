@@ -315,6 +315,12 @@ impl Scenario {
             50.0,
         )?;
         within("scan.level_depth_drop_mm", s.level_depth_drop_mm, 0.0, 50.0)?;
+        let z = &s.zeroing;
+        within("scan.zeroing.window_s", z.window_s, 0.1, 10.0)?;
+        within("scan.zeroing.flat_n", z.flat_n, 0.01, 5.0)?;
+        within("scan.zeroing.retract_mm", z.retract_mm, 1.0, 50.0)?;
+        within("scan.zeroing.max_retracts", f64::from(z.max_retracts), 0.0, 10.0)?;
+        within("scan.zeroing.clear_n", z.clear_n, 0.05, 5.0)?;
         range("scan.workspace.x_mm", s.workspace.x_mm)?;
         range("scan.workspace.y_mm", s.workspace.y_mm)?;
         range("scan.workspace.z_mm", s.workspace.z_mm)?;

@@ -74,6 +74,11 @@ pub enum AbortReason {
     },
     /// The operator stopped the scan.
     Operator,
+    /// The force sensor could not be zeroed out of contact.
+    NotZeroed {
+        /// Why.
+        detail: String,
+    },
 }
 
 impl fmt::Display for AbortReason {
@@ -126,6 +131,7 @@ impl fmt::Display for AbortReason {
             }
             Self::Device { device, detail } => write!(f, "{device} error: {detail}"),
             Self::Operator => write!(f, "stopped by the operator"),
+            Self::NotZeroed { detail } => write!(f, "force sensor not zeroed: {detail}"),
         }
     }
 }

@@ -1,0 +1,231 @@
+//! Zeroing the force sensor out of contact, on every backend: the reading is watched at
+//! rest for a window and must be flat within the sensor's noise (a probe touching a
+//! breathing back reads a load that moves); where it is not, the probe retracts along
+//! its axis and the watch starts again. The sensor is then zeroed on its averaged window
+//! with the tool's weight at that pose noted (gravity compensation), and the zeroed
+//! reading is checked once more, before the approach, to read nothing but noise.
+
+use crate::config::ZeroingConfig;
+use crate::gravity::ToolGravity;
+use crate::hal::{
+    Arm, Clock, DeviceError, ForceTorqueSensor, SpeedCommand, Twist, WrenchSample,
+};
+use nalgebra::Vector3;
+use serde::Serialize;
+
+/// How flat and how large a window of readings is.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Flatness {
+    /// Samples in the window.
+    pub samples: usize,
+    /// The largest standard deviation of the three force components (N).
+    pub spread_n: f64,
+    /// The mean force's magnitude (N).
+    pub mean_n: f64,
+}
+
+impl Flatness {
+    /// Of `samples` (`None` for fewer than five).
+    pub fn of(samples: &[WrenchSample]) -> Option<Self> {
+        if samples.len() < 5 {
+            return None;
+        }
+        let n = samples.len() as f64;
+        let mean: Vector3<f64> =
+            samples.iter().map(|s| s.wrench_tcp.force).sum::<Vector3<f64>>() / n;
+        let var: Vector3<f64> = samples
+            .iter()
+            .map(|s| (s.wrench_tcp.force - mean).map(|v| v * v))
+            .sum::<Vector3<f64>>()
+            / (n - 1.0);
+        Some(Self {
+            samples: samples.len(),
+            spread_n: var.max().sqrt(),
+            mean_n: mean.norm(),
+        })
+    }
+
+    /// Flat within `flat_n` (N).
+    pub fn is_flat(&self, flat_n: f64) -> bool {
+        self.spread_n <= flat_n
+    }
+}
+
+/// What zeroing found.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ZeroingReport {
+    /// Retracts before the reading was flat.
+    pub retracts: u32,
+    /// Distance retracted in all (mm).
+    pub retracted_mm: f64,
+    /// The window the sensor was zeroed on.
+    pub before: Flatness,
+    /// The check of the zeroed reading before the approach.
+    pub after: Flatness,
+    /// When zeroing ended (s, injected clock).
+    pub ended_at: f64,
+}
+
+/// Why zeroing did not succeed.
+#[derive(Debug, thiserror::Error)]
+pub enum ZeroingError {
+    /// A device failed.
+    #[error("while zeroing the force sensor")]
+    Device(#[source] DeviceError),
+    /// Too few samples came in a window.
+    #[error("{samples} force samples in {window_s} s: too few to tell contact from noise")]
+    TooFewSamples {
+        /// Samples seen.
+        samples: usize,
+        /// The window (s).
+        window_s: f64,
+    },
+    /// The reading never became flat.
+    #[error(
+        "the force reading is not flat (SD {spread_n:.2} N > {flat_n:.2} N) after retracting {retracted_mm:.0} mm: the probe may be touching the patient; not zeroing"
+    )]
+    NotFlat {
+        /// The last window's spread (N).
+        spread_n: f64,
+        /// The limit (N).
+        flat_n: f64,
+        /// Retracted in all (mm).
+        retracted_mm: f64,
+    },
+    /// The zeroed reading was not near zero before the approach.
+    #[error(
+        "after zeroing the sensor reads {mean_n:.2} N (SD {spread_n:.2} N; allowed {clear_n:.2} N): not clear of contact"
+    )]
+    NotClear {
+        /// Mean force (N).
+        mean_n: f64,
+        /// Its spread (N).
+        spread_n: f64,
+        /// The limit (N).
+        clear_n: f64,
+    },
+}
+
+/// The devices zeroing needs.
+pub struct ZeroingDevices<'a, 'b> {
+    /// The arm (at rest; moved only to retract).
+    pub arm: &'a mut dyn Arm,
+    /// The sensor.
+    pub force: &'a mut dyn ForceTorqueSensor,
+    /// The injected clock.
+    pub clock: &'a mut dyn Clock,
+    /// The tool's weight model, noted at the pose of the zero.
+    pub gravity: &'b mut ToolGravity,
+}
+
+/// Watch the sensor for `window_s` from now, stepping the clock by `dt`.
+fn watch(
+    d: &mut ZeroingDevices<'_, '_>,
+    window_s: f64,
+    dt: f64,
+) -> Result<Vec<WrenchSample>, ZeroingError> {
+    let mut out = Vec::new();
+    // What came before the window is not part of it.
+    d.force.poll(&mut out).map_err(ZeroingError::Device)?;
+    out.clear();
+    let start = d.clock.now();
+    let steps = (window_s / dt).ceil().max(1.0) as u64;
+    for k in 1..=steps {
+        d.clock
+            .sleep_until(start + k as f64 * dt)
+            .map_err(ZeroingError::Device)?;
+        d.force.poll(&mut out).map_err(ZeroingError::Device)?;
+    }
+    Ok(out)
+}
+
+fn flatness(samples: &[WrenchSample], window_s: f64) -> Result<Flatness, ZeroingError> {
+    Flatness::of(samples).ok_or(ZeroingError::TooFewSamples {
+        samples: samples.len(),
+        window_s,
+    })
+}
+
+/// Retract `distance` (m) along the probe axis at `speed` (m/s), then stop and settle.
+fn retract(
+    d: &mut ZeroingDevices<'_, '_>,
+    distance: f64,
+    speed: f64,
+    accel: f64,
+    dt: f64,
+) -> Result<(), ZeroingError> {
+    let start = d.clock.now();
+    let moving = distance / speed + speed / accel;
+    let steps = (moving / dt).ceil() as u64;
+    for k in 1..=steps {
+        d.arm.state().map_err(ZeroingError::Device)?;
+        let command = SpeedCommand {
+            twist_tcp: Twist {
+                linear: Vector3::new(0.0, 0.0, -speed),
+                angular: Vector3::zeros(),
+            },
+            linear_accel: accel,
+            angular_accel: 1.0,
+            hold: 2.0 * dt,
+        };
+        d.arm.speed_tcp(&command).map_err(ZeroingError::Device)?;
+        d.clock
+            .sleep_until(start + k as f64 * dt)
+            .map_err(ZeroingError::Device)?;
+    }
+    d.arm.stop(accel).map_err(ZeroingError::Device)?;
+    let settle = d.clock.now() + 2.0 * speed / accel + 0.2;
+    d.clock.sleep_until(settle).map_err(ZeroingError::Device)?;
+    Ok(())
+}
+
+/// Zero the sensor out of contact (see the module's documentation). `speed` and `accel`
+/// bound the retraction (m/s, m/s^2); `dt` is the loop's step (s).
+pub fn zero_out_of_contact(
+    d: &mut ZeroingDevices<'_, '_>,
+    cfg: &ZeroingConfig,
+    speed: f64,
+    accel: f64,
+    dt: f64,
+) -> Result<ZeroingReport, ZeroingError> {
+    let mut retracts = 0;
+    let before = loop {
+        let w = watch(d, cfg.window_s, dt)?;
+        let f = flatness(&w, cfg.window_s)?;
+        if f.is_flat(cfg.flat_n) {
+            break f;
+        }
+        if retracts >= cfg.max_retracts {
+            return Err(ZeroingError::NotFlat {
+                spread_n: f.spread_n,
+                flat_n: cfg.flat_n,
+                retracted_mm: f64::from(retracts) * cfg.retract_mm,
+            });
+        }
+        retract(d, cfg.retract_mm * 1e-3, speed, accel, dt)?;
+        retracts += 1;
+    };
+    let pose = d.arm.state().map_err(ZeroingError::Device)?.base_from_tcp;
+    d.force.zero_bias().map_err(ZeroingError::Device)?;
+    d.gravity.zeroed_at(&pose);
+    let mut w = watch(d, cfg.window_s, dt)?;
+    let now = d.arm.state().map_err(ZeroingError::Device)?.base_from_tcp;
+    for s in &mut w {
+        d.gravity.compensate(s, &now);
+    }
+    let after = flatness(&w, cfg.window_s)?;
+    if after.mean_n > cfg.clear_n || !after.is_flat(cfg.flat_n) {
+        return Err(ZeroingError::NotClear {
+            mean_n: after.mean_n,
+            spread_n: after.spread_n,
+            clear_n: cfg.clear_n,
+        });
+    }
+    Ok(ZeroingReport {
+        retracts,
+        retracted_mm: f64::from(retracts) * cfg.retract_mm,
+        before,
+        after,
+        ended_at: d.clock.now(),
+    })
+}
