@@ -4,7 +4,6 @@
 use crate::config::Scenario;
 use crate::controller::{Command, CycleRecord, ScanController};
 use crate::gravity::ToolGravity;
-use crate::zeroing::{ZeroingDevices, ZeroingError, zero_out_of_contact};
 use crate::hal::{
     Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, LimitedArm, StopRequest,
     UltrasoundFrame, WrenchSample, error_chain,
@@ -14,6 +13,7 @@ use crate::pilot::Pilot;
 use crate::procedure::{AbortReason, ScanState, Transition};
 use crate::tracking::KalmanStep;
 use crate::truth::{FrameTruth, TruthSource};
+use crate::zeroing::{ZeroingDevices, ZeroingError, zero_out_of_contact};
 use serde::Serialize;
 
 /// The devices a scan runs on.
@@ -420,8 +420,16 @@ pub fn run_piloted(
     if !lp.pilot.state().is_terminal() {
         // Zeroed out of contact, with the tool's weight at the pose of the zero noted.
         let limits = &scenario.limits;
-        let speed = (scenario.scan.retract_speed_mm_s.min(limits.max_tcp_speed_mm_s)) * 1e-3;
-        let accel = (scenario.scan.stop_decel_mm_s2.min(limits.max_linear_accel_mm_s2)) * 1e-3;
+        let speed = (scenario
+            .scan
+            .retract_speed_mm_s
+            .min(limits.max_tcp_speed_mm_s))
+            * 1e-3;
+        let accel = (scenario
+            .scan
+            .stop_decel_mm_s2
+            .min(limits.max_linear_accel_mm_s2))
+            * 1e-3;
         let mut z = ZeroingDevices {
             arm: &mut *lp.devices.arm,
             force: &mut *lp.devices.force,

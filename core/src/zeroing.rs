@@ -7,9 +7,7 @@
 
 use crate::config::ZeroingConfig;
 use crate::gravity::ToolGravity;
-use crate::hal::{
-    Arm, Clock, DeviceError, ForceTorqueSensor, SpeedCommand, Twist, WrenchSample,
-};
+use crate::hal::{Arm, Clock, DeviceError, ForceTorqueSensor, SpeedCommand, Twist, WrenchSample};
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -31,8 +29,11 @@ impl Flatness {
             return None;
         }
         let n = samples.len() as f64;
-        let mean: Vector3<f64> =
-            samples.iter().map(|s| s.wrench_tcp.force).sum::<Vector3<f64>>() / n;
+        let mean: Vector3<f64> = samples
+            .iter()
+            .map(|s| s.wrench_tcp.force)
+            .sum::<Vector3<f64>>()
+            / n;
         let var: Vector3<f64> = samples
             .iter()
             .map(|s| (s.wrench_tcp.force - mean).map(|v| v * v))

@@ -13,6 +13,10 @@ use spinetwin_sim::scan::{measure_curvature, run_sim_scan};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    // SPA_DENSE measures on the dense path instead of the tips found on it.
+    let tip_choice = std::env::var("SPA_DENSE")
+        .is_err()
+        .then(spinetwin_core::reconstruction::TipParams::default);
     let seed: u64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(1601);
     let n: usize = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(24);
     type Run = (
@@ -23,14 +27,27 @@ fn main() {
         ReportTruth,
     );
     // The scans are cached: the sweep below is what changes between runs.
-    let cache = std::env::temp_dir().join(format!("spinetwin-spa-runs-{seed}-{n}.json"));
+    let cache = std::env::temp_dir().join(format!(
+        "spinetwin-spa-runs-{seed}-{n}{}.json",
+        if std::env::var("SPA_NOISE_FREE").is_ok() {
+            "-exact"
+        } else {
+            ""
+        }
+    ));
     let cached: Option<Vec<Run>> = std::fs::read(&cache)
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok());
     let runs: Vec<Run> = match cached {
         Some(r) => r,
         None => {
-            let cohort = clinical_cohort(seed, n);
+            let mut cohort = clinical_cohort(seed, n);
+            if std::env::var("SPA_NOISE_FREE").is_ok() {
+                for s in &mut cohort {
+                    s.sim.oracle.noise_px = 0.0;
+                    s.sim.oracle.outlier_rate = 0.0;
+                }
+            }
             let done = std::sync::atomic::AtomicUsize::new(0);
             let runs: Vec<Run> = cohort
                 .par_iter()
@@ -61,7 +78,14 @@ fn main() {
             if *nm != name {
                 continue;
             }
-            let (m, t) = measure_curvature(path, tips, c, truth.clone(), &SpaParams::default());
+            let (m, t) = measure_curvature(
+                path,
+                tips,
+                c,
+                truth.clone(),
+                &SpaParams::default(),
+                tip_choice.as_ref(),
+            );
             println!(
                 "measured {:?}\ntruth {:?}\nranges {:?}",
                 m.curves, t.curves, m.truth_curve_y_m
@@ -85,9 +109,9 @@ fn main() {
         runs.len()
     );
     println!("fine_mm coarse_mm floor_deg | curves measured | bias mean_abs max_abs | within_2sd");
-    for fine in [0.012, 0.017, 0.022, 0.027] {
-        for coarse in [0.02, 0.025, 0.035] {
-            for floor in [1.0, 2.0, 3.0] {
+    for fine in [0.027, 0.032, 0.037] {
+        for coarse in [0.02, 0.025] {
+            for floor in [1.0, 2.0, 3.0, 4.0] {
                 let params = SpaParams {
                     fine_sigma_m: fine,
                     coarse_sigma_m: coarse,
@@ -99,7 +123,7 @@ fn main() {
                 let mut curves = 0usize;
                 for (_, c, path, tips, truth) in &runs {
                     let t = ReportTruth { ..truth.clone() };
-                    let (m, t) = measure_curvature(path, tips, c, t, &params);
+                    let (m, t) = measure_curvature(path, tips, c, t, &params, tip_choice.as_ref());
                     curves += c.len();
                     for k in 0..c.len() {
                         if let (Some(a), Some(b)) = (m.spa_deg[k], t.spa_deg[k]) {
@@ -128,7 +152,7 @@ fn main() {
     // The worst curves at the default setting.
     let params = SpaParams::default();
     for (name, c, path, tips, truth) in &runs {
-        let (m, t) = measure_curvature(path, tips, c, truth.clone(), &params);
+        let (m, t) = measure_curvature(path, tips, c, truth.clone(), &params, tip_choice.as_ref());
         for k in 0..c.len() {
             if let (Some(a), Some(b)) = (m.spa_deg[k], t.spa_deg[k])
                 && (a - b).abs() > 1.5

@@ -173,7 +173,11 @@ impl Ft300 {
             raw[2] = f64::NAN;
         }
         self.recent.push_back((t, raw));
-        while self.recent.front().is_some_and(|(t0, _)| *t0 < t - RECENT_S) {
+        while self
+            .recent
+            .front()
+            .is_some_and(|(t0, _)| *t0 < t - RECENT_S)
+        {
             self.recent.pop_front();
         }
         let raw = wrench(raw);

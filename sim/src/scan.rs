@@ -14,8 +14,8 @@ use spinetwin_core::localizer::Localizer;
 use spinetwin_core::pilot::Pilot;
 use spinetwin_core::probe::ProbeGeometry;
 use spinetwin_core::reconstruction::{
-    CoronalPlane, PathRecorder, SpaCurve, SpaParams, fit_range, polyline_samples, smooth_path,
-    spa_curves, spa_curves_within,
+    CoronalPlane, Detected, PathRecorder, SpaCurve, SpaParams, Tip, TipParams, detection_spread,
+    fit_range, polyline_samples, smooth_path, spa_curves, spa_curves_within, vertebra_tips,
 };
 use spinetwin_core::report::{
     Measured, ReportContext, ReportTruth, ReportedCurve, ScanReport, match_ranges,
@@ -129,6 +129,53 @@ fn tips_in_base(rig: &SimRig) -> Vec<[f64; 3]> {
         .collect()
 }
 
+/// Draws of the tips for an angle's SD.
+const TIP_DRAWS: usize = 32;
+
+/// The SD of each curve's angle when every tip moves by its own error: the spread of a
+/// single detection over the square root of the detections that placed it (times 1.25
+/// for their median). Curves are matched to each draw's by overlap.
+fn tip_bootstrap_sd(
+    tips: &[Tip],
+    curves: &[SpaCurve],
+    spread: f64,
+    params: &SpaParams,
+    y0: f64,
+    y1: f64,
+) -> Vec<f64> {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(tips.len() as u64);
+    let spans: Vec<[f64; 2]> = curves.iter().map(|c| [c.y_lower, c.y_upper]).collect();
+    let mut angles: Vec<Vec<f64>> = vec![Vec::new(); curves.len()];
+    for _ in 0..TIP_DRAWS {
+        let drawn: Vec<(f64, f64)> = tips
+            .iter()
+            .map(|t| {
+                let sd = 1.25 * spread / (t.detections.max(1) as f64).sqrt();
+                let z: f64 = rng.sample(rand_distr::StandardNormal);
+                (t.x + sd * z, t.y)
+            })
+            .collect();
+        let r = spa_curves_within(&polyline_samples(&drawn, 0.001), params, y0, y1);
+        let theirs: Vec<[f64; 2]> = r.curves.iter().map(|c| [c.y_lower, c.y_upper]).collect();
+        for (k, m) in match_ranges(&theirs, &spans).into_iter().enumerate() {
+            if let Some(i) = m {
+                angles[k].push(r.curves[i].angle_deg);
+            }
+        }
+    }
+    angles
+        .iter()
+        .map(|a| {
+            if a.len() < 2 {
+                return 0.0;
+            }
+            let m = a.iter().sum::<f64>() / a.len() as f64;
+            (a.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (a.len() - 1) as f64).sqrt()
+        })
+        .collect()
+}
+
 /// Measure the curvature on a scan's path (`points`), and the truth by the same code on
 /// the true tips (`tips_base`, S1 first, base frame) over the stretch the scan covered.
 /// `truth` comes with its Cobb and geometric SPA; its SPA by the measuring code is
@@ -139,6 +186,7 @@ pub fn measure_curvature(
     curves: &[spinetwin_core::config::Curve],
     mut truth: ReportTruth,
     params: &SpaParams,
+    tips_params: Option<&TipParams>,
 ) -> (Measured, ReportTruth) {
     let params = *params;
     truth.spa_deg = vec![None; curves.len()];
@@ -156,13 +204,40 @@ pub fn measure_curvature(
         };
         return (measured, truth);
     };
-    let pts: Vec<(f64, f64)> = base.iter().map(|b| plane.project(*b)).collect();
-    let levels: Vec<(f64, VertebraLevel)> = pts
+    let dense: Vec<(f64, f64)> = base.iter().map(|b| plane.project(*b)).collect();
+    let detected: Vec<Detected> = dense
+        .iter()
+        .zip(points)
+        .map(|(&(x, y), p)| Detected {
+            x,
+            y,
+            depth: p.depth_m,
+        })
+        .collect();
+    let found_tips: Vec<Tip> = tips_params.map_or(Vec::new(), |tp| vertebra_tips(&detected, tp));
+    let pts: Vec<(f64, f64)> = match tips_params {
+        Some(_) => polyline_samples(
+            &found_tips.iter().map(|t| (t.x, t.y)).collect::<Vec<_>>(),
+            0.001,
+        ),
+        None => dense.clone(),
+    };
+    let levels: Vec<(f64, VertebraLevel)> = dense
         .iter()
         .zip(points)
         .map(|(p, q)| (p.1, q.level))
         .collect();
-    let found = spa_curves(&pts, &params);
+    let mut found = spa_curves(&pts, &params);
+    if tips_params.is_some() {
+        // Each angle's SD: the tips redrawn within the localizer's spread.
+        let spread = detection_spread(&detected);
+        if let Some((y0, y1)) = fit_range(&pts, &params) {
+            let sds = tip_bootstrap_sd(&found_tips, &found.curves, spread, &params, y0, y1);
+            for (c, sd) in found.curves.iter_mut().zip(sds) {
+                c.angle_sd_deg = sd;
+            }
+        }
+    }
     // True tips in the same plane (the patient at rest; breathing moves it by
     // millimetres along the probe axis, which does not change lateral positions).
     let tips: Vec<(f64, f64)> = tips_base.iter().map(|b| plane.project(*b)).collect();
@@ -180,7 +255,7 @@ pub fn measure_curvature(
     let truth_found = fit_range(&pts, &params)
         .map(|(y0, y1)| spa_curves_within(&tip_line, &params, y0, y1))
         .unwrap_or_default();
-    let fine = smooth_path(&pts, 0.001, PATH_CHECK_SIGMA);
+    let fine = smooth_path(&dense, 0.001, PATH_CHECK_SIGMA);
     let x_at = |y: f64| {
         fine.iter()
             .min_by(|a, b| (a.0 - y).abs().total_cmp(&(b.0 - y).abs()))
@@ -363,6 +438,7 @@ pub(crate) fn run_on_rig(
         &scenario.patient.curve,
         truth,
         &SpaParams::default(),
+        Some(&TipParams::default()),
     );
     let ctx = ReportContext {
         scenario: scenario.name.clone(),

@@ -6,6 +6,7 @@ mod lamina;
 mod path;
 mod plane;
 mod spa;
+mod tips;
 mod volume;
 
 pub use coronal::{Coronal, coronal_projection};
@@ -18,4 +19,5 @@ pub use spa::{
     FittedStep, SpaCurve, SpaParams, SpaResult, fit_range, polyline_samples, spa_curves,
     spa_curves_within,
 };
+pub use tips::{Detected, Tip, TipParams, detection_spread, vertebra_tips};
 pub use volume::{Compounding, Volume, VolumeRecorder};

@@ -19,6 +19,8 @@ pub struct PathPoint {
     pub base: [f64; 3],
     /// The probe's lateral axis (the image's u direction) in the base frame.
     pub lateral_base: [f64; 3],
+    /// Depth of the detected tip below the probe face (m).
+    pub depth_m: f64,
     /// Detection confidence.
     pub confidence: f64,
     /// The level the perception had counted to at this frame.
@@ -64,7 +66,8 @@ impl ScanObserver for PathRecorder {
             return;
         }
         let Some(d) = f.detection else { return };
-        let base = f.arm.base_from_tcp * self.geometry.tcp_from_image(d.u_px, d.v_px);
+        let tcp = self.geometry.tcp_from_image(d.u_px, d.v_px);
+        let base = f.arm.base_from_tcp * tcp;
         let i: Point3<f64> = init * base;
         let lateral = f.arm.base_from_tcp.rotation * nalgebra::Vector3::x();
         self.points.push(PathPoint {
@@ -72,6 +75,7 @@ impl ScanObserver for PathRecorder {
             init: [i.x, i.y, i.z],
             base: [base.x, base.y, base.z],
             lateral_base: [lateral.x, lateral.y, lateral.z],
+            depth_m: tcp.z,
             confidence: d.confidence,
             level: self.level,
         });

@@ -74,12 +74,13 @@ mod tests {
         let plane = CoronalPlane::fit(&base, &lateral).unwrap();
         assert!(plane.lateral.y > 0.99, "{plane:?}");
         assert!(plane.cranial.z > 0.99, "{plane:?}");
-        let (x0, y0) = plane.project(base[0]);
-        let (x1, y1) = plane.project(base[99]);
-        assert!(
-            (x1 - x0 - 0.005).abs() < 1e-3 && y1 - y0 > 0.44,
-            "{x0} {x1} {y0} {y1}"
-        );
+        // The 40 mm bow out of the back does not leak into the lateral coordinate.
+        let x: Vec<f64> = base.iter().map(|b| plane.project(*b).0).collect();
+        let bow = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(bow < 1e-3, "lateral coordinate moves {bow} m");
+        let (_, y0) = plane.project(base[0]);
+        let (_, y1) = plane.project(base[99]);
+        assert!(y1 - y0 > 0.44, "{y0} {y1}");
         assert!(CoronalPlane::fit(&base[..2], &lateral).is_none());
     }
 }

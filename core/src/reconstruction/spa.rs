@@ -46,15 +46,18 @@ pub struct SpaParams {
     pub bin_m: f64,
 }
 
-/// The defaults were chosen on the training cohort (seed 1601, 24 patients, oracle
-/// localizer) by `cargo run --release -p spinetwin-sim --example spa_params -- 1601 24`,
-/// from a grid of fine 12-27 mm, coarse 20-35 mm and floor 1-3 deg.
+/// The defaults were chosen on the training cohort (seed 1601, 60 patients, oracle
+/// localizer, measured on the tips found on the path) by
+/// `cargo run --release -p spinetwin-sim --example spa_params -- 1601 60`, from a grid
+/// of fine 12-37 mm, coarse 20-35 mm and floor 1-4 deg: the widths from 32 mm up gave
+/// the smallest errors (32 mm is about one vertebra and a third); of the floors, 3 deg
+/// keeps a sub-degree change of the path from adding or removing a curve.
 impl Default for SpaParams {
     fn default() -> Self {
         Self {
-            fine_sigma_m: 0.017,
+            fine_sigma_m: 0.032,
             coarse_sigma_m: 0.025,
-            min_persistence_deg: 1.0,
+            min_persistence_deg: 3.0,
             step_m: 0.001,
             bin_m: 0.002,
         }

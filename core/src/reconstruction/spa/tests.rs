@@ -1,5 +1,5 @@
 use super::*;
-use crate::reconstruction::curves_of_angles;
+use crate::reconstruction::{measure_curves, smooth_path};
 
 /// Tangent angle of an S-shaped spine (deg) at height `y` (m): +15 at the bottom,
 /// -20 in the middle, +10 at the top, turning over 100 mm each time.
@@ -56,8 +56,8 @@ fn one_tip_per_vertebra_gives_the_same_angles_as_the_dense_path() {
     // The true tips: one every 30 mm. The same function must measure them as it
     // measures the dense scanned path.
     let dense = spa_curves(&path_of(s_theta, 0.0005), &SpaParams::default());
-    let sparse_pts: Vec<(f64, f64)> = path_of(s_theta, 0.0005).into_iter().step_by(60).collect();
-    let sparse = spa_curves(&sparse_pts, &SpaParams::default());
+    let tips: Vec<(f64, f64)> = path_of(s_theta, 0.0005).into_iter().step_by(60).collect();
+    let sparse = spa_curves(&polyline_samples(&tips, 0.001), &SpaParams::default());
     assert_eq!(
         sparse.curves.len(),
         dense.curves.len(),
@@ -96,7 +96,8 @@ fn a_sub_degree_perturbation_cannot_change_the_number_of_curves() {
         let phase = 6.3 * rng.next();
         let theta =
             |y: f64| base(y) + amp * (2.0 * std::f64::consts::PI * y / wavelength + phase).sin();
-        let r = spa_curves(&path_of(theta, 0.0005), &params);
+        let pts = path_of(theta, 0.0005);
+        let r = spa_curves(&pts, &params);
         assert_eq!(
             r.curves.len(),
             reference.curves.len(),
@@ -109,9 +110,9 @@ fn a_sub_degree_perturbation_cannot_change_the_number_of_curves() {
                 "trial {trial}: {a:?} vs {b:?}"
             );
         }
-        // The old method on the same path, for contrast.
-        let angles: Vec<(f64, f64)> = r.steps.iter().map(|p| (p.y, p.angle_deg)).collect();
-        hysteresis_counts.insert(curves_of_angles(&angles, 3.0).len());
+        // The old method on the same path (a 17 mm smoothing, a 3 deg hysteresis), for
+        // contrast.
+        hysteresis_counts.insert(measure_curves(&smooth_path(&pts, 0.001, 0.017), 3.0).len());
     }
     // Evidence that the family is hard: a fixed 3 deg hysteresis does flip on it.
     assert!(hysteresis_counts.len() > 1, "{hysteresis_counts:?}");
@@ -151,7 +152,12 @@ fn the_reported_uncertainty_matches_the_spread_over_noise() {
                 (x + 1e-3 * g, y)
             })
             .collect();
-        let r = spa_curves(&noisy, &SpaParams::default());
+        // The kernel narrow enough for noise, not the S's shape, to dominate the residuals.
+        let params = SpaParams {
+            fine_sigma_m: 0.017,
+            ..SpaParams::default()
+        };
+        let r = spa_curves(&noisy, &params);
         assert_eq!(r.curves.len(), 2, "{:?}", r.curves);
         for (k, c) in r.curves.iter().enumerate() {
             angles[k].push(c.angle_deg);
