@@ -131,14 +131,20 @@ fn tips_in_base(rig: &SimRig) -> Vec<[f64; 3]> {
 
 /// Draws of the tips for an angle's SD.
 const TIP_DRAWS: usize = 32;
+/// The share of the ridge distance taken as a tip's own error, chosen on the training
+/// cohort for errors within two SD about 95 % of the time.
+const RIDGE_WEIGHT: f64 = 0.7;
 
 /// The SD of each curve's angle when every tip moves by its own error: the spread of a
 /// single detection over the square root of the detections that placed it (times 1.25
-/// for their median). Curves are matched to each draw's by overlap.
+/// for their median), with the RMS distance of the detections from the tips' polyline
+/// (`ridge`: how much the tips may misplace the line) added in quadrature. Curves are
+/// matched to each draw's by overlap.
 fn tip_bootstrap_sd(
     tips: &[Tip],
     curves: &[SpaCurve],
     spread: f64,
+    ridge: f64,
     params: &SpaParams,
     y0: f64,
     y1: f64,
@@ -151,7 +157,8 @@ fn tip_bootstrap_sd(
         let drawn: Vec<(f64, f64)> = tips
             .iter()
             .map(|t| {
-                let sd = 1.25 * spread / (t.detections.max(1) as f64).sqrt();
+                let noise = 1.25 * spread / (t.detections.max(1) as f64).sqrt();
+                let sd = (noise * noise + (RIDGE_WEIGHT * ridge).powi(2)).sqrt();
                 let z: f64 = rng.sample(rand_distr::StandardNormal);
                 (t.x + sd * z, t.y)
             })
@@ -230,9 +237,29 @@ pub fn measure_curvature(
     let mut found = spa_curves(&pts, &params);
     if tips_params.is_some() {
         // Each angle's SD: the tips redrawn within the localizer's spread.
+        // The localizer's spread, and how far the detections lie from the tips' polyline
+        // (the processes' ridge between the tips, which the tips leave out).
         let spread = detection_spread(&detected);
+        let line = polyline_samples(
+            &found_tips.iter().map(|t| (t.x, t.y)).collect::<Vec<_>>(),
+            0.001,
+        );
+        let off: Vec<f64> = detected
+            .iter()
+            .filter_map(|d| {
+                let k = line.partition_point(|p| p.1 < d.y);
+                line.get(k)
+                    .filter(|p| (p.1 - d.y).abs() < 0.002)
+                    .map(|p| (d.x - p.0).powi(2))
+            })
+            .collect();
+        let ridge = if off.is_empty() {
+            0.0
+        } else {
+            (off.iter().sum::<f64>() / off.len() as f64).sqrt()
+        };
         if let Some((y0, y1)) = fit_range(&pts, &params) {
-            let sds = tip_bootstrap_sd(&found_tips, &found.curves, spread, &params, y0, y1);
+            let sds = tip_bootstrap_sd(&found_tips, &found.curves, spread, ridge, &params, y0, y1);
             for (c, sd) in found.curves.iter_mut().zip(sds) {
                 c.angle_sd_deg = sd;
             }
