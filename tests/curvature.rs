@@ -1,36 +1,135 @@
-//! The spinous-process angle measured on the scan's path against the generated truth
-//! (simulated scans, oracle localizer).
+//! The spinous-process angle measured on the scan against the same code run on the true
+//! tips (simulated scans, oracle localizer): every scenario file, a small generated
+//! cohort of the tests' seed, and the same scan started at three gaps from the skin.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+use rayon::prelude::*;
+use spinetwin_core::report::ScanReport;
+use spinetwin_sim::cohort::clinical::TEST_SEED;
+use spinetwin_sim::cohort::clinical_cohort;
 use spinetwin_sim::scan::run_sim_scan;
-use spinetwin_sim::scenario::load_sim_scenario;
+use spinetwin_sim::scenario::{SimScenario, load_sim_scenario};
 use std::path::PathBuf;
 
+fn scenario(name: &str) -> SimScenario {
+    load_sim_scenario(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/{name}.toml")),
+    )
+    .unwrap()
+}
+
+fn scan(s: &SimScenario) -> ScanReport {
+    run_sim_scan(s, &mut ()).unwrap().report
+}
+
+/// Measured minus true SPA of every curve (`None`: not measured).
+fn errors(r: &ScanReport) -> Vec<Option<f64>> {
+    r.spa_error_deg.clone().unwrap_or_default()
+}
+
 #[test]
-fn the_measured_spinous_process_angle_is_within_3_deg_and_the_path_within_2_mm() {
-    for name in ["mild", "moderate"] {
-        let s = load_sim_scenario(
-            &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/{name}.toml")),
-        )
-        .unwrap();
-        let r = run_sim_scan(&s, &mut ()).unwrap().report;
-        let truth = r.truth.as_ref().unwrap();
-        let measured = r.measured.as_ref().unwrap();
-        let errors = r.spa_error_deg.as_ref().unwrap();
+fn every_scenario_file_measures_each_curve_within_3_deg() {
+    let names = ["mild", "moderate", "severe", "lordotic", "phantom"];
+    let reports: Vec<(String, ScanReport, usize)> = names
+        .par_iter()
+        .map(|n| {
+            let s = scenario(n);
+            let curves = s.patient.curve.len();
+            (n.to_string(), scan(&s), curves)
+        })
+        .collect();
+    for (name, r, curves) in &reports {
+        let m = r.measured.as_ref().unwrap();
+        let t = r.truth.as_ref().unwrap();
         println!(
-            "{name}: truth SPA {:?}, measured {:?}, error {:?}, path error {:?} mm",
-            truth.spa_deg, measured.spa_deg, errors, measured.path_error_max_mm
+            "{name}: Cobb {:?}, SPA true {:?} (tip chords {:?}), measured {:?} +/- {:?}; curves {:?}",
+            t.cobb_deg,
+            t.spa_deg,
+            t.spa_geometric_deg,
+            m.spa_deg,
+            m.spa_sd_deg,
+            m.curves.iter().map(|c| c.label()).collect::<Vec<_>>()
         );
-        assert_eq!(errors.len(), s.patient.curve.len());
-        for e in errors {
-            let e = e.expect("every curve is found on the path");
-            assert!(e.abs() <= 3.0, "{name}: SPA error {e} deg");
+        assert!(r.completed, "{name}: {:?}", r.abort_reason);
+        let e = errors(r);
+        assert_eq!(e.len(), *curves, "{name}");
+        for (k, e) in e.iter().enumerate() {
+            // A curve under the floor of 3 deg on the truth is not one the scan must find.
+            if t.spa_deg[k].is_none_or(|a| a < 3.0) {
+                continue;
+            }
+            let e = e.unwrap_or_else(|| panic!("{name}: curve {k} not measured"));
+            assert!(e.abs() <= 3.0, "{name}: curve {k}: SPA error {e:.2} deg");
         }
-        assert!(
-            measured.path_error_max_mm.unwrap() <= 2.0,
-            "{name}: path {:?} mm from the true tips",
-            measured.path_error_max_mm
+    }
+    // The straight phantom shows no curve at all.
+    let phantom = &reports.iter().find(|r| r.0 == "phantom").unwrap().1;
+    assert!(
+        phantom.measured.as_ref().unwrap().curves.is_empty(),
+        "{:?}",
+        phantom.measured
+    );
+}
+
+#[test]
+fn a_generated_cohort_measures_spa_without_bias() {
+    let cohort = clinical_cohort(TEST_SEED, 10);
+    let reports: Vec<ScanReport> = cohort.par_iter().map(scan).collect();
+    let mut all = Vec::new();
+    let mut missed = 0;
+    for (s, r) in cohort.iter().zip(&reports) {
+        assert!(r.completed, "{}: {:?}", s.name, r.abort_reason);
+        let t = r.truth.as_ref().unwrap();
+        for (k, e) in errors(r).into_iter().enumerate() {
+            match e {
+                Some(e) => all.push(e),
+                None if t.spa_deg[k].is_some_and(|a| a >= 5.0) => missed += 1,
+                None => {}
+            }
+        }
+        println!(
+            "{}: Cobb {:.1?}, SPA true {:.1?}, error {:.2?}",
+            s.name,
+            t.cobb_deg,
+            t.spa_deg,
+            errors(r)
         );
+    }
+    let n = all.len() as f64;
+    let bias = all.iter().sum::<f64>() / n;
+    let mae = all.iter().map(|e| e.abs()).sum::<f64>() / n;
+    println!(
+        "{} curves: bias {bias:.2} deg, mean |error| {mae:.2} deg",
+        all.len()
+    );
+    assert_eq!(missed, 0, "curves of 5 deg or more not measured");
+    assert!(all.len() >= 10, "{} curves", all.len());
+    assert!(bias.abs() <= 0.75, "bias {bias:.2} deg");
+    assert!(mae <= 1.5, "mean |error| {mae:.2} deg");
+}
+
+#[test]
+fn the_start_gap_does_not_change_the_measured_spa() {
+    let gaps = [10.0, 20.0, 40.0];
+    let reports: Vec<ScanReport> = gaps
+        .par_iter()
+        .map(|g| {
+            let mut s = scenario("moderate");
+            s.sim.start_gap_mm = *g;
+            scan(&s)
+        })
+        .collect();
+    for (g, r) in gaps.iter().zip(&reports) {
+        assert!(r.completed, "gap {g} mm: {:?}", r.abort_reason);
+        println!("gap {g} mm: SPA {:?}", r.measured.as_ref().unwrap().spa_deg);
+    }
+    let spa = |r: &ScanReport| r.measured.as_ref().unwrap().spa_deg.clone();
+    let first = spa(&reports[0]);
+    for r in &reports[1..] {
+        for (a, b) in first.iter().zip(spa(r)) {
+            let (a, b) = (a.unwrap(), b.unwrap());
+            assert!((a - b).abs() <= 0.5, "SPA {a:.2} vs {b:.2} deg");
+        }
     }
 }

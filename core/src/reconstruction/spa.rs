@@ -30,6 +30,10 @@
 
 use serde::Serialize;
 
+/// How close to an end's tilt the path must stay for the stretch to belong to that end
+/// (deg): where a curve's end vertebra is named.
+pub const END_TOLERANCE_DEG: f64 = 1.0;
+
 /// How curves are found on a coronal path.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SpaParams {
@@ -84,9 +88,10 @@ pub struct FittedStep {
 /// One curve found on the path.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct SpaCurve {
-    /// Where the lower end (the most tilted point below the apex) lies (m).
+    /// Where the lower end lies (m): the most tilted point below the apex, or, where a
+    /// straight stretch is as tilted, that stretch's edge toward the apex.
     pub y_lower: f64,
-    /// Where the upper end lies (m).
+    /// Where the upper end lies (m), the same way.
     pub y_upper: f64,
     /// Tangent angle at the lower end (deg).
     pub angle_lower_deg: f64,
@@ -96,8 +101,8 @@ pub struct SpaCurve {
     pub angle_deg: f64,
     /// Its standard deviation (deg).
     pub angle_sd_deg: f64,
-    /// The lower end is the path's own end, not a turning of the curve: the angle is a
-    /// lower bound.
+    /// The tilt is still changing at the path's own lower end: the curve runs off the
+    /// scan and the angle is a lower bound.
     pub open_lower: bool,
     /// The upper end is the path's own end.
     pub open_upper: bool,
@@ -456,12 +461,31 @@ pub fn spa_curves_within(points: &[(f64, f64)], params: &SpaParams, y0: f64, y1:
         .iter()
         .enumerate()
         .map(|(k, e)| {
-            if k == 0 || k + 1 == ends.len() {
+            if ends.len() < 2 {
                 return e.index;
             }
+            // At a path end the window runs from the end toward the neighbour.
             let here = arc[e.index];
-            let lo = (0.5 * (arc[ends[k - 1].index] + here)).max(here - reach);
-            let hi = (0.5 * (arc[ends[k + 1].index] + here)).min(here + reach);
+            let lo = if k == 0 {
+                here
+            } else {
+                (0.5 * (arc[ends[k - 1].index] + here)).max(here - reach)
+            };
+            let hi = if k + 1 == ends.len() {
+                here
+            } else {
+                (0.5 * (arc[ends[k + 1].index] + here)).min(here + reach)
+            };
+            let (lo, hi) = if k == 0 {
+                (lo, (0.5 * (arc[ends[1].index] + here)).min(here + reach))
+            } else if k + 1 == ends.len() {
+                (
+                    (0.5 * (arc[ends[k - 1].index] + here)).max(here - reach),
+                    hi,
+                )
+            } else {
+                (lo, hi)
+            };
             (0..steps.len())
                 .filter(|&i| arc[i] >= lo && arc[i] <= hi)
                 .max_by(|&a, &b| {
@@ -486,16 +510,29 @@ pub fn spa_curves_within(points: &[(f64, f64)], params: &SpaParams, y0: f64, y1:
                 >= params.min_persistence_deg
         })
         .map(|(k, w)| {
-            let (a, b) = (steps[w[0]], steps[w[1]]);
+            let (ia, ib) = (w[0].min(w[1]), w[0].max(w[1]));
+            let (a, b) = (steps[ia], steps[ib]);
+            // Where each end's tilt is reached: the edge, toward the apex, of the stretch
+            // within END_TOLERANCE_DEG of the end's angle (a straight stretch beyond a
+            // curve is all equally tilted; the end vertebra is where the curve stops).
+            let lower_at = (ia..=ib)
+                .take_while(|&i| (fine[i] - a.angle_deg).abs() <= END_TOLERANCE_DEG)
+                .last()
+                .unwrap_or(ia);
+            let upper_at = (ia..=ib)
+                .rev()
+                .take_while(|&i| (fine[i] - b.angle_deg).abs() <= END_TOLERANCE_DEG)
+                .last()
+                .unwrap_or(ib);
             SpaCurve {
-                y_lower: a.y,
-                y_upper: b.y,
+                y_lower: steps[lower_at].y,
+                y_upper: steps[upper_at].y,
                 angle_lower_deg: a.angle_deg,
                 angle_upper_deg: b.angle_deg,
                 angle_deg: (b.angle_deg - a.angle_deg).abs(),
                 angle_sd_deg: (a.angle_sd_deg.powi(2) + b.angle_sd_deg.powi(2)).sqrt(),
-                open_lower: k == 0,
-                open_upper: k + 1 == last_end,
+                open_lower: k == 0 && lower_at == 0,
+                open_upper: k + 1 == last_end && upper_at + 1 == steps.len(),
             }
         })
         .collect();

@@ -46,8 +46,11 @@ fn an_s_shaped_path_gives_two_curves_of_its_turning() {
     assert!((r.curves[0].angle_deg - 35.0).abs() < 1.0, "{:?}", r.curves);
     assert!((r.curves[1].angle_deg - 30.0).abs() < 1.0, "{:?}", r.curves);
     // The ends of the middle curve are the turning points, not the path's ends.
+    // The first curve starts where the straight, equally tilted bottom stretch ends
+    // (0.08 m), not at the path's end, and its tilt is not changing there.
     let c = r.curves[0];
-    assert!(c.open_lower && !c.open_upper);
+    assert!(!c.open_lower && !c.open_upper, "{c:?}");
+    assert!(c.y_lower > 0.03 && c.y_lower < 0.11, "{c:?}");
     assert!(c.y_upper > 0.17 && c.y_upper < 0.29, "{c:?}");
 }
 
