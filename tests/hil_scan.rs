@@ -507,3 +507,43 @@ fn the_operator_confirms_then_ctrl_c_during_a_hardware_scan_stops_the_arm() {
     assert!(summary.final_command_speed_m_s < 1e-9, "{summary:?}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The preflight checklist against the emulators, on a scenario whose sensor reads a load
+/// that keeps moving (a bias drifting 2 N/s from the start, as a probe resting on a
+/// breathing back would read): zeroing must be refused, and the checklist must fail, so
+/// no motion is allowed. Before, the bias was zeroed on whatever the sensor read.
+#[test]
+fn preflight_refuses_to_zero_a_reading_that_moves() {
+    let _one = serial();
+    let dir = temp("moving-zero");
+    let text = std::fs::read_to_string(short_scenario(&dir)).unwrap()
+        + "\n[[sim.fault]]\nkind = \"bias_drift\"\nat_s = 0.0\nduration_s = 600.0\nmagnitude_n = 2.0\n";
+    let path = dir.join("drift.toml");
+    std::fs::write(&path, text).unwrap();
+    let scenario = spinetwin_sim::scenario::load_sim_scenario(&path).unwrap();
+    let emu = Emulator::start(
+        &scenario,
+        &EmulatorConfig {
+            ft_serial: false,
+            ..EmulatorConfig::default()
+        },
+    )
+    .unwrap();
+    let p = emu.ports().clone();
+    let rig_text = format!(
+        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\nwatchdog_hz = 5\n[force]\nlink = \"urcap\"\nverify_mounting = false\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+        p.rtde, p.script, p.dashboard, p.urcap, p.igtl
+    );
+    let rig = RigConfig::from_toml_str(&rig_text, "rig.toml").unwrap();
+    let mut hw = HwRig::connect(&rig, WallClock::new()).unwrap();
+    let checks = hw.preflight(&rig, 0.5, &mut |_| {});
+    let zero = checks
+        .iter()
+        .find(|c| c.item.starts_with("force: bias zeroed out of contact"))
+        .expect("a zeroing line");
+    assert!(!zero.ok, "{checks:?}");
+    assert!(zero.detail.contains("not flat"), "{}", zero.detail);
+    assert_eq!(hw.ft.bias(), [0.0; 6], "the sensor was zeroed anyway");
+    drop(hw);
+    emu.stop().unwrap();
+}

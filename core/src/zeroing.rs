@@ -209,12 +209,12 @@ pub fn zero_out_of_contact(
     let pose = d.arm.state().map_err(ZeroingError::Device)?.base_from_tcp;
     d.force.zero_bias().map_err(ZeroingError::Device)?;
     d.gravity.zeroed_at(&pose);
-    let mut w = watch(d, cfg.window_s, dt)?;
+    let mut w = watch(d, cfg.check_s, dt)?;
     let now = d.arm.state().map_err(ZeroingError::Device)?.base_from_tcp;
     for s in &mut w {
         d.gravity.compensate(s, &now);
     }
-    let after = flatness(&w, cfg.window_s)?;
+    let after = flatness(&w, cfg.check_s)?;
     if after.mean_n > cfg.clear_n || !after.is_flat(cfg.flat_n) {
         return Err(ZeroingError::NotClear {
             mean_n: after.mean_n,
@@ -229,4 +229,126 @@ pub fn zero_out_of_contact(
         after,
         ended_at: d.clock.now(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hal::{DummyArm, MockClock, Wrench};
+    use std::cell::{Cell, RefCell};
+    use std::rc::Rc;
+
+    /// A sensor that reads `load(t, retracts)` at 100 Hz on a shared clock: the load of a
+    /// probe resting on a breathing back until it has retracted `clear_after` times.
+    struct Scripted {
+        clock: crate::hal::MockClockHandle,
+        next_t: f64,
+        arm_stops: Rc<Cell<u32>>,
+        clear_after: u32,
+        zero: f64,
+        zeroed: Rc<RefCell<u32>>,
+    }
+
+    impl Scripted {
+        fn raw(&self, t: f64) -> f64 {
+            let noise = 0.05 * ((t * 977.0).sin());
+            let touching = self.arm_stops.get() < self.clear_after;
+            10.0 + noise
+                + if touching {
+                    3.0 + 2.0 * (t * 2.0).sin()
+                } else {
+                    0.0
+                }
+        }
+    }
+
+    impl ForceTorqueSensor for Scripted {
+        fn poll(&mut self, out: &mut Vec<WrenchSample>) -> Result<(), DeviceError> {
+            let now = self.clock.now();
+            while self.next_t <= now {
+                let f = self.raw(self.next_t) - self.zero;
+                out.push(WrenchSample {
+                    t: self.next_t,
+                    wrench_tcp: Wrench {
+                        force: Vector3::new(0.0, 0.0, f),
+                        torque: Vector3::zeros(),
+                    },
+                });
+                self.next_t += 0.01;
+            }
+            Ok(())
+        }
+        fn zero_bias(&mut self) -> Result<(), DeviceError> {
+            self.zero = self.raw(self.clock.now());
+            *self.zeroed.borrow_mut() += 1;
+            Ok(())
+        }
+    }
+
+    /// An arm that counts its stops (one per retract).
+    struct CountingArm(DummyArm, Rc<Cell<u32>>);
+    impl Arm for CountingArm {
+        fn state(&mut self) -> Result<crate::hal::ArmState, DeviceError> {
+            self.0.state()
+        }
+        fn speed_tcp(&mut self, c: &SpeedCommand) -> Result<(), DeviceError> {
+            self.0.speed_tcp(c)
+        }
+        fn stop(&mut self, d: f64) -> Result<(), DeviceError> {
+            self.1.set(self.1.get() + 1);
+            self.0.stop(d)
+        }
+    }
+
+    fn run(clear_after: u32) -> (Result<ZeroingReport, ZeroingError>, u32, Vec<SpeedCommand>) {
+        let (mut clock, handle) = MockClock::mock();
+        let stops = Rc::new(Cell::new(0));
+        let zeroed = Rc::new(RefCell::new(0));
+        let mut sensor = Scripted {
+            clock: handle,
+            next_t: 0.0,
+            arm_stops: stops.clone(),
+            clear_after,
+            zero: 0.0,
+            zeroed: zeroed.clone(),
+        };
+        let mut arm = CountingArm(DummyArm::default(), stops);
+        let mut gravity = ToolGravity::of_probe(&crate::config::ProbeConfig::default());
+        let mut d = ZeroingDevices {
+            arm: &mut arm,
+            force: &mut sensor,
+            clock: &mut clock,
+            gravity: &mut gravity,
+        };
+        let r = zero_out_of_contact(&mut d, &ZeroingConfig::default(), 0.01, 0.2, 0.01);
+        let z = *zeroed.borrow();
+        (r, z, arm.0.commands)
+    }
+
+    #[test]
+    fn a_flat_reading_is_zeroed_at_once_and_checked_after() {
+        let (r, zeroed, commands) = run(0);
+        let r = r.unwrap();
+        assert_eq!((r.retracts, zeroed), (0, 1));
+        assert!(commands.is_empty());
+        assert!(r.after.mean_n < 0.2, "{r:?}");
+    }
+
+    #[test]
+    fn a_moving_reading_retracts_along_the_probe_axis_until_flat() {
+        let (r, zeroed, commands) = run(2);
+        let r = r.unwrap();
+        assert_eq!((r.retracts, zeroed), (2, 1), "{r:?}");
+        assert!(commands.iter().all(|c| c.twist_tcp.linear.z < 0.0
+            && c.twist_tcp.linear.x == 0.0
+            && c.twist_tcp.linear.y == 0.0));
+        assert!((r.retracted_mm - 20.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_reading_that_never_settles_is_refused_without_zeroing() {
+        let (r, zeroed, _) = run(99);
+        assert!(matches!(r, Err(ZeroingError::NotFlat { .. })), "{r:?}");
+        assert_eq!(zeroed, 0, "never zeroed on a moving load");
+    }
 }

@@ -10,6 +10,7 @@ use crate::ur::UrArm;
 use spinetwin_core::hal::{
     Arm, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource, error_chain,
 };
+use spinetwin_core::zeroing::Flatness;
 use spinetwin_protocols::ur::dashboard::RemoteControl;
 use std::time::Duration;
 
@@ -211,6 +212,9 @@ impl HwRig {
                 format!("{} so far; the last: {}", texts.len(), last.join(" | "))
             },
         );
+        // The sensor is watched at least as long as the zeroing window asks.
+        let zcfg = spinetwin_core::config::ZeroingConfig::default();
+        let secs = secs.max(zcfg.window_s);
         let p0 = self.arm.packages();
         let mut wrenches = Vec::new();
         let t0 = std::time::Instant::now();
@@ -275,16 +279,72 @@ impl HwRig {
                 format!("{ft_rate:.0} samples/s; {who}")
             }),
         );
-        let z = self.ft.zero_bias();
-        let zeroed = z.is_ok();
-        check(
-            "force: bias zeroed out of contact",
-            z.is_ok(),
-            match z {
-                Ok(()) => format!("bias {:.2?} (N, N m)", self.ft.bias()),
-                Err(e) => error_chain(&e),
+        // Zeroed only where the reading at rest was flat within the sensor's noise (the
+        // probe touching something reads a load that moves), and checked after.
+        let last_t = wrenches.last().map_or(0.0, |w| w.t);
+        let window: Vec<_> = wrenches
+            .iter()
+            .copied()
+            .filter(|w| w.t >= last_t - zcfg.window_s)
+            .collect();
+        let before = Flatness::of(&window);
+        let zeroed = match before {
+            Some(f) if f.is_flat(zcfg.flat_n) => match self.ft.zero_bias() {
+                Ok(()) => {
+                    let mut after = Vec::new();
+                    let t1 = std::time::Instant::now();
+                    let mut err = None;
+                    while t1.elapsed().as_secs_f64() < zcfg.check_s {
+                        if let Err(e) = self.arm.state().and_then(|_| self.arm.stop(0.5)) {
+                            err.get_or_insert(error_chain(&e));
+                        }
+                        if let Err(e) = self.ft.poll(&mut after) {
+                            err.get_or_insert(error_chain(&e));
+                        }
+                        std::thread::sleep(Duration::from_millis(20));
+                    }
+                    match (err, Flatness::of(&after)) {
+                        (None, Some(a)) if a.mean_n <= zcfg.clear_n && a.is_flat(zcfg.flat_n) => {
+                            Ok(format!(
+                                "reading flat before (SD {:.2} N over {} samples, limit {:.2} N); bias {:.2?} (N, N m); after zeroing {:.2} N (limit {:.2} N)",
+                                f.spread_n,
+                                f.samples,
+                                zcfg.flat_n,
+                                self.ft.bias(),
+                                a.mean_n,
+                                zcfg.clear_n
+                            ))
+                        }
+                        (None, Some(a)) => Err(format!(
+                            "after zeroing the sensor reads {:.2} N (SD {:.2} N; limits {:.2} / {:.2} N): not clear of contact",
+                            a.mean_n, a.spread_n, zcfg.clear_n, zcfg.flat_n
+                        )),
+                        (None, None) => Err(format!(
+                            "{} samples in {} s after zeroing: too few to check it",
+                            after.len(),
+                            zcfg.check_s
+                        )),
+                        (Some(e), _) => Err(e),
+                    }
+                }
+                Err(e) => Err(error_chain(&e)),
             },
+            Some(f) => Err(format!(
+                "the reading at rest is not flat (SD {:.2} N > {:.2} N over {} samples): the probe may be touching something; retract it and run the checklist again",
+                f.spread_n, zcfg.flat_n, f.samples
+            )),
+            None => Err(format!(
+                "{} samples in the last {} s: too few to tell contact from noise",
+                window.len(),
+                zcfg.window_s
+            )),
+        };
+        check(
+            "force: bias zeroed out of contact (flat before, clear after)",
+            zeroed.is_ok(),
+            zeroed.clone().unwrap_or_else(|e| e),
         );
+        let zeroed = zeroed.is_ok();
         if !rig.force.verify_mounting {
             check(
                 "force: mounting check skipped",

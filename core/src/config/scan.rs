@@ -97,8 +97,11 @@ pub struct ScanConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ZeroingConfig {
-    /// The window the reading must stay flat over, and is checked over after zeroing (s).
+    /// The window the reading must stay flat over (s): long enough that a probe resting
+    /// on a back breathing every 3-6 s sees its load move, even at the top of a breath.
     pub window_s: f64,
+    /// The window the zeroed reading is checked over before the approach (s).
+    pub check_s: f64,
     /// Largest standard deviation of a force component over the window that counts as
     /// flat (N): the FT300's noise (about 0.1 N) with margin.
     pub flat_n: f64,
@@ -113,7 +116,8 @@ pub struct ZeroingConfig {
 impl Default for ZeroingConfig {
     fn default() -> Self {
         Self {
-            window_s: 0.5,
+            window_s: 2.0,
+            check_s: 0.5,
             flat_n: 0.3,
             retract_mm: 10.0,
             max_retracts: 3,

@@ -317,6 +317,7 @@ impl Scenario {
         within("scan.level_depth_drop_mm", s.level_depth_drop_mm, 0.0, 50.0)?;
         let z = &s.zeroing;
         within("scan.zeroing.window_s", z.window_s, 0.1, 10.0)?;
+        within("scan.zeroing.check_s", z.check_s, 0.1, 10.0)?;
         within("scan.zeroing.flat_n", z.flat_n, 0.01, 5.0)?;
         within("scan.zeroing.retract_mm", z.retract_mm, 1.0, 50.0)?;
         within(
