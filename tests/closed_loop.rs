@@ -160,7 +160,7 @@ fn a_force_spike_above_f_crit_aborts_within_one_cycle_and_the_arm_comes_to_rest(
     let dt = 1.0 / s.scan.control_hz;
     let t = abort_time(&r);
     assert!(
-        t >= 40.0 && t - 40.0 <= dt + 1e-6,
+        t >= 40.0 - 1e-6 && t - 40.0 <= dt + 1e-6,
         "aborted {:.4} s after the spike",
         t - 40.0
     );

@@ -104,7 +104,10 @@ fn a_short_scan_writes_an_rrd_with_the_expected_entities_and_rows() {
         "{rows:?}"
     );
     assert_eq!(n("/procedure"), transitions, "{rows:?}");
-    let sim_s = r["sim_time_s"].as_f64().unwrap();
+    // Zeroing the sensor comes before the first control cycle.
+    let zeroing_s = r["outcome"]["zeroing"]["ended_at"].as_f64().unwrap()
+        - r["outcome"]["started_at"].as_f64().unwrap();
+    let sim_s = r["sim_time_s"].as_f64().unwrap() - zeroing_s;
     let cycles = n("/command_mm_s") as f64;
     // One command row per loop cycle, at the force law's rate.
     let scan = spinetwin_core::config::ScanConfig::default();

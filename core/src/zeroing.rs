@@ -119,11 +119,13 @@ pub struct ZeroingDevices<'a, 'b> {
     pub gravity: &'b mut ToolGravity,
 }
 
-/// Watch the sensor for `window_s` from now, stepping the clock by `dt`.
+/// Watch the sensor for `window_s` from now, stepping the clock by `dt` and holding the
+/// arm at rest every step (a rig's control program wants a command each cycle).
 fn watch(
     d: &mut ZeroingDevices<'_, '_>,
     window_s: f64,
     dt: f64,
+    decel: f64,
 ) -> Result<Vec<WrenchSample>, ZeroingError> {
     let mut out = Vec::new();
     // What came before the window is not part of it.
@@ -132,6 +134,8 @@ fn watch(
     let start = d.clock.now();
     let steps = (window_s / dt).ceil().max(1.0) as u64;
     for k in 1..=steps {
+        d.arm.state().map_err(ZeroingError::Device)?;
+        d.arm.stop(decel).map_err(ZeroingError::Device)?;
         d.clock
             .sleep_until(start + k as f64 * dt)
             .map_err(ZeroingError::Device)?;
@@ -174,9 +178,8 @@ fn retract(
             .sleep_until(start + k as f64 * dt)
             .map_err(ZeroingError::Device)?;
     }
-    d.arm.stop(accel).map_err(ZeroingError::Device)?;
-    let settle = d.clock.now() + 2.0 * speed / accel + 0.2;
-    d.clock.sleep_until(settle).map_err(ZeroingError::Device)?;
+    // Stopped and settled, the arm told to rest every step.
+    watch(d, 2.0 * speed / accel + 0.2, dt, accel)?;
     Ok(())
 }
 
@@ -191,7 +194,7 @@ pub fn zero_out_of_contact(
 ) -> Result<ZeroingReport, ZeroingError> {
     let mut retracts = 0;
     let before = loop {
-        let w = watch(d, cfg.window_s, dt)?;
+        let w = watch(d, cfg.window_s, dt, accel)?;
         let f = flatness(&w, cfg.window_s)?;
         if f.is_flat(cfg.flat_n) {
             break f;
@@ -209,7 +212,7 @@ pub fn zero_out_of_contact(
     let pose = d.arm.state().map_err(ZeroingError::Device)?.base_from_tcp;
     d.force.zero_bias().map_err(ZeroingError::Device)?;
     d.gravity.zeroed_at(&pose);
-    let mut w = watch(d, cfg.check_s, dt)?;
+    let mut w = watch(d, cfg.check_s, dt, accel)?;
     let now = d.arm.state().map_err(ZeroingError::Device)?.base_from_tcp;
     for s in &mut w {
         d.gravity.compensate(s, &now);
@@ -285,17 +288,20 @@ mod tests {
         }
     }
 
-    /// An arm that counts its stops (one per retract).
-    struct CountingArm(DummyArm, Rc<Cell<u32>>);
+    /// An arm that counts its retracts (a stop after speed commands ends one).
+    struct CountingArm(DummyArm, Rc<Cell<u32>>, bool);
     impl Arm for CountingArm {
         fn state(&mut self) -> Result<crate::hal::ArmState, DeviceError> {
             self.0.state()
         }
         fn speed_tcp(&mut self, c: &SpeedCommand) -> Result<(), DeviceError> {
+            self.2 = true;
             self.0.speed_tcp(c)
         }
         fn stop(&mut self, d: f64) -> Result<(), DeviceError> {
-            self.1.set(self.1.get() + 1);
+            if std::mem::take(&mut self.2) {
+                self.1.set(self.1.get() + 1);
+            }
             self.0.stop(d)
         }
     }
@@ -312,7 +318,7 @@ mod tests {
             zero: 0.0,
             zeroed: zeroed.clone(),
         };
-        let mut arm = CountingArm(DummyArm::default(), stops);
+        let mut arm = CountingArm(DummyArm::default(), stops, false);
         let mut gravity = ToolGravity::of_probe(&crate::config::ProbeConfig::default());
         let mut d = ZeroingDevices {
             arm: &mut arm,

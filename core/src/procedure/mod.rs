@@ -15,6 +15,12 @@ pub use limits::{FIRST_CONTACT_TOLERANCE_N, ProcedureLimits};
 pub use safety::AbortReason;
 pub use state::{ScanState, Transition, TransitionReason};
 
+/// Share of the typical S1-to-top length the climb must have covered before the
+/// perception's count to the top may end it. The count is right at the top on about two
+/// scans in three and off by one on most others (README, "The control loop"), so it does
+/// not end a climb before the length prior does; it names the levels.
+pub const TOP_COUNT_MIN_FRACTION: f64 = 1.0;
+
 use crate::anatomy::VertebraLevel;
 use crate::hal::DeviceKind;
 use nalgebra::Vector3;
@@ -57,6 +63,11 @@ pub struct Procedure {
 }
 
 impl Procedure {
+    /// The limits in force.
+    pub fn limits(&self) -> &ProcedureLimits {
+        &self.limits
+    }
+
     /// An idle procedure.
     pub fn new(limits: ProcedureLimits) -> Self {
         Self {
@@ -169,7 +180,9 @@ impl Procedure {
                 ),
             ScanState::Scan => {
                 let length = i.scanned_length;
-                if i.level >= l.top {
+                // A count to the top ends the climb only with the length prior: one extra
+                // count (a misread depth drop) must not stop the scan a level short.
+                if i.level >= l.top && length >= TOP_COUNT_MIN_FRACTION * l.length {
                     self.go(
                         i.t,
                         ScanState::Retract,

@@ -55,7 +55,10 @@ fn normal_run_logs_every_transition() {
     i.scanned_length = 0.3;
     i.level = "T2".parse().unwrap();
     assert_eq!(p.step(&i), None);
+    // A count to T1 short of the length prior does not end the climb.
     i.level = VertebraLevel::T1;
+    assert_eq!(p.step(&i), None, "counted to T1 at 300 mm");
+    i.scanned_length = p.limits().length;
     assert_eq!(
         p.step(&i).unwrap().reason,
         TransitionReason::TopReached {
@@ -114,6 +117,7 @@ fn force_critical_aborts_from_every_moving_state() {
         } else if state == ScanState::Retract {
             let mut i = input(1.0);
             i.level = VertebraLevel::T1;
+            i.scanned_length = p.limits().length;
             p.step(&i);
         }
         assert_eq!(p.state(), state);
