@@ -51,6 +51,8 @@ pub struct CycleRecord {
     pub region: SpineRegion,
     /// Counted level.
     pub level: VertebraLevel,
+    /// Of the levels counted so far, those the length prior counted without a cue.
+    pub levels_by_prior: u32,
     /// Commanded TCP twist (zero when stopping).
     pub command_tcp: Twist,
     /// Which force limit applied.
@@ -336,6 +338,7 @@ impl ScanController {
             pitch_gain: setting.pitch_gain,
             region: self.schedule.active(),
             level: self.levels.level(),
+            levels_by_prior: self.levels.counted_by_prior(),
             command_tcp: twist,
             force_limit,
             estimate_px: self.track.kalman().estimate(),

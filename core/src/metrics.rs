@@ -303,6 +303,7 @@ mod tests {
             pitch_gain: 0.07,
             region: crate::anatomy::SpineRegion::Lumbar,
             level: crate::anatomy::VertebraLevel::S1,
+            levels_by_prior: 0,
             command_tcp: crate::hal::Twist::zero(),
             force_limit: None,
             estimate_px: 320.0,

@@ -176,6 +176,9 @@ pub struct ScanReport {
     /// The level the perception counted to (passages of spinous processes and gaps);
     /// it undercounts where the thoracic processes overlap without gaps.
     pub levels_counted: Option<VertebraLevel>,
+    /// Of the counted levels, those the length prior counted where no cue (gap, depth
+    /// drop) came for 1.25 typical spacings.
+    pub levels_counted_by_prior: Option<u32>,
     /// The level under the probe at the end, from ground truth.
     pub top_level_truth: Option<VertebraLevel>,
     /// Localization error of accepted detections (mm), mean.
@@ -217,6 +220,8 @@ pub struct ReportContext {
     pub top_level_reached: Option<VertebraLevel>,
     /// Counted level.
     pub levels_counted: Option<VertebraLevel>,
+    /// Of the counted levels, those the length prior counted without a cue.
+    pub levels_counted_by_prior: Option<u32>,
     /// True level at the end.
     pub top_level_truth: Option<VertebraLevel>,
     /// Ground truth.
@@ -261,6 +266,7 @@ impl ScanReport {
             scanned_length_mm: metrics.scanned_length_mm,
             top_level_reached: ctx.top_level_reached,
             levels_counted: ctx.levels_counted,
+            levels_counted_by_prior: ctx.levels_counted_by_prior,
             top_level_truth: ctx.top_level_truth,
             localization_error_mean_mm: metrics.localization_error_mm.map(|s| s.mean),
             pck_2mm: metrics.pck_2mm,

@@ -357,6 +357,7 @@ impl Pilot for Sonographer {
             pitch_gain: 0.0,
             region: level.region(),
             level,
+            levels_by_prior: 0,
             command_tcp: twist_tcp,
             force_limit: None,
             estimate_px: self.track.kalman().estimate(),

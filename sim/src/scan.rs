@@ -90,6 +90,7 @@ impl SimScanResult {
 #[derive(Default)]
 struct Levels {
     counted: Option<VertebraLevel>,
+    by_prior: u32,
     truth: Option<VertebraLevel>,
     climbed: f64,
 }
@@ -102,6 +103,7 @@ impl ScanObserver for Levels {
     }
     fn on_cycle(&mut self, r: &CycleRecord) {
         self.counted = Some(r.level);
+        self.by_prior = r.levels_by_prior;
         self.climbed = self.climbed.max(r.scanned_length);
     }
 }
@@ -474,6 +476,7 @@ pub(crate) fn run_on_rig(
         wall_time_s: wall.elapsed().as_secs_f64(),
         top_level_reached: Some(typical_level_at(levels.climbed, scenario.patient.height_m)),
         levels_counted: levels.counted,
+        levels_counted_by_prior: levels.counted.map(|_| levels.by_prior),
         top_level_truth: levels.truth,
         truth: Some(truth),
         measured: Some(measured),

@@ -3,8 +3,9 @@ use std::collections::VecDeque;
 
 /// Frames whose median depth is compared: a misread lasting up to two frames is not a tip.
 const DEPTH_WINDOW: usize = 5;
-/// Typical spacings without a cue after which the prior counts a level.
-const PRIOR_FACTOR: f64 = 2.0;
+/// Typical spacings without a cue after which the prior counts a level (chosen on the
+/// training cohort from 1.15-2.0).
+const PRIOR_FACTOR: f64 = 1.25;
 
 /// Counts vertebrae as the probe climbs, starting at S1, from three cues:
 ///
@@ -16,9 +17,10 @@ const PRIOR_FACTOR: f64 = 2.0;
 ///   deepens, and the next one's tip appears shallower at once. A drop of the detected
 ///   depth (median of five frames) by `drop` below the deepest since the last count is
 ///   the next level's tip.
-/// - **The length prior** ([`LevelCounter::with_prior`]). Where neither cue came for two
+/// - **The length prior** ([`LevelCounter::with_prior`]). Where neither cue came for 1.25
 ///   typical spacings of the current level, one level is counted there (the scan report
-///   says how many levels were counted this way).
+///   says how many levels were counted this way; the factor was chosen on the training
+///   cohort, seed 1601).
 ///
 /// A cue counts as the next level up only when the probe has climbed at least
 /// `min_spacing`, and half the typical spacing where the prior is given, since the last
@@ -69,7 +71,7 @@ impl LevelCounter {
     }
 
     /// The typical climb from each level to the next (m, S1 first): gates the cues at
-    /// half of it, and counts a level where no cue came for two of it.
+    /// half of it, and counts a level where no cue came for 1.25 of it.
     pub fn with_prior(mut self, spacing: Vec<f64>) -> Self {
         self.spacing = Some(spacing);
         self
@@ -250,9 +252,9 @@ mod tests {
         let mut c = LevelCounter::new(VertebraLevel::S1, 0.5, 0.010).with_prior(vec![0.03; 18]);
         c.observe(0.9, 0.0);
         c.observe(0.9, 0.0005);
-        // One long passage of 190 mm: a level is counted 60 mm past the last (at 60,
-        // 120 and 180 mm).
-        for k in 0..380 {
+        // One long passage of 115 mm: a level is counted 37.5 mm past the last (at
+        // 37.5, 75 and 112.5 mm).
+        for k in 0..230 {
             c.observe(0.9, 0.001 + k as f64 * 0.0005);
         }
         assert_eq!(c.level().index(), 3, "{:?}", c.level());

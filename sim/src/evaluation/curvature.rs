@@ -79,6 +79,9 @@ pub struct CurvatureSummary {
     pub top_level_equal: usize,
     /// Completed scans.
     pub completed_scans: usize,
+    /// Levels the length prior counted without a cue, median and most over completed
+    /// scans.
+    pub levels_by_prior: (u32, u32),
     /// Least-squares slope of the true SPA (measuring code) on Cobb, through the origin.
     pub spa_over_cobb_slope: Option<f64>,
     /// The same for the measured SPA.
@@ -130,6 +133,14 @@ pub fn summarise(curves: &[CurveRow], patients: &[PatientRow]) -> CurvatureSumma
             .filter(|p| p.levels_counted.is_some() && p.levels_counted == p.top_level_truth)
             .count(),
         completed_scans: completed.len(),
+        levels_by_prior: {
+            let mut v: Vec<u32> = completed.iter().filter_map(|p| p.levels_by_prior).collect();
+            v.sort_unstable();
+            (
+                v.get(v.len() / 2).copied().unwrap_or(0),
+                v.last().copied().unwrap_or(0),
+            )
+        },
         spa_over_cobb_slope: slope_through_origin(
             done.iter()
                 .filter_map(|c| c.spa_truth_deg.map(|s| (c.cobb_deg, s))),
@@ -175,6 +186,11 @@ pub fn markdown(curves: &[CurveRow], s: &CurvatureSummary) -> String {
         f(s.within_2sd.map(|w| 100.0 * w), 0) + " %",
         s.top_level_equal,
         s.completed_scans
+    );
+    let _ = writeln!(
+        md,
+        "Of the 17 levels above S1, the length prior counted a median of {} and at most {} per scan where no cue (gap, depth drop) came.\n",
+        s.levels_by_prior.0, s.levels_by_prior.1
     );
     let _ = writeln!(
         md,

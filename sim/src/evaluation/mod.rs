@@ -51,6 +51,8 @@ pub struct PatientRow {
     pub spa_missed: usize,
     /// The level the perception counted to.
     pub levels_counted: Option<VertebraLevel>,
+    /// Of the counted levels, those the length prior counted without a cue.
+    pub levels_by_prior: Option<u32>,
     /// The true level under the probe at the end.
     pub top_level_truth: Option<VertebraLevel>,
     /// The true level at the end is within one level of the scan's top.
@@ -107,6 +109,7 @@ impl PatientRow {
             spa_error_abs_max_deg,
             spa_missed,
             levels_counted: rep.levels_counted,
+            levels_by_prior: rep.levels_counted_by_prior,
             top_level_truth: rep.top_level_truth,
             reached_top,
             sim_time_s: rep.sim_time_s,
@@ -138,6 +141,7 @@ impl PatientRow {
             spa_error_abs_max_deg: None,
             spa_missed: s.patient.curve.len(),
             levels_counted: None,
+            levels_by_prior: None,
             top_level_truth: None,
             reached_top: false,
             sim_time_s: 0.0,

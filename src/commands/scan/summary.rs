@@ -64,9 +64,12 @@ fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
         (
             "top level (reached / counted / true)",
             format!(
-                "{} / {} / {}",
+                "{} / {}{} / {}",
                 r.top_level_reached.map_or("-".into(), |l| l.to_string()),
                 r.levels_counted.map_or("-".into(), |l| l.to_string()),
+                r.levels_counted_by_prior
+                    .filter(|n| *n > 0)
+                    .map_or(String::new(), |n| format!(" ({n} by the length prior)")),
                 r.top_level_truth.map_or("-".into(), |l| l.to_string())
             ),
         ),
