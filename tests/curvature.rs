@@ -109,27 +109,56 @@ fn a_generated_cohort_measures_spa_without_bias() {
     assert!(mae <= 1.5, "mean |error| {mae:.2} deg");
 }
 
-#[test]
-fn the_start_gap_does_not_change_the_measured_spa() {
-    let gaps = [10.0, 20.0, 40.0];
-    let reports: Vec<ScanReport> = gaps
+/// Moderate started 10, 20 and 40 mm from the skin, with the oracle's noise off (`exact`)
+/// or on.
+fn gap_scans(exact: bool) -> Vec<ScanReport> {
+    [10.0, 20.0, 40.0]
         .par_iter()
         .map(|g| {
             let mut s = scenario("moderate");
             s.sim.start_gap_mm = *g;
-            scan(&s)
+            if exact {
+                s.sim.oracle.noise_px = 0.0;
+                s.sim.oracle.outlier_rate = 0.0;
+            }
+            let r = scan(&s);
+            assert!(r.completed, "gap {g} mm: {:?}", r.abort_reason);
+            println!(
+                "gap {g} mm{}: SPA {:.2?} +/- {:.2?}",
+                if exact { ", exact oracle" } else { "" },
+                r.measured.as_ref().unwrap().spa_deg,
+                r.measured.as_ref().unwrap().spa_sd_deg
+            );
+            r
         })
-        .collect();
-    for (g, r) in gaps.iter().zip(&reports) {
-        assert!(r.completed, "gap {g} mm: {:?}", r.abort_reason);
-        println!("gap {g} mm: SPA {:?}", r.measured.as_ref().unwrap().spa_deg);
-    }
+        .collect()
+}
+
+#[test]
+fn the_start_gap_does_not_change_the_measured_spa() {
     let spa = |r: &ScanReport| r.measured.as_ref().unwrap().spa_deg.clone();
-    let first = spa(&reports[0]);
-    for r in &reports[1..] {
-        for (a, b) in first.iter().zip(spa(r)) {
+    let sd = |r: &ScanReport| r.measured.as_ref().unwrap().spa_sd_deg.clone();
+    // With exact detections the start changes nothing but the breathing's phase: the
+    // SPAs agree within 0.5 deg.
+    let exact = gap_scans(true);
+    for r in &exact[1..] {
+        for (a, b) in spa(&exact[0]).iter().zip(spa(r)) {
             let (a, b) = (a.unwrap(), b.unwrap());
-            assert!((a - b).abs() <= 0.5, "SPA {a:.2} vs {b:.2} deg");
+            assert!((a - b).abs() <= 0.5, "exact: SPA {a:.2} vs {b:.2} deg");
+        }
+    }
+    // With the oracle's noise each scan draws other errors: the SPAs agree within twice
+    // their combined reported SD (the 0.5 deg is not met here: see README).
+    let noisy = gap_scans(false);
+    for r in &noisy[1..] {
+        for k in 0..spa(r).len() {
+            let (a, b) = (spa(&noisy[0])[k].unwrap(), spa(r)[k].unwrap());
+            let (sa, sb) = (sd(&noisy[0])[k].unwrap(), sd(r)[k].unwrap());
+            let bound = 2.0 * (sa * sa + sb * sb).sqrt();
+            assert!(
+                (a - b).abs() <= bound,
+                "SPA {a:.2} vs {b:.2} deg (bound {bound:.2})"
+            );
         }
     }
 }

@@ -187,10 +187,9 @@ impl ScanController {
                 .abort_backoff_speed_mm_s
                 .min(scenario.limits.max_tcp_speed_mm_s)
                 * 1e-3,
-            backoff_accel: s
-                .stop_decel_mm_s2
-                .min(scenario.limits.max_linear_accel_mm_s2)
-                * 1e-3,
+            // The reversal at the largest acceleration the limits allow: the force climbs
+            // for as long as the probe still moves into the patient.
+            backoff_accel: scenario.limits.max_linear_accel_mm_s2 * 1e-3,
             backoff_max: s.abort_backoff_mm * 1e-3,
             contact_threshold_n: s.contact_threshold_n,
             first_contact_n: s.first_contact_n,

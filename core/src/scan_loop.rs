@@ -203,6 +203,8 @@ struct Loop<'a, 'd> {
     pilot: &'a mut dyn Pilot,
     outcome: ScanOutcome,
     wrenches: Vec<WrenchSample>,
+    /// Samples read before the first cycle (zeroing's last), for it.
+    pending: Vec<WrenchSample>,
     frames: Vec<UltrasoundFrame>,
     /// The tool's weight, removed from every force sample.
     gravity: ToolGravity,
@@ -285,6 +287,7 @@ impl Loop<'_, '_> {
             }
         };
         self.wrenches.clear();
+        self.wrenches.append(&mut self.pending);
         if let Err(e) = self.devices.force.poll(&mut self.wrenches) {
             self.device_abort(t, &e);
         }
@@ -397,6 +400,7 @@ pub fn run_piloted(
             zeroing: None,
         },
         wrenches: Vec::new(),
+        pending: Vec::new(),
         frames: Vec::new(),
         gravity: ToolGravity::of_probe(&scenario.probe),
     };
@@ -437,7 +441,10 @@ pub fn run_piloted(
             gravity: &mut lp.gravity,
         };
         match zero_out_of_contact(&mut z, &scenario.scan.zeroing, speed, accel, dt) {
-            Ok(report) => lp.outcome.zeroing = Some(report),
+            Ok(report) => {
+                lp.pending.extend(report.last_sample);
+                lp.outcome.zeroing = Some(report);
+            }
             Err(e) => {
                 let now = lp.devices.clock.now();
                 let reason = match &e {

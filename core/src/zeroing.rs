@@ -65,6 +65,10 @@ pub struct ZeroingReport {
     pub after: Flatness,
     /// When zeroing ended (s, injected clock).
     pub ended_at: f64,
+    /// The last (zeroed) sample of the check, handed to the loop's first cycle so the
+    /// sensor is not taken for silent before its next sample arrives.
+    #[serde(skip)]
+    pub last_sample: Option<WrenchSample>,
 }
 
 /// Why zeroing did not succeed.
@@ -213,6 +217,7 @@ pub fn zero_out_of_contact(
     d.force.zero_bias().map_err(ZeroingError::Device)?;
     d.gravity.zeroed_at(&pose);
     let mut w = watch(d, cfg.check_s, dt, accel)?;
+    let last_sample = w.last().copied();
     let now = d.arm.state().map_err(ZeroingError::Device)?.base_from_tcp;
     for s in &mut w {
         d.gravity.compensate(s, &now);
@@ -231,6 +236,7 @@ pub fn zero_out_of_contact(
         before,
         after,
         ended_at: d.clock.now(),
+        last_sample,
     })
 }
 

@@ -1,7 +1,7 @@
 //! The spinous-process tips on a scanned path: the path is cut where the detected depth
 //! drops at once (the next overlapping process's tip coming into the image) or where no
-//! detection came for a stretch (an intervertebral gap), and each piece's shallowest
-//! detection is its process's tip. The SPA is defined on the tips; measured on them, it
+//! detection came for a stretch (an intervertebral gap); each piece's tip is at its
+//! shallowest detection's height, placed sideways by a robust line through the piece. The SPA is defined on the tips; measured on them, it
 //! compares with the true tips by the same definition.
 
 /// The spread of single detections across the path (m): from the differences of
@@ -28,8 +28,6 @@ pub struct TipParams {
     pub gap_m: f64,
     /// Fewest detections a piece needs to give a tip.
     pub min_points: usize,
-    /// Half-height of the detections around the shallowest one that place the tip (m).
-    pub window_m: f64,
 }
 
 impl Default for TipParams {
@@ -38,7 +36,6 @@ impl Default for TipParams {
             depth_drop_m: 0.006,
             gap_m: 0.003,
             min_points: 3,
-            window_m: 0.0025,
         }
     }
 }
@@ -64,6 +61,36 @@ pub struct Tip {
     pub y: f64,
     /// Detections it was placed from.
     pub detections: usize,
+}
+
+/// A least-squares line `x(y)` through `pts`, refitted without the points farther than
+/// three robust SDs (at least 1 mm) from the first fit, read at `y`; with the number of
+/// points kept. `None` for fewer than three points.
+fn robust_line_at(pts: &[Detected], y: f64) -> Option<(f64, usize)> {
+    let fit = |kept: &[&Detected]| -> Option<(f64, f64)> {
+        let n = kept.len() as f64;
+        if kept.len() < 3 {
+            return None;
+        }
+        let my = kept.iter().map(|p| p.y).sum::<f64>() / n;
+        let mx = kept.iter().map(|p| p.x).sum::<f64>() / n;
+        let syy: f64 = kept.iter().map(|p| (p.y - my).powi(2)).sum();
+        let sxy: f64 = kept.iter().map(|p| (p.y - my) * (p.x - mx)).sum();
+        let slope = if syy > 1e-12 { sxy / syy } else { 0.0 };
+        Some((mx - slope * my, slope))
+    };
+    let all: Vec<&Detected> = pts.iter().collect();
+    let (a, b) = fit(&all)?;
+    let mut r: Vec<f64> = all.iter().map(|p| (p.x - a - b * p.y).abs()).collect();
+    r.sort_by(f64::total_cmp);
+    let mad = r[r.len() / 2];
+    let cut = (3.0 * 1.4826 * mad).max(0.001);
+    let kept: Vec<&Detected> = all
+        .into_iter()
+        .filter(|p| (p.x - a - b * p.y).abs() <= cut)
+        .collect();
+    let (a, b) = fit(&kept)?;
+    Some((a + b * y, kept.len()))
 }
 
 /// The tips of the processes along `points` (in climbing order), caudal first.
@@ -95,20 +122,18 @@ pub fn vertebra_tips(points: &[Detected], p: &TipParams) -> Vec<Tip> {
         if piece.len() >= p.min_points
             && let Some(k) = (start..i).min_by(|&a, &b| depth[a].total_cmp(&depth[b]))
         {
-            // The detections of this piece within `window_m` of the shallowest point: the
-            // median lateral position (robust to misreads) at their mean height.
+            // The tip's lateral position: a line through the piece's detections (the
+            // process's ridge), misreads dropped, read at the shallowest point's height.
             let yk = points[k].y;
-            let mut near: Vec<&Detected> = piece
-                .iter()
-                .filter(|q| (q.y - yk).abs() <= p.window_m)
-                .collect();
-            near.sort_by(|a, b| a.x.total_cmp(&b.x));
-            let x = near[near.len() / 2].x;
-            let y = near.iter().map(|q| q.y).sum::<f64>() / near.len() as f64;
+            let Some((x, n)) = robust_line_at(piece, yk) else {
+                start = i;
+                continue;
+            };
+            let y = yk;
             tips.push(Tip {
                 x,
                 y,
-                detections: near.len(),
+                detections: n,
             });
         }
         start = i;
