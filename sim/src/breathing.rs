@@ -82,6 +82,14 @@ impl BreathingMotion {
         }
     }
 
+    /// The largest outward excursion of any breath, before the profile (m).
+    pub fn max_excursion(&self) -> f64 {
+        self.breaths
+            .iter()
+            .map(|b| self.amplitude_m * (2.0 * b.depth - 1.0))
+            .fold(0.0, f64::max)
+    }
+
     /// The excursion at time `t` before the profile (m, along the outward normal; the
     /// mean over a breath is near zero) and its rate (m/s).
     pub fn excursion(&self, t: f64) -> (f64, f64) {
@@ -121,6 +129,16 @@ impl BreathingMotion {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_largest_excursion_bounds_every_instant() {
+        let m = motion(0.3);
+        let top = m.max_excursion();
+        let seen = (0..20_000)
+            .map(|k| m.excursion(k as f64 * 0.01).0)
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!(seen <= top + 1e-12 && seen > 0.9 * top, "{seen} {top}");
+    }
 
     fn motion(cv: f64) -> BreathingMotion {
         BreathingMotion::new(

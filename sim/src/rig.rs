@@ -144,7 +144,15 @@ impl SimRig {
         let anatomy = Anatomy::generate(&scenario.patient);
         let base_from_patient0 = base_from_patient_rest(&anatomy);
         let sim = &scenario.sim;
-        let start = start_pose(&anatomy, &base_from_patient0, sim.start_gap_mm * 1e-3);
+        let breathing =
+            BreathingMotion::new(&scenario.patient.breathing, sub_seed(scenario.seed, 4));
+        // The gap is kept from the back at its highest breath over the start (S1).
+        let lift = breathing.max_excursion() * profile(0.0);
+        let start = start_pose(
+            &anatomy,
+            &base_from_patient0,
+            sim.start_gap_mm * 1e-3 + lift,
+        );
         let arm = Ur5::new(&start, sim.physics_hz)?;
         let ft = Ft300::new(
             sim.ft,
@@ -184,10 +192,7 @@ impl SimRig {
             dt,
             anatomy,
             base_from_patient0,
-            breathing: BreathingMotion::new(
-                &scenario.patient.breathing,
-                sub_seed(scenario.seed, 4),
-            ),
+            breathing,
             arm,
             contact: ContactState::default(),
             contact_model: ContactModel::new(contact_params, dt),
