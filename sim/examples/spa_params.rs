@@ -92,7 +92,10 @@ fn main() {
             );
             let base: Vec<[f64; 3]> = path.iter().map(|p| p.base).collect();
             let lat: Vec<[f64; 3]> = path.iter().map(|p| p.lateral_base).collect();
-            let plane = spinetwin_core::reconstruction::CoronalPlane::fit(&base, &lat).unwrap();
+            let Some(plane) = spinetwin_core::reconstruction::CoronalPlane::fit(&base, &lat) else {
+                eprintln!("{nm}: too few points for a plane");
+                continue;
+            };
             for b in tips {
                 let (x, y) = plane.project(*b);
                 println!("tip {y:.4} {x:.4}");
