@@ -61,6 +61,8 @@ pub struct Measured {
     pub spa_deg: Vec<Option<f64>>,
     /// The standard deviation of each of those angles (deg).
     pub spa_sd_deg: Vec<Option<f64>>,
+    /// The end vertebrae of each of those curves as counted, lower then upper.
+    pub spa_levels: Vec<Option<[VertebraLevel; 2]>>,
     /// Every curve found on the path, caudal first.
     pub curves: Vec<ReportedCurve>,
     /// Largest distance between the fitted path and a true tip it passes (mm), where

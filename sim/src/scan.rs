@@ -206,6 +206,7 @@ pub fn measure_curvature(
         let measured = Measured {
             spa_deg: vec![None; curves.len()],
             spa_sd_deg: vec![None; curves.len()],
+            spa_levels: vec![None; curves.len()],
             curves: Vec::new(),
             path_error_max_mm: None,
             truth_curve_y_m: Vec::new(),
@@ -307,6 +308,7 @@ pub fn measure_curvature(
     let truth_match = match_ranges(&truth_spans, &truth_curve_y_m);
     let mut spa_deg = Vec::with_capacity(curves.len());
     let mut spa_sd_deg = Vec::with_capacity(curves.len());
+    let mut spa_levels = Vec::with_capacity(curves.len());
     for (k, want) in truth_curve_y_m.iter().enumerate() {
         let t = truth_match[k].map(|i| truth_found.curves[i]);
         truth.spa_deg[k] = t.map(|c| c.angle_deg);
@@ -314,6 +316,9 @@ pub fn measure_curvature(
         let m = match_ranges(&found_spans, &[target])[0].map(|i| found.curves[i]);
         spa_deg.push(m.map(|c| c.angle_deg));
         spa_sd_deg.push(m.map(|c| c.angle_sd_deg));
+        spa_levels.push(
+            m.and_then(|c| Some([level_at(&levels, c.y_lower)?, level_at(&levels, c.y_upper)?])),
+        );
     }
     truth.curves = truth_found.curves;
     let reported = found
@@ -328,6 +333,7 @@ pub fn measure_curvature(
     let measured = Measured {
         spa_deg,
         spa_sd_deg,
+        spa_levels,
         curves: reported,
         path_error_max_mm,
         truth_curve_y_m,

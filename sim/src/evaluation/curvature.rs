@@ -24,6 +24,10 @@ pub struct CurveRow {
     pub spa_measured_deg: Option<f64>,
     /// Its reported standard deviation (deg).
     pub spa_sd_deg: Option<f64>,
+    /// The curve's end vertebrae in the scenario (the endplates' Cobb ends), "T5-T12".
+    pub cobb_ends: String,
+    /// The measured curve's end vertebrae as counted, "T4-T10".
+    pub counted_ends: Option<String>,
 }
 
 impl CurveRow {
@@ -35,7 +39,11 @@ impl CurveRow {
     }
 
     /// The rows of one scan.
-    pub fn of_scan(name: &str, r: &SimScanResult) -> Vec<Self> {
+    pub fn of_scan(
+        name: &str,
+        curves: &[spinetwin_core::config::Curve],
+        r: &SimScanResult,
+    ) -> Vec<Self> {
         let rep = &r.report;
         let (Some(t), Some(m)) = (&rep.truth, &rep.measured) else {
             return Vec::new();
@@ -49,6 +57,15 @@ impl CurveRow {
                 spa_truth_deg: t.spa_deg.get(k).copied().flatten(),
                 spa_measured_deg: m.spa_deg.get(k).copied().flatten(),
                 spa_sd_deg: m.spa_sd_deg.get(k).copied().flatten(),
+                cobb_ends: curves
+                    .get(k)
+                    .map_or(String::new(), |c| format!("{}-{}", c.upper, c.lower)),
+                counted_ends: m
+                    .spa_levels
+                    .get(k)
+                    .copied()
+                    .flatten()
+                    .map(|[lo, hi]| format!("{hi}-{lo}")),
             })
             .collect()
     }
@@ -200,19 +217,21 @@ pub fn markdown(curves: &[CurveRow], s: &CurvatureSummary) -> String {
         s.spa_below_cobb.0,
         s.spa_below_cobb.1
     );
-    md.push_str("| patient | completed | Cobb (deg) | SPA tip chords (deg) | SPA true (deg) | SPA measured (deg) | SD (deg) | error (deg) |\n|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| patient | completed | Cobb ends | Cobb (deg) | SPA tip chords (deg) | SPA true (deg) | SPA measured (deg) | SD (deg) | error (deg) | measured ends, as counted |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for c in curves {
         let _ = writeln!(
             md,
-            "| {} | {} | {:.1} | {:.1} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {:.1} | {:.1} | {} | {} | {} | {} | {} |",
             c.patient,
             if c.completed { "yes" } else { "no" },
+            c.cobb_ends,
             c.cobb_deg,
             c.spa_geometric_deg,
             f(c.spa_truth_deg, 1),
             f(c.spa_measured_deg, 1),
             f(c.spa_sd_deg, 2),
-            f(c.error_deg(), 2)
+            f(c.error_deg(), 2),
+            c.counted_ends.as_deref().unwrap_or("-")
         );
     }
     md
@@ -221,21 +240,23 @@ pub fn markdown(curves: &[CurveRow], s: &CurvatureSummary) -> String {
 /// `curves.csv`.
 pub fn csv(curves: &[CurveRow]) -> String {
     let mut out = String::from(
-        "patient,completed,cobb_deg,spa_geometric_deg,spa_truth_deg,spa_measured_deg,spa_sd_deg,error_deg\n",
+        "patient,completed,cobb_ends,cobb_deg,spa_geometric_deg,spa_truth_deg,spa_measured_deg,spa_sd_deg,error_deg,counted_ends\n",
     );
     let o = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.3}"));
     for c in curves {
         let _ = writeln!(
             out,
-            "{},{},{:.3},{:.3},{},{},{},{}",
+            "{},{},{},{:.3},{:.3},{},{},{},{},{}",
             c.patient,
             c.completed,
+            c.cobb_ends,
             c.cobb_deg,
             c.spa_geometric_deg,
             o(c.spa_truth_deg),
             o(c.spa_measured_deg),
             o(c.spa_sd_deg),
-            o(c.error_deg())
+            o(c.error_deg()),
+            c.counted_ends.as_deref().unwrap_or("")
         );
     }
     out

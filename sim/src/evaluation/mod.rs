@@ -114,7 +114,7 @@ impl PatientRow {
             reached_top,
             sim_time_s: rep.sim_time_s,
             wall_time_s: rep.wall_time_s,
-            curves: curvature::CurveRow::of_scan(&s.name, r),
+            curves: curvature::CurveRow::of_scan(&s.name, &s.patient.curve, r),
         }
     }
 
