@@ -125,9 +125,12 @@ pub struct MeasuredCurve {
     pub angle_deg: f64,
 }
 
-/// Curves on a smoothed path (from [`smooth_path`]): the tangent angle's alternating
-/// extrema (each at least `min_deg` from its neighbours) bound the curves, and each
-/// curve's angle is the difference between its two bounding extrema.
+/// Curves on a smoothed path (from [`smooth_path`]) by a hysteresis: the tangent angle's
+/// alternating extrema (each at least `min_deg` from its neighbours) bound the curves,
+/// and each curve's angle is the difference between its two bounding extrema. The former
+/// SPA method: a wiggle near `min_deg` flips the curves it finds, so the SPA is now
+/// measured by [`super::spa_curves`]; this stays for comparison in tests (and
+/// [`curves_of_angles`] for the lamina tilts).
 pub fn measure_curves(path: &[(f64, f64)], min_deg: f64) -> Vec<MeasuredCurve> {
     if path.len() < 3 {
         return Vec::new();
