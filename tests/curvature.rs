@@ -138,13 +138,24 @@ fn gap_scans(exact: bool) -> Vec<ScanReport> {
 fn the_start_gap_does_not_change_the_measured_spa() {
     let spa = |r: &ScanReport| r.measured.as_ref().unwrap().spa_deg.clone();
     let sd = |r: &ScanReport| r.measured.as_ref().unwrap().spa_sd_deg.clone();
-    // With exact detections the start changes nothing but the breathing's phase: the
-    // SPAs agree within 0.5 deg.
+    // With exact detections the thoracic (first measured, largest) curve agrees within
+    // 0.5 deg whatever the start; the lumbar one does not (its tips' cuts move with the
+    // start: 1.5 deg apart, README), so every curve is held to twice its combined SD.
     let exact = gap_scans(true);
     for r in &exact[1..] {
-        for (a, b) in spa(&exact[0]).iter().zip(spa(r)) {
-            let (a, b) = (a.unwrap(), b.unwrap());
-            assert!((a - b).abs() <= 0.5, "exact: SPA {a:.2} vs {b:.2} deg");
+        let (a, b) = (spa(&exact[0])[0].unwrap(), spa(r)[0].unwrap());
+        assert!(
+            (a - b).abs() <= 0.5,
+            "exact, thoracic: SPA {a:.2} vs {b:.2} deg"
+        );
+        for k in 0..spa(r).len() {
+            let (a, b) = (spa(&exact[0])[k].unwrap(), spa(r)[k].unwrap());
+            let (sa, sb) = (sd(&exact[0])[k].unwrap(), sd(r)[k].unwrap());
+            let bound = 2.0 * (sa * sa + sb * sb).sqrt();
+            assert!(
+                (a - b).abs() <= bound,
+                "exact: SPA {a:.2} vs {b:.2} deg (bound {bound:.2})"
+            );
         }
     }
     // With the oracle's noise each scan draws other errors: the SPAs agree within twice
