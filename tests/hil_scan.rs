@@ -216,12 +216,9 @@ impl ScanObserver for Watch {
     }
 }
 
-/// Run the short scan through the hardware drivers against an in-process emulator,
-/// injecting `fault` 2 s into the climb. Returns the outcome, what was watched, when the
-/// fault went in (wall clock) and the emulator's summary.
-fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
-    let dir = temp(&format!("{fault:?}"));
-    let scenario = spinetwin_sim::scenario::load_sim_scenario(&short_scenario(&dir)).unwrap();
+/// An in-process emulator of `scenario` (no serial port) and a rig file for it: the
+/// URCap force link, OpenIGTLink frames, a 5 Hz watchdog.
+fn emulated_rig(scenario: &spinetwin_sim::scenario::SimScenario) -> (Emulator, RigConfig) {
     let emu = Emulator::start(
         &scenario,
         &EmulatorConfig {
@@ -236,6 +233,16 @@ fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
         p.rtde, p.script, p.dashboard, p.urcap, p.igtl
     );
     let rig = RigConfig::from_toml_str(&rig_text, "rig.toml").unwrap();
+    (emu, rig)
+}
+
+/// Run the short scan through the hardware drivers against an in-process emulator,
+/// injecting `fault` 2 s into the climb. Returns the outcome, what was watched, when the
+/// fault went in (wall clock) and the emulator's summary.
+fn scan_with_fault(fault: Fault) -> (ScanOutcome, Watch, f64, Summary) {
+    let dir = temp(&format!("{fault:?}"));
+    let scenario = spinetwin_sim::scenario::load_sim_scenario(&short_scenario(&dir)).unwrap();
+    let (emu, rig) = emulated_rig(&scenario);
     let mut scenario = scenario;
     rig.apply(&mut scenario);
     let mut localizer = spinetwin_localizer_onnx::OnnxLocalizer::load(
@@ -521,20 +528,7 @@ fn preflight_refuses_to_zero_a_reading_that_moves() {
     let path = dir.join("drift.toml");
     std::fs::write(&path, text).unwrap();
     let scenario = spinetwin_sim::scenario::load_sim_scenario(&path).unwrap();
-    let emu = Emulator::start(
-        &scenario,
-        &EmulatorConfig {
-            ft_serial: false,
-            ..EmulatorConfig::default()
-        },
-    )
-    .unwrap();
-    let p = emu.ports().clone();
-    let rig_text = format!(
-        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\nwatchdog_hz = 5\n[force]\nlink = \"urcap\"\nverify_mounting = false\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
-        p.rtde, p.script, p.dashboard, p.urcap, p.igtl
-    );
-    let rig = RigConfig::from_toml_str(&rig_text, "rig.toml").unwrap();
+    let (emu, rig) = emulated_rig(&scenario);
     let mut hw = HwRig::connect(&rig, WallClock::new()).unwrap();
     let checks = hw.preflight(&rig, 0.5, &mut |_| {});
     let zero = checks
