@@ -476,16 +476,6 @@ pub fn spa_curves_within(points: &[(f64, f64)], params: &SpaParams, y0: f64, y1:
             } else {
                 (0.5 * (arc[ends[k + 1].index] + here)).min(here + reach)
             };
-            let (lo, hi) = if k == 0 {
-                (lo, (0.5 * (arc[ends[1].index] + here)).min(here + reach))
-            } else if k + 1 == ends.len() {
-                (
-                    (0.5 * (arc[ends[k - 1].index] + here)).max(here - reach),
-                    hi,
-                )
-            } else {
-                (lo, hi)
-            };
             (0..steps.len())
                 .filter(|&i| arc[i] >= lo && arc[i] <= hi)
                 .max_by(|&a, &b| {
