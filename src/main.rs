@@ -1,7 +1,10 @@
 //! `spinetwin`: the command-line interface of the spinetwin digital twin.
 
 mod commands;
+mod igtl_serve;
 mod localizer_arg;
+mod outlets;
+mod pace;
 mod scenario_arg;
 mod viz;
 

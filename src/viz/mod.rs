@@ -14,9 +14,14 @@
 //! `patient/skin`, `patient/spine` (simulation only: the patient at rest), `us/frame`
 //! (B-mode image) with `us/heatmap` (the network's heatmap, scaled onto the frame),
 //! `us/detection` and `us/estimate`, `tracking/*`, `force_n` (measured, setpoint),
-//! `moment_nm`, `command_mm_s`, `procedure` (state transitions), `spine/path`, and at
+//! `moment_nm`, `command_mm_s`, `deviation_mm/estimate` and `deviation_mm/true` (the
+//! spinous process's lateral offset from the image centre: the Kalman estimate, and the
+//! simulation's truth where known), `procedure` (state transitions), `spine/path`, and at
 //! the end `reconstruction/coronal` and `reconstruction/angles`.
+//!
+//! A blueprint ([`blueprint::layout`]) goes with the stream, so the viewer opens arranged.
 
+mod blueprint;
 mod queue;
 mod robot;
 mod worker;
@@ -171,6 +176,12 @@ impl ScanObserver for RerunLogger {
             heatmap: f.heatmap.map(|h| (h.size, h.values.to_vec())),
             detection: f.detection.map(|d| [d.u_px, d.v_px, d.confidence]),
             estimate_px: f.track.estimate_px,
+            deviation_mm: [
+                self.geometry.offset_m(f.track.estimate_px) * 1e3,
+                f.truth
+                    .and_then(|t| t.sp_px)
+                    .map_or(f64::NAN, |(u, _)| self.geometry.offset_m(u) * 1e3),
+            ],
             path_point: point,
             tcp: (
                 [t.x as f32, t.y as f32, t.z as f32],

@@ -1,5 +1,6 @@
 //! The thread that owns the Rerun stream: it turns queued records into log calls.
 
+use super::blueprint::TIMELINE;
 use super::robot::{Chain, Shape};
 use super::{Mesh, PatientScene, ResultView, Sink};
 use anyhow::{Context, Result};
@@ -23,6 +24,9 @@ pub struct FrameMsg {
     pub detection: Option<[f64; 3]>,
     /// Kalman estimate (px).
     pub estimate_px: f64,
+    /// Lateral offset of the process from the image centre (mm): the estimate, and the
+    /// truth (NaN where unknown).
+    pub deviation_mm: [f64; 2],
     /// The accepted detection in the base frame.
     pub path_point: Option<[f32; 3]>,
     /// `base_from_tcp` as translation and quaternion (x, y, z, w).
@@ -63,6 +67,16 @@ pub enum Msg {
 /// The running worker.
 pub struct Worker {
     handle: JoinHandle<Result<()>>,
+}
+
+/// The detected point on the B-mode frame (green).
+const DETECTION_RGB: [u8; 3] = [40, 255, 80];
+
+/// The Kalman estimate on the B-mode frame (yellow).
+const ESTIMATE_RGB: [u8; 3] = [255, 230, 0];
+
+fn rgb(c: [u8; 3]) -> rerun::Color {
+    rerun::Color::from_rgb(c[0], c[1], c[2])
 }
 
 fn f32s(p: &Isometry3<f64>) -> ([f32; 3], [f32; 4]) {
@@ -126,6 +140,40 @@ pub fn log_static(
         "robot/tcp/image_plane",
         &rerun::LineStrips3D::new([corners]).with_colors([rerun::Color::from_rgb(80, 200, 255)]),
     )?;
+    let series = |names: &[&str], colors: &[[u8; 3]]| {
+        rerun::SeriesLines::new()
+            .with_names(names.iter().copied())
+            .with_colors(colors.iter().copied().map(rgb))
+    };
+    rec.log_static(
+        "force_n",
+        &series(
+            &["measured", "setpoint"],
+            &[[255, 140, 40], [120, 120, 120]],
+        ),
+    )?;
+    rec.log_static(
+        "moment_nm",
+        &series(
+            &["about TCP x", "about TCP y"],
+            &[[90, 160, 255], [230, 90, 200]],
+        ),
+    )?;
+    rec.log_static(
+        "command_mm_s",
+        &series(
+            &["x", "y", "z"],
+            &[[230, 80, 80], [80, 200, 80], [80, 130, 255]],
+        ),
+    )?;
+    rec.log_static(
+        "deviation_mm/estimate",
+        &series(&["Kalman estimate"], &[[80, 200, 255]]),
+    )?;
+    rec.log_static(
+        "deviation_mm/true",
+        &series(&["truth (simulation)"], &[[255, 220, 60]]),
+    )?;
     if let Some(p) = patient {
         rec.log_static("patient", &transform(f32s(&p.base_from_patient)))?;
         rec.log_static("patient/skin", &mesh(&p.skin, [225, 180, 150]))?;
@@ -187,7 +235,7 @@ impl State {
     }
 
     fn frame(&mut self, f: FrameMsg) {
-        self.rec.set_duration_secs("scan_time", f.t);
+        self.rec.set_duration_secs(TIMELINE, f.t);
         let pixels =
             std::sync::Arc::try_unwrap(f.pixels).unwrap_or_else(|shared| (*shared).clone());
         let img = rerun::Image::from_l8(pixels, f.size);
@@ -200,6 +248,7 @@ impl State {
                 "us/detection",
                 &rerun::Points2D::new([(u as f32, v as f32)])
                     .with_radii([6.0])
+                    .with_colors([rgb(DETECTION_RGB)])
                     .with_draw_order(2.0),
             );
             self.scalar("tracking/detection_px", u);
@@ -208,6 +257,7 @@ impl State {
                 "us/estimate",
                 &rerun::Points2D::new([(f.estimate_px as f32, v as f32)])
                     .with_radii([4.0])
+                    .with_colors([rgb(ESTIMATE_RGB)])
                     .with_draw_order(2.0),
             );
         }
@@ -216,6 +266,8 @@ impl State {
             self.log("spine/path", &rerun::Points3D::new([p]).with_radii([0.002]));
         }
         self.scalar("tracking/estimate_px", f.estimate_px);
+        self.scalar("deviation_mm/estimate", f.deviation_mm[0]);
+        self.scalar("deviation_mm/true", f.deviation_mm[1]);
         self.log("robot/tcp", &transform(f.tcp));
         let poses = self.chain.poses(&f.joints);
         for (i, p) in poses.iter().enumerate() {
@@ -226,7 +278,7 @@ impl State {
     }
 
     fn cycle(&mut self, c: CycleMsg) {
-        self.rec.set_duration_secs("scan_time", c.t);
+        self.rec.set_duration_secs(TIMELINE, c.t);
         // One row per entity per cycle: measured and setpoint together, the two moments
         // together, the three command components together.
         self.log("force_n", &rerun::Scalars::new(c.force));
@@ -255,7 +307,7 @@ impl State {
     }
 
     fn result(&mut self, r: ResultView) {
-        self.rec.set_duration_secs("scan_time", r.t);
+        self.rec.set_duration_secs(TIMELINE, r.t);
         let (w, h) = r.coronal.dimensions();
         let img = rerun::Image::from_rgb24(r.coronal.into_raw(), [w, h]);
         self.log("reconstruction/coronal", &img);
@@ -315,6 +367,7 @@ impl Worker {
             .spawn(move || {
                 lower_priority();
                 let opened = open(&sink).and_then(|rec| {
+                    super::blueprint::send(&rec).context("sending the viewer layout")?;
                     log_static(&rec, &chain, &geometry, patient.as_ref())
                         .context("logging the scene to Rerun")?;
                     Ok(rec)
@@ -342,7 +395,7 @@ impl Worker {
                         Msg::Frame(f) => s.frame(*f),
                         Msg::Cycle(c) => s.cycle(c),
                         Msg::Transition { t, text } => {
-                            s.rec.set_duration_secs("scan_time", t);
+                            s.rec.set_duration_secs(TIMELINE, t);
                             s.log("procedure", &rerun::TextLog::new(text));
                         }
                         Msg::Result(r) => s.result(*r),

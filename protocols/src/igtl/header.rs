@@ -25,6 +25,17 @@ pub fn crc64(bytes: &[u8]) -> u64 {
     crc
 }
 
+/// Seconds as an OpenIGTLink timestamp: whole seconds in the upper 32 bits, the
+/// fraction of a second in the lower 32 (negative and non-finite times give 0, "unset").
+pub fn timestamp(seconds: f64) -> u64 {
+    if !(seconds.is_finite() && seconds >= 0.0) || seconds >= 4_294_967_296.0 {
+        return 0;
+    }
+    let whole = seconds.floor();
+    let frac = ((seconds - whole) * 4_294_967_296.0).min(4_294_967_295.0);
+    ((whole as u64) << 32) | frac as u64
+}
+
 /// A message header.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Header {
@@ -185,6 +196,17 @@ impl Deframer {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn seconds_become_32_32_fixed_point_and_bad_times_unset() {
+        assert_eq!(timestamp(1.5), (1 << 32) | (1 << 31));
+        assert_eq!(timestamp(0.0), 0);
+        assert_eq!(timestamp(-1.0), 0);
+        assert_eq!(timestamp(f64::NAN), 0);
+        let ts = timestamp(1_765_000_000.25);
+        assert_eq!(ts >> 32, 1_765_000_000);
+        assert_eq!(ts & 0xffff_ffff, 1 << 30);
+    }
 
     #[test]
     fn the_crc_is_crc64_ecma182() {

@@ -7,6 +7,15 @@
 pub const IMAGE_HEADER_LEN: usize = 72;
 /// Scalar type code for `uint8`.
 pub const SCALAR_UINT8: u8 = 3;
+/// Coordinate-system code: RAS (Slicer's, taken as it is).
+pub const COORD_RAS: u8 = 1;
+/// Coordinate-system code: LPS.
+pub const COORD_LPS: u8 = 2;
+
+/// An affine map from pixel indices to reference coordinates (mm), as three rows of
+/// `[i, j, k, translation]`: `ref = M (i, j, k, 1)`, pixel centres at integer indices.
+/// Columns `i`, `j` and `k` are the axes' directions times their spacing.
+pub type RefFromIjkMm = [[f64; 4]; 3];
 
 /// A decoded 2-D 8-bit image.
 #[derive(Clone, Debug, PartialEq)]
@@ -17,6 +26,10 @@ pub struct Image {
     pub height: u32,
     /// Pixel spacing along i and j (mm), from the matrix's column norms.
     pub spacing_mm: [f32; 2],
+    /// Coordinate-system code ([`COORD_RAS`] or [`COORD_LPS`]).
+    pub coordinates: u8,
+    /// Where the pixels lie: the header's matrix, its centre moved to pixel (0, 0).
+    pub ref_from_ijk_mm: RefFromIjkMm,
     /// Row-major pixels.
     pub pixels: Vec<u8>,
 }
@@ -126,10 +139,24 @@ pub fn decode(b: &[u8]) -> Result<Image, ImageError> {
         ];
         (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
     };
+    // The header gives the axes and the position of the image's centre, at pixel index
+    // ((size - 1) / 2) along each axis.
+    let mut m = [[0.0f64; 4]; 3];
+    for (c, col) in [0usize, 3, 6, 9].into_iter().enumerate() {
+        for (r, row) in m.iter_mut().enumerate() {
+            row[c] = f64::from(f32_at(b, 12 + 4 * (col + r)));
+        }
+    }
+    let half = [size[0], size[1], size[2]].map(|s| (f64::from(s) - 1.0) / 2.0);
+    for row in m.iter_mut() {
+        row[3] -= row[0] * half[0] + row[1] * half[1] + row[2] * half[2];
+    }
     Ok(Image {
         width: u32::from(size[0]),
         height: u32::from(size[1]),
         spacing_mm: [norm(0), norm(3)],
+        coordinates: b[5],
+        ref_from_ijk_mm: m,
         pixels: b[IMAGE_HEADER_LEN..].to_vec(),
     })
 }
@@ -137,28 +164,44 @@ pub fn decode(b: &[u8]) -> Result<Image, ImageError> {
 /// Encode an 8-bit image as an IMAGE body (version 1 content; for the emulator): i
 /// along x, j along y, identity orientation scaled by the spacing, origin at zero.
 pub fn encode(width: u16, height: u16, spacing_mm: [f32; 2], pixels: &[u8]) -> Vec<u8> {
+    let m = [
+        [f64::from(spacing_mm[0]), 0.0, 0.0, 0.0],
+        [0.0, f64::from(spacing_mm[1]), 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.0],
+    ];
+    encode_placed(width, height, &m, COORD_LPS, pixels)
+}
+
+/// Encode an 8-bit image placed in a reference frame (version 1 content): the header's
+/// matrix holds the axes of `ref_from_ijk_mm` and the position of the image's centre,
+/// as the OpenIGTLink IMAGE message defines it.
+pub fn encode_placed(
+    width: u16,
+    height: u16,
+    ref_from_ijk_mm: &RefFromIjkMm,
+    coordinates: u8,
+    pixels: &[u8],
+) -> Vec<u8> {
     let mut b = Vec::with_capacity(IMAGE_HEADER_LEN + pixels.len());
     b.extend_from_slice(&1u16.to_be_bytes());
-    b.extend_from_slice(&[1, SCALAR_UINT8, 1, 2]); // 1 component, uint8, big endian, LPS
+    b.extend_from_slice(&[1, SCALAR_UINT8, 1, coordinates]); // 1 component, uint8, big endian
     for s in [width, height, 1] {
         b.extend_from_slice(&s.to_be_bytes());
     }
-    let m = [
-        spacing_mm[0],
+    let m = ref_from_ijk_mm;
+    let half = [
+        (f64::from(width) - 1.0) / 2.0,
+        (f64::from(height) - 1.0) / 2.0,
         0.0,
-        0.0, // t: i axis
-        0.0,
-        spacing_mm[1],
-        0.0, // s: j axis
-        0.0,
-        0.0,
-        1.0, // n
-        0.0,
-        0.0,
-        0.0, // origin
     ];
-    for v in m {
-        b.extend_from_slice(&v.to_be_bytes());
+    for c in 0..3 {
+        for row in m {
+            b.extend_from_slice(&(row[c] as f32).to_be_bytes());
+        }
+    }
+    for row in m {
+        let centre = row[0] * half[0] + row[1] * half[1] + row[2] * half[2] + row[3];
+        b.extend_from_slice(&(centre as f32).to_be_bytes());
     }
     for v in [0u16, 0, 0, width, height, 1] {
         b.extend_from_slice(&v.to_be_bytes());
@@ -181,6 +224,8 @@ mod tests {
         assert_eq!((img.width, img.height), (640, 480));
         assert_eq!(img.spacing_mm, [0.125, 0.125]);
         assert_eq!(img.pixels, px);
+        assert_eq!(img.coordinates, COORD_LPS);
+        assert_eq!(img.ref_from_ijk_mm[0], [0.125, 0.0, 0.0, 0.0]);
         assert!(matches!(
             decode(&b[..b.len() - 1]),
             Err(ImageError::Short { .. })
@@ -191,6 +236,30 @@ mod tests {
         let mut vol = b.clone();
         vol[10..12].copy_from_slice(&2u16.to_be_bytes());
         assert!(matches!(decode(&vol), Err(ImageError::Shape { .. })));
+    }
+
+    #[test]
+    fn a_placed_image_keeps_its_pose_and_the_header_holds_its_centre() {
+        // Tilted axes (spacing 0.2 and 0.1 mm), pixel (0, 0) at (10, 20, 30) mm.
+        let m = [
+            [0.0, 0.0, -1.0, 10.0],
+            [0.2, 0.0, 0.0, 20.0],
+            [0.0, 0.1, 0.0, 30.0],
+        ];
+        let b = encode_placed(5, 3, &m, COORD_RAS, &[7; 15]);
+        // The header's position is the centre: pixel (2, 1).
+        let centre: Vec<f32> = (0..3)
+            .map(|r| f32::from_be_bytes(b[48 + 4 * r..52 + 4 * r].try_into().unwrap()))
+            .collect();
+        assert_eq!(centre, vec![10.0, 20.4, 30.1]);
+        let img = decode(&b).unwrap();
+        assert_eq!(img.coordinates, COORD_RAS);
+        assert_eq!(img.spacing_mm, [0.2, 0.1]);
+        for (got, want) in img.ref_from_ijk_mm.iter().zip(&m) {
+            for (g, w) in got.iter().zip(want) {
+                assert!((g - w).abs() < 1e-5, "{got:?} vs {want:?}");
+            }
+        }
     }
 
     #[test]

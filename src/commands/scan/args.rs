@@ -91,6 +91,15 @@ pub struct ScanArgs {
     /// (e.g. rerun+http://127.0.0.1:9876/proxy).
     #[arg(long)]
     pub connect: Option<String>,
+    /// Serve the scan live over OpenIGTLink on HOST:PORT, as PLUS Server does (IMAGE
+    /// `Image_Reference`, TRANSFORM `ProbeToReference`, STRING `ScanState`), for 3D
+    /// Slicer's OpenIGTLinkIF; 18944 is the usual port. Turns the B-mode renderer on.
+    #[arg(long, value_name = "HOST:PORT")]
+    pub igtl_serve: Option<String>,
+    /// Hold a simulated or replayed scan to the wall clock, so it can be watched live
+    /// (a hardware scan is real time already).
+    #[arg(long)]
+    pub realtime: bool,
 }
 
 /// Where the report goes when neither `--report` nor `--out` says (replaced on each run).
@@ -142,15 +151,13 @@ impl<W: std::io::Write + std::io::Seek> spinetwin_core::scan_loop::ScanObserver
 /// failure said (with `failures`, those found before), as one error that says the
 /// report was written.
 pub fn finish_outputs(
-    viz: Option<crate::viz::RerunLogger>,
+    outlets: crate::outlets::Outlets,
     recorder: Option<Recorder<spinetwin_recording::record::SyncedFile>>,
     record_path: Option<&std::path::Path>,
     mut failures: Vec<String>,
 ) -> Result<()> {
-    if let Some(v) = viz {
-        if let Err(e) = v.finish() {
-            failures.push(format!("{e:#}"));
-        }
+    if let Err(e) = outlets.finish() {
+        failures.push(format!("{e:#}"));
     }
     if let (Some(rec), Some(path)) = (recorder, record_path) {
         match rec.finish() {

@@ -2,7 +2,7 @@
 //! Connect, run the preflight checklist, move only after the operator confirms (or
 //! `--yes`), stop the arm on Ctrl-C.
 
-use super::args::{ScanArgs, finish_outputs, open_recorder, rerun_sink};
+use super::args::{ScanArgs, finish_outputs, open_recorder};
 use super::summary::{print_summary, write_report};
 use crate::localizer_arg::{self, LocalizerChoice};
 use anyhow::{Context, Result, bail};
@@ -100,9 +100,7 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<bool> {
         }
     }
     let geometry = ProbeGeometry::from(&scenario.probe);
-    let mut viz = rerun_sink(args)
-        .map(|s| crate::viz::RerunLogger::new(&s, geometry, None, true))
-        .transpose()?;
+    let mut outlets = crate::outlets::Outlets::open(args, geometry, None, true)?;
     let recorder = open_recorder(
         args,
         &toml::to_string(&scenario).context("the scenario as TOML")?,
@@ -122,7 +120,8 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<bool> {
             recorder: recorder.as_ref(),
             warned: false,
         };
-        let observers: &mut [&mut dyn ScanObserver] = &mut [&mut Transitions, &mut viz, &mut watch];
+        let observers: &mut [&mut dyn ScanObserver] =
+            &mut [&mut Transitions, &mut outlets, &mut watch];
         let HwRig {
             arm, ft, frames, ..
         } = &mut hw;
@@ -155,6 +154,6 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<bool> {
     // The report first, whatever the recording and the stream do.
     print_summary(&report);
     write_report(&args.report, &serde_json::to_value(&report)?)?;
-    finish_outputs(viz, recorder, args.record.as_deref(), Vec::new())?;
+    finish_outputs(outlets, recorder, args.record.as_deref(), Vec::new())?;
     Ok(report.completed)
 }

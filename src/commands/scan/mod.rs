@@ -25,6 +25,11 @@ pub fn run(args: ScanArgs) -> Result<bool> {
             "--record records live devices; a replay has none (the recording it plays is one already)"
         );
     }
+    if args.backend == Backend::Hw && args.realtime {
+        anyhow::bail!(
+            "--realtime paces a simulated or replayed scan; a hardware scan runs on the wall clock already"
+        );
+    }
     outputs::check(&args)?;
     let mut scenario = scenario_arg::load(args.scenario.as_deref())?;
     if let Some(path) = &args.gains {

@@ -1,7 +1,7 @@
 //! `spinetwin scan --backend replay --recording FILE`: a recorded scan fed back through
 //! the core (localizer, Kalman filter, procedure, metrics) with no arm.
 
-use super::args::{ScanArgs, rerun_sink};
+use super::args::ScanArgs;
 use super::summary::{print_summary, write_report};
 use crate::localizer_arg;
 use anyhow::{Context, Result};
@@ -30,21 +30,15 @@ pub fn run(args: &ScanArgs) -> Result<bool> {
     let mut localizer = localizer_arg::build(args.localizer, args.model.as_deref(), &mut scenario)?;
     // The recorded patient is not known (the recording may come from a person): no
     // patient meshes. The replay clock is not the wall, so the stream is complete.
-    let mut viz = rerun_sink(args)
-        .map(|s| {
-            crate::viz::RerunLogger::new(
-                &s,
-                spinetwin_core::probe::ProbeGeometry::from(&scenario.probe),
-                None,
-                false,
-            )
-        })
-        .transpose()?;
+    let mut outlets = crate::outlets::Outlets::open(
+        args,
+        spinetwin_core::probe::ProbeGeometry::from(&scenario.probe),
+        None,
+        false,
+    )?;
     let wall = Instant::now();
-    let r = replay_scan(&recording, &scenario, localizer.as_mut(), &mut viz);
-    if let Some(v) = viz {
-        v.finish()?;
-    }
+    let r = replay_scan(&recording, &scenario, localizer.as_mut(), &mut outlets);
+    outlets.finish()?;
     let ctx = ReportContext {
         scenario: scenario.name.clone(),
         backend: "replay".into(),

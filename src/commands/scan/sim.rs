@@ -1,7 +1,7 @@
 //! `spinetwin scan` on the simulated twin: the progress bar, the trace, the Rerun
 //! stream, the recording and the reconstruction outputs around one simulated scan.
 
-use super::args::{Operator, RecorderWatch, ScanArgs, finish_outputs, open_recorder, rerun_sink};
+use super::args::{Operator, RecorderWatch, ScanArgs, finish_outputs, open_recorder};
 use super::summary::{angles_text, print_summary, write_report};
 use crate::localizer_arg;
 use anyhow::{Context, Result, bail};
@@ -16,18 +16,18 @@ use spinetwin_sim::scenario::SimScenario;
 /// Drives the progress bar from the control loop's records.
 struct Progress {
     bar: ProgressBar,
-    viz: Option<crate::viz::RerunLogger>,
+    outlets: crate::outlets::Outlets,
     trace: Option<std::io::BufWriter<std::fs::File>>,
     truth_u: Option<f64>,
 }
 
 impl ScanObserver for Progress {
     fn on_frame(&mut self, f: &spinetwin_core::scan_loop::FrameRecord<'_>) {
-        self.viz.on_frame(f);
+        self.outlets.on_frame(f);
         self.truth_u = f.truth.and_then(|t| t.sp_px).map(|p| p.0);
     }
     fn on_cycle(&mut self, r: &CycleRecord) {
-        self.viz.on_cycle(r);
+        self.outlets.on_cycle(r);
         if let Some(w) = self.trace.as_mut() {
             use std::io::Write;
             let wr = r.wrench_tcp.unwrap_or_default();
@@ -69,7 +69,7 @@ impl ScanObserver for Progress {
         ));
     }
     fn on_transition(&mut self, t: &Transition) {
-        self.viz.on_transition(t);
+        self.outlets.on_transition(t);
         let line = format!("  t={:7.2} s  {} -> {}: {}", t.t, t.from, t.to, t.reason);
         self.bar.suspend(|| println!("{line}"));
     }
@@ -130,19 +130,19 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<bool> {
         }
         None => None,
     };
-    let viz = rerun_sink(args)
-        .map(|s| {
-            crate::viz::RerunLogger::new(
-                &s,
-                spinetwin_core::probe::ProbeGeometry::from(&scenario.probe),
-                Some(patient_scene(&anatomy)),
-                false,
-            )
-        })
-        .transpose()?;
+    if args.igtl_serve.is_some() {
+        // What is served is the B-mode frame.
+        scenario.sim.render = true;
+    }
+    let outlets = crate::outlets::Outlets::open(
+        args,
+        spinetwin_core::probe::ProbeGeometry::from(&scenario.probe),
+        Some(patient_scene(&anatomy)),
+        false,
+    )?;
     let mut progress = Progress {
         bar,
-        viz,
+        outlets,
         trace,
         truth_u: None,
     };
@@ -201,7 +201,7 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<bool> {
         }
         match super::reconstruction::write(dir, volume, &mut result) {
             Ok(coronal) => {
-                if let Some(v) = progress.viz.as_mut() {
+                if let Some(v) = progress.outlets.viz.as_mut() {
                     v.show_result(crate::viz::ResultView {
                         t: result.report.sim_time_s,
                         coronal,
@@ -240,11 +240,6 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<bool> {
             failures.push(format!("writing the trace: {e}"));
         }
     }
-    finish_outputs(
-        progress.viz.take(),
-        recorder,
-        args.record.as_deref(),
-        failures,
-    )?;
+    finish_outputs(progress.outlets, recorder, args.record.as_deref(), failures)?;
     Ok(result.report.completed)
 }
