@@ -267,7 +267,12 @@ impl State {
         }
         self.scalar("tracking/estimate_px", f.estimate_px);
         self.scalar("deviation_mm/estimate", f.deviation_mm[0]);
-        self.scalar("deviation_mm/true", f.deviation_mm[1]);
+        // Logged where unknown too (NaN), so the plot breaks where no process is in the
+        // image rather than drawing a line across.
+        self.log(
+            "deviation_mm/true",
+            &rerun::Scalars::single(f.deviation_mm[1]),
+        );
         self.log("robot/tcp", &transform(f.tcp));
         let poses = self.chain.poses(&f.joints);
         for (i, p) in poses.iter().enumerate() {
