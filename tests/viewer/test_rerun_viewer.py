@@ -19,7 +19,6 @@ beside this Python). `SPINETWIN_SHOTS` (a folder) keeps the screenshots.
 """
 
 import os
-import shutil
 import socket
 import subprocess
 import sys
@@ -95,11 +94,15 @@ def scenario(tmp, length_mm):
     return path
 
 
-def keep(path, name):
+def keep(img, name):
+    """Keep a screenshot in `SPINETWIN_SHOTS`, 1400 px wide (the README's pictures)."""
     shots = os.environ.get("SPINETWIN_SHOTS")
     if shots:
         os.makedirs(shots, exist_ok=True)
-        shutil.copy(path, os.path.join(shots, name))
+        im = Image.fromarray(img)
+        if im.width > 1400:
+            im = im.resize((1400, round(im.height * 1400 / im.width)), Image.LANCZOS)
+        im.save(os.path.join(shots, name), optimize=True)
 
 
 def load(path, wait_s=20.0):
@@ -148,26 +151,11 @@ def viewer_ok():
 
 
 def test_a_live_scan_shows_the_frame_heatmap_robot_and_force(viewer_ok, tmp_path):
-    port = free_port()
-    url = f"rerun+http://127.0.0.1:{port}/proxy"
-    viewer = subprocess.Popen(
-        [RERUN, "--headless", "--window-size", WINDOW, "--port", str(port),
-         "--hide-welcome-screen"],
-        env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )
+    viewer, url = start_viewer([])
     scan = None
     try:
         from rerun.experimental import ViewerClient
 
-        t0 = time.time()
-        while True:
-            try:
-                socket.create_connection(("127.0.0.1", port), timeout=1).close()
-                break
-            except OSError:
-                assert viewer.poll() is None, "the viewer ended"
-                assert time.time() - t0 < 60, "the viewer did not listen"
-                time.sleep(0.2)
         scan = subprocess.Popen(
             [BIN, "scan", "--quiet", "--scenario", scenario(str(tmp_path), 80),
              "--localizer", "model", "--realtime", "--connect", url,
@@ -185,8 +173,9 @@ def test_a_live_scan_shows_the_frame_heatmap_robot_and_force(viewer_ok, tmp_path
             shot = str(tmp_path / f"live{k}.png")
             client.save_screenshot(shot)
             img = load(shot)
-            keep(shot, f"live{k}.png")
             results.append(check_live_frame(img))
+            if not results[-1] and all(results[:-1]):
+                keep(img, "live.png")
         assert any(not r for r in results), results
         out, _ = scan.communicate(timeout=120)
         assert scan.returncode == 0, out
@@ -197,6 +186,44 @@ def test_a_live_scan_shows_the_frame_heatmap_robot_and_force(viewer_ok, tmp_path
         viewer.wait()
 
 
+def start_viewer(args):
+    """A headless viewer on a free port; returns (process, its URL) once it listens."""
+    port = free_port()
+    viewer = subprocess.Popen(
+        [RERUN, *args, "--headless", "--window-size", WINDOW, "--port", str(port),
+         "--hide-welcome-screen"],
+        env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    t0 = time.time()
+    while True:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            return viewer, f"rerun+http://127.0.0.1:{port}/proxy"
+        except OSError:
+            if viewer.poll() is not None or time.time() - t0 > 60:
+                viewer.kill()
+                pytest.fail("the viewer did not listen")
+            time.sleep(0.2)
+
+
+def check_finished_scan(img):
+    """The checks of a finished scan's screenshot; returns what failed."""
+    failed = []
+    cor = region(img, CORONAL)
+    grey = mask_grey(cor, lo=30)
+    if grey.mean() < 0.2 or cor[grey].std() < 12:
+        failed.append(f"coronal: {grey.mean():.2f} of it grey")
+    # The measured path is drawn on the coronal image in red.
+    path = mask_heatmap(cor).sum()
+    if path < 30:
+        failed.append(f"coronal: {path} pixels of the drawn path")
+    if mask_skin(region(img, SCENE_3D)).mean() < 0.03:
+        failed.append("3-D view: no skin")
+    if mask_force_line(region(img, FORCE)).sum() < 100:
+        failed.append("force plot: no line")
+    return failed
+
+
 def test_a_saved_recording_opens_arranged_and_whole(viewer_ok, tmp_path):
     rrd = tmp_path / "scan.rrd"
     subprocess.run(
@@ -204,20 +231,26 @@ def test_a_saved_recording_opens_arranged_and_whole(viewer_ok, tmp_path):
          "--localizer", "model", "--out", str(tmp_path / "out"), "--rrd", str(rrd)],
         check=True, capture_output=True,
     )
-    shot = tmp_path / "file.png"
-    r = subprocess.run(
-        [RERUN, str(rrd), "--headless", "--window-size", WINDOW, "--screenshot-to", str(shot)],
-        env=ENV, capture_output=True, text=True, timeout=180,
-    )
-    assert r.returncode == 0 and shot.exists(), r.stderr[-2000:]
-    keep(shot, "file.png")
-    img = load(shot)
-    cor = region(img, CORONAL)
-    grey = mask_grey(cor, lo=30)
-    assert grey.mean() > 0.2 and cor[grey].std() > 12, (grey.mean(), cor[grey].std())
-    # The measured path is drawn on the coronal image in red.
-    path = mask_heatmap(cor).sum()
-    assert path > 30, f"{path} pixels of the drawn path"
-    sc = region(img, SCENE_3D)
-    assert mask_skin(sc).mean() > 0.03
-    assert mask_force_line(region(img, FORCE)).sum() > 100
+    from rerun.experimental import ViewerClient
+
+    viewer, url = start_viewer([str(rrd)])
+    try:
+        client = ViewerClient.connect(url)
+        # The file loads while the viewer runs: photograph until the scan's result (logged
+        # last) is on screen, for up to a minute.
+        t0 = time.time()
+        k = 0
+        while True:
+            shot = str(tmp_path / f"file{k}.png")
+            client.save_screenshot(shot)
+            img = load(shot)
+            failed = check_finished_scan(img)
+            if not failed or time.time() - t0 > 60:
+                break
+            k += 1
+            time.sleep(2)
+        assert not failed, failed
+        keep(img, "file.png")
+    finally:
+        viewer.kill()
+        viewer.wait()

@@ -10,6 +10,7 @@ pub mod reconstruction;
 pub mod replay;
 pub mod sim;
 pub mod summary;
+pub mod tracking;
 
 use crate::scenario_arg;
 use anyhow::Result;

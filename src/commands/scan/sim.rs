@@ -176,9 +176,17 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<bool> {
         }
         let mut volume = super::reconstruction::recorder(&scenario, args.voxel_mm * 1e-3);
         let mut csv = super::reconstruction::PathCsv::create(dir)?;
+        let mut tracking = super::tracking::TrackingPlot::new(
+            spinetwin_core::probe::ProbeGeometry::from(&scenario.probe),
+        );
         let mut result = {
-            let observers: &mut [&mut dyn ScanObserver] =
-                &mut [&mut progress, &mut volume, &mut csv, &mut watch];
+            let observers: &mut [&mut dyn ScanObserver] = &mut [
+                &mut progress,
+                &mut volume,
+                &mut csv,
+                &mut tracking,
+                &mut watch,
+            ];
             let mut all = spinetwin_core::scan_loop::Fanout(observers);
             match localizer.as_deref_mut() {
                 // The manual sweep runs through the same observers: its volume too.
@@ -197,6 +205,9 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<bool> {
         };
         progress.bar.finish_and_clear();
         if let Err(e) = csv.finish() {
+            failures.push(format!("{e:#}"));
+        }
+        if let Err(e) = tracking.write(dir) {
             failures.push(format!("{e:#}"));
         }
         match super::reconstruction::write(dir, volume, &mut result) {
