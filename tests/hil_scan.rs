@@ -48,6 +48,63 @@ fn report(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
+/// What an OpenIGTLink client read from `scan --igtl-serve`: messages by type, and per
+/// timestamp the probe pose and the image matrix (mm).
+#[derive(Default)]
+struct IgtlRead {
+    counts: std::collections::BTreeMap<String, usize>,
+    poses: std::collections::HashMap<u64, [[f64; 4]; 3]>,
+    images: Vec<(u64, [[f64; 4]; 3], u32, u32)>,
+}
+
+/// Connect to `port` (retrying while the scan starts) and read until the server closes.
+fn read_igtl(port: u16) -> std::thread::JoinHandle<IgtlRead> {
+    use spinetwin_protocols::igtl::{header::Deframer, image, transform};
+    use std::io::Read;
+    std::thread::spawn(move || {
+        let t0 = Instant::now();
+        let mut stream = loop {
+            match std::net::TcpStream::connect(("127.0.0.1", port)) {
+                Ok(s) => break s,
+                Err(_) if t0.elapsed() < Duration::from_secs(60) => {
+                    std::thread::sleep(Duration::from_millis(50))
+                }
+                Err(e) => panic!("no OpenIGTLink server on {port}: {e}"),
+            }
+        };
+        stream
+            .set_read_timeout(Some(Duration::from_secs(90)))
+            .unwrap();
+        let (mut d, mut read, mut buf) = (Deframer::new(), IgtlRead::default(), vec![0; 1 << 16]);
+        loop {
+            let n = stream.read(&mut buf).unwrap_or(0);
+            if n == 0 {
+                return read;
+            }
+            d.push(&buf[..n]);
+            while let Some(m) = d.next_message().unwrap() {
+                let h = &m.header;
+                *read
+                    .counts
+                    .entry(format!("{} {}", h.type_name, h.device))
+                    .or_default() += 1;
+                match h.type_name.as_str() {
+                    "TRANSFORM" => {
+                        read.poses
+                            .insert(h.timestamp, transform::decode(&m.body).unwrap());
+                    }
+                    "IMAGE" => {
+                        let img = image::decode(&m.body).unwrap();
+                        read.images
+                            .push((h.timestamp, img.ref_from_ijk_mm, img.width, img.height));
+                    }
+                    _ => {}
+                }
+            }
+        }
+    })
+}
+
 /// Kills the emulator process when the test ends, whatever happens.
 struct Child(std::process::Child);
 
@@ -87,6 +144,13 @@ fn a_hardware_backend_scan_against_the_emulators_agrees_with_the_simulation() {
     std::thread::sleep(Duration::from_millis(200));
     let hw_report = dir.join("hw.json");
     let (mcap, rrd) = (dir.join("hw.mcap"), dir.join("hw.rrd"));
+    // A live OpenIGTLink client beside the scan, as 3D Slicer would be.
+    let igtl_port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let igtl = read_igtl(igtl_port);
     let hw = Command::new(bin)
         .args(["scan", "--backend", "hw", "--yes", "--rig"])
         .arg(&rig)
@@ -98,6 +162,8 @@ fn a_hardware_backend_scan_against_the_emulators_agrees_with_the_simulation() {
         .arg(&mcap)
         .arg("--rrd")
         .arg(&rrd)
+        .arg("--igtl-serve")
+        .arg(format!("127.0.0.1:{igtl_port}"))
         .output()
         .unwrap();
     let out = String::from_utf8_lossy(&hw.stdout);
@@ -105,6 +171,47 @@ fn a_hardware_backend_scan_against_the_emulators_agrees_with_the_simulation() {
         hw.status.success(),
         "{out}\n{}",
         String::from_utf8_lossy(&hw.stderr)
+    );
+    // The hardware scan served its frames, each placed by the pose sent with it: pixel
+    // (0, 0) lies 40 mm along the TCP's +x (image +u runs along TCP -x; 80 mm over 640
+    // columns). The client may have come in between a frame's pose and its image.
+    let igtl = igtl.join().unwrap();
+    let images = igtl
+        .counts
+        .get("IMAGE Image_Reference")
+        .copied()
+        .unwrap_or(0);
+    assert!(images > 100, "{:?}", igtl.counts);
+    let poses = igtl
+        .counts
+        .get("TRANSFORM ProbeToReference")
+        .copied()
+        .unwrap_or(0);
+    assert!(poses.abs_diff(images) <= 1, "{:?}", igtl.counts);
+    assert!(
+        igtl.counts.contains_key("STRING ScanState"),
+        "{:?}",
+        igtl.counts
+    );
+    let mut placed = 0;
+    for (ts, m, w, h) in &igtl.images {
+        assert_eq!((*w, *h), (640, 480));
+        let Some(p) = igtl.poses.get(ts) else {
+            continue;
+        };
+        placed += 1;
+        for r in 0..3 {
+            let want = p[r][3] + 40.0 * p[r][0];
+            assert!(
+                (m[r][3] - want).abs() < 0.01,
+                "row {r}: {} vs {want}",
+                m[r][3]
+            );
+        }
+    }
+    assert!(
+        placed + 1 >= images,
+        "{placed} of {images} frames had their pose"
     );
     // The preflight checklist printed and passed.
     for item in [

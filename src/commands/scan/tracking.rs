@@ -9,13 +9,16 @@ use spinetwin_core::probe::ProbeGeometry;
 use spinetwin_core::scan_loop::{FrameRecord, ScanObserver};
 use std::path::Path;
 
+/// One control cycle: time, measured, true (twin) and setpoint force (N, NaN unknown).
+type ForceRow = (f64, f64, f64, f64);
+
 /// Collects what the plot draws.
 pub struct TrackingPlot {
     geometry: ProbeGeometry,
     /// Per frame: time, the Kalman estimate's and the truth's offset (mm, NaN unknown).
     frames: Vec<(f64, f64, f64)>,
-    /// Per cycle: time, measured, true (twin) and setpoint force (N, NaN unknown).
-    cycles: Vec<(f64, f64, f64, f64)>,
+    /// Per cycle.
+    cycles: Vec<ForceRow>,
 }
 
 impl TrackingPlot {
@@ -126,7 +129,7 @@ impl TrackingPlot {
                 .y_desc("N")
                 .draw()
                 .map_err(|e| format!("{e:?}"))?;
-            let series: [(&str, RGBColor, fn(&(f64, f64, f64, f64)) -> f64); 3] = [
+            let series: [(&str, RGBColor, fn(&ForceRow) -> f64); 3] = [
                 ("setpoint", RGBColor(120, 120, 120), |c| c.3),
                 ("measured (FT300)", RGBColor(200, 40, 40), |c| c.1),
                 ("true (twin)", RGBColor(230, 150, 0), |c| c.2),
