@@ -11,8 +11,11 @@ picture against what the recording holds. Simulated scan, synthetic patient and 
   applies the heatmap's scale onto the frame: unscaled, its 56 cells would sit in the
   frame's top-left corner), the 3-D view shows the robot and the skin, the force plot
   its line.
-- The saved `.rrd` of a finished scan (`scan --out --rrd`), opened from the file: the
-  coronal reconstruction and its drawn path appear, so the whole file loaded.
+- The saved `.rrd` of a finished scan (`scan --out --rrd`), opened from the file and
+  photographed until the result is on screen: the coronal reconstruction with its drawn
+  path (logged last, so the whole file loaded), the robot and the skin, the force line.
+  (It opens on the scan's end, where the probe has lifted off and the frame is air; the
+  B-mode checks are the live test's.)
 
 `SPINETWIN_BIN` names the spinetwin binary, `RERUN_BIN` the viewer (default: `rerun`
 beside this Python). `SPINETWIN_SHOTS` (a folder) keeps the screenshots.
@@ -217,8 +220,10 @@ def check_finished_scan(img):
     path = mask_heatmap(cor).sum()
     if path < 30:
         failed.append(f"coronal: {path} pixels of the drawn path")
-    if mask_skin(region(img, SCENE_3D)).mean() < 0.03:
-        failed.append("3-D view: no skin")
+    sc = region(img, SCENE_3D)
+    robot, skin = mask_grey(sc, lo=100, hi=215, tol=10).mean(), mask_skin(sc).mean()
+    if robot < 0.03 or skin < 0.03:
+        failed.append(f"3-D view: {robot:.3f} robot grey, {skin:.3f} skin")
     if mask_force_line(region(img, FORCE)).sum() < 100:
         failed.append("force plot: no line")
     return failed
