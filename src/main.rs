@@ -29,7 +29,7 @@ enum Command {
     Check(commands::check::CheckArgs),
     /// Time simulated scans: the real-time factor, single run and median.
     Bench(commands::bench::BenchArgs),
-    /// Tune gains against scenario files (or `tune merge` shard results).
+    /// Tune gains against scenario files and generated cohorts (one machine; `cluster/` for Ray).
     Tune(commands::tune::TuneArgs),
     /// Write the example B-mode frames (synthetic images).
     Frames(commands::frames::FramesArgs),

@@ -1,5 +1,5 @@
 //! Gain tuning end to end: from deliberately poor gains to good ones on two scenarios,
-//! sharded runs equal to unsharded ones, and the CLI's outputs. Simulated scans with the
+//! a resumed run replaying an earlier one's results, and the CLI's outputs. Simulated scans with the
 //! oracle localizer.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -7,7 +7,7 @@
 use spinetwin_sim::expect::check_expect;
 use spinetwin_sim::scan::run_sim_scan;
 use spinetwin_sim::scenario::{SimScenario, load_sim_scenario};
-use spinetwin_sim::tune::{Shard, TuneOutcome, TuneRun, TuneSpace};
+use spinetwin_sim::tune::{TuneOutcome, TuneRun, TuneSpace};
 use std::collections::HashMap;
 use std::path::PathBuf;
 
@@ -40,7 +40,6 @@ fn run(
     space: &TuneSpace,
     scenarios: &[SimScenario],
     budget: usize,
-    shard: Option<Shard>,
     recorded: HashMap<String, spinetwin_sim::tune::Evaluation>,
 ) -> TuneOutcome {
     let run = TuneRun {
@@ -48,7 +47,6 @@ fn run(
         scenarios,
         start: scenarios[0].gains.clone(),
         budget,
-        shard,
         recorded,
     };
     run.run(&|_, _| {}).unwrap()
@@ -58,7 +56,7 @@ fn run(
 fn from_poor_gains_to_gains_that_pass_the_scenarios() {
     let scenarios = [poor("mild", 150.0), poor("lordotic", 150.0)];
     let space = space(&[]);
-    let outcome = run(&space, &scenarios, 40, None, HashMap::new());
+    let outcome = run(&space, &scenarios, 40, HashMap::new());
     let start = outcome
         .start
         .objective
@@ -92,37 +90,34 @@ fn from_poor_gains_to_gains_that_pass_the_scenarios() {
 }
 
 #[test]
-fn sharded_runs_give_the_unsharded_result() {
+fn a_resumed_run_replays_the_recorded_results_and_ends_as_a_whole_run() {
     let scenarios = [poor("mild", 40.0)];
     let space = space(&[("population = 8", "population = 4")]);
-    let budget = 12;
-    let whole = run(&space, &scenarios, budget, None, HashMap::new());
-    let mut recorded = HashMap::new();
-    for _round in 0..20 {
-        let mut finished = true;
-        for index in 0..2 {
-            let part = run(
-                &space,
-                &scenarios,
-                budget,
-                Some(Shard { index, count: 2 }),
-                recorded.clone(),
+    let whole = run(&space, &scenarios, 12, HashMap::new());
+    let first = run(&space, &scenarios, 6, HashMap::new());
+    assert!(first.evaluations.len() < whole.evaluations.len());
+    // Mark one recorded result (a field the search does not read): if the resumed run
+    // scanned it again instead of replaying it, the mark would be gone.
+    let mut recorded: HashMap<_, _> = first
+        .evaluations
+        .iter()
+        .map(|e| (e.key.clone(), e.clone()))
+        .collect();
+    let marked = first.evaluations[1].key.clone();
+    recorded.get_mut(&marked).unwrap().scenarios[0].sim_time_s = -1.0;
+    let resumed = run(&space, &scenarios, 12, recorded);
+    assert_eq!(resumed.evaluations.len(), whole.evaluations.len());
+    for (r, w) in resumed.evaluations.iter().zip(&whole.evaluations) {
+        if r.key == marked {
+            assert_eq!(
+                r.scenarios[0].sim_time_s, -1.0,
+                "replayed, not scanned again"
             );
-            finished &= part.complete;
-            for e in part.evaluations {
-                recorded.insert(e.key.clone(), e);
-            }
-        }
-        if finished {
-            break;
+        } else {
+            assert_eq!(r, w, "same candidates, same results");
         }
     }
-    let replayed = run(&space, &scenarios, budget, None, recorded);
-    assert_eq!(
-        replayed.evaluations, whole.evaluations,
-        "same candidates, same results"
-    );
-    assert_eq!(replayed.best_gains, whole.best_gains);
+    assert_eq!(resumed.best_gains, whole.best_gains);
 }
 
 #[test]

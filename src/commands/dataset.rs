@@ -25,6 +25,10 @@ pub struct DatasetArgs {
     /// Distance between frames along the spine (mm); 0.4 is a 4 mm/s sweep at 10 fps.
     #[arg(long, default_value_t = 0.4)]
     pub step_mm: f64,
+    /// Only these generated patients, by index: `I` or `A..B` (B not included), for
+    /// spreading a cohort over machines (`cluster/`); scenario files are refused with it.
+    #[arg(long, value_name = "I|A..B", requires = "cohort")]
+    pub patients: Option<String>,
 }
 
 /// Run the subcommand.
@@ -45,9 +49,18 @@ pub fn run(args: DatasetArgs) -> Result<()> {
         scenarios.push(load_sim_scenario(path)?);
     }
     if let Some(n) = args.cohort {
+        let indices = match &args.patients {
+            Some(spec) => {
+                if !args.scenarios.is_empty() {
+                    bail!("--patients picks generated patients; give it without --scenario");
+                }
+                super::evaluate::patient_range(spec, n)?
+            }
+            None => 0..n,
+        };
         let dir = args.out.join("patients");
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        for i in 0..n {
+        for i in indices {
             let s = spinetwin_sim::cohort::cohort_patient(args.cohort_seed, i);
             let path = dir.join(format!("{}.toml", s.name));
             std::fs::write(&path, s.to_toml()?)

@@ -56,6 +56,79 @@ pub struct EvaluateArgs {
     /// scenario files also evaluation.md, evaluation.csv, path_<scenario>.png.
     #[arg(long, default_value = "out/evaluate")]
     pub out: PathBuf,
+    /// Only these generated patients, by index in the cohort: `I` or `A..B` (B not
+    /// included); for spreading a cohort over machines (`cluster/`), with `--rows-out`.
+    #[arg(long, value_name = "I|A..B", requires = "rows_out")]
+    pub patients: Option<String>,
+    /// Write each scanned patient's row (JSON lines, everything the tables are made
+    /// of) to this file instead of the tables.
+    #[arg(long, conflicts_with = "from_rows")]
+    pub rows_out: Option<PathBuf>,
+    /// Make the tables and plots from these row files (written by `--rows-out`, in any
+    /// order) instead of scanning; the rows must be exactly the patients the other
+    /// options name.
+    #[arg(long, num_args = 1.., value_name = "ROWS.jsonl")]
+    pub from_rows: Vec<PathBuf>,
+}
+
+/// Parse `--patients`: `I` or `A..B` within a cohort of `n`.
+pub fn patient_range(spec: &str, n: usize) -> Result<std::ops::Range<usize>> {
+    let bad =
+        || anyhow::anyhow!("--patients `{spec}`: expected I or A..B with A < B <= --cohort ({n})");
+    let r = match spec.split_once("..") {
+        Some((a, b)) => {
+            a.trim().parse::<usize>().map_err(|_| bad())?
+                ..b.trim().parse::<usize>().map_err(|_| bad())?
+        }
+        None => {
+            let i = spec.trim().parse::<usize>().map_err(|_| bad())?;
+            i..i + 1
+        }
+    };
+    if r.start >= r.end || r.end > n {
+        return Err(bad());
+    }
+    Ok(r)
+}
+
+/// Read row files and put the rows in the order of `patients`, each exactly once.
+fn rows_from_files(
+    files: &[PathBuf],
+    patients: &[SimScenario],
+) -> Result<Vec<evaluation::PatientRow>> {
+    let mut by_name = std::collections::HashMap::new();
+    for f in files {
+        let text =
+            std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
+        for (k, line) in text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+        {
+            let row: evaluation::PatientRow = serde_json::from_str(line).with_context(|| {
+                format!("{} line {}: not an evaluation row", f.display(), k + 1)
+            })?;
+            if by_name.insert(row.name.clone(), row).is_some() {
+                anyhow::bail!(
+                    "{} line {}: a second row for one patient",
+                    f.display(),
+                    k + 1
+                );
+            }
+        }
+    }
+    let rows = patients
+        .iter()
+        .map(|p| {
+            by_name
+                .remove(&p.name)
+                .with_context(|| format!("no row for patient `{}` in the row files", p.name))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if let Some(extra) = by_name.keys().next() {
+        anyhow::bail!("the row files hold `{extra}`, which the options do not name");
+    }
+    Ok(rows)
 }
 
 /// The true spinous-process column per climb frame.
@@ -127,8 +200,22 @@ fn closed_loop(args: &EvaluateArgs, patients: &[SimScenario]) -> Result<()> {
     let factory =
         move |s: &mut SimScenario| build(choice, model.as_deref(), s).map_err(|e| format!("{e:#}"));
     let wall = std::time::Instant::now();
-    let rows = evaluation::evaluate(patients, &factory, &|n| bar.set_position(n as u64));
+    let rows = if args.from_rows.is_empty() {
+        evaluation::evaluate(patients, &factory, &|n| bar.set_position(n as u64))
+    } else {
+        rows_from_files(&args.from_rows, patients)?
+    };
     bar.finish_and_clear();
+    if let Some(path) = &args.rows_out {
+        let mut text = String::new();
+        for r in &rows {
+            text.push_str(&serde_json::to_string(r)?);
+            text.push('\n');
+        }
+        write_file(path, &text)?;
+        println!("{} rows written to {}", rows.len(), path.display());
+        return Ok(());
+    }
     let f_max_n = patients.first().map_or(30.0, |s| s.gains.force.f_max_n);
     let localizer = match args.localizer {
         Some(LocalizerChoice::Model) => "learned network on rendered frames",
@@ -189,10 +276,18 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
     for path in &args.scenarios {
         patients.push(load_sim_scenario(path)?);
     }
-    patients.extend(spinetwin_sim::cohort::clinical_cohort(
-        args.cohort_seed,
-        args.cohort,
-    ));
+    let generated = match &args.patients {
+        Some(spec) => {
+            if !args.scenarios.is_empty() {
+                anyhow::bail!("--patients picks generated patients; give it without --scenario");
+            }
+            patient_range(spec, args.cohort)?
+        }
+        None => 0..args.cohort,
+    };
+    patients.extend(
+        generated.map(|i| spinetwin_sim::cohort::clinical::clinical_patient(args.cohort_seed, i)),
+    );
     if let Some(dir) = &args.export {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         for p in &patients[args.scenarios.len()..] {
@@ -213,7 +308,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         }
     }
     closed_loop(&args, &patients)?;
-    if args.no_manual || args.scenarios.is_empty() {
+    if args.no_manual || args.scenarios.is_empty() || args.rows_out.is_some() {
         return Ok(());
     }
     manual_comparison(&args, &patients[..args.scenarios.len()])

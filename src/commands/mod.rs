@@ -11,3 +11,4 @@ pub mod localize;
 pub mod preflight;
 pub mod scan;
 pub mod tune;
+pub mod tune_job;

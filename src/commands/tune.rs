@@ -1,5 +1,6 @@
-//! `spinetwin tune`: tune gains against scenario files; `spinetwin tune merge`: combine
-//! shard results.
+//! `spinetwin tune`: tune gains against scenario files and generated cohorts; its
+//! `objective`, `score`, `start` and `gains` subcommands are the pieces a cluster
+//! engine drives (`cluster/`, Ray Tune).
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
@@ -7,7 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use spinetwin_core::config::Gains;
 use spinetwin_sim::scenario::load_sim_scenario;
 use spinetwin_sim::tune::{
-    Shard, TuneRun, TuneSpace, convergence_png, read_results, report_markdown, write_results,
+    TuneRun, TuneSpace, convergence_png, read_results, report_markdown, write_results,
 };
 use std::path::{Path, PathBuf};
 
@@ -23,19 +24,19 @@ pub struct TuneArgs {
 
 #[derive(Subcommand, Debug)]
 enum TuneCommand {
-    /// Combine shard result files into one results file.
-    Merge(MergeArgs),
-}
-
-/// Arguments of `spinetwin tune merge`.
-#[derive(Args, Debug)]
-pub struct MergeArgs {
-    /// The combined results file to write.
-    #[arg(long)]
-    out: PathBuf,
-    /// Result files (JSON lines) to combine.
-    #[arg(required = true)]
-    files: Vec<PathBuf>,
+    /// One candidate on one generated patient: JSON in (standard input), the patient's
+    /// result as JSON out (for cluster engines; see `cluster/`).
+    Objective,
+    /// The cohort's objective from the patients' results: JSON in, JSON out.
+    Score,
+    /// The point the search starts from: JSON in, JSON out.
+    Start,
+    /// A candidate's gains as the file `scan --gains` takes: JSON in.
+    Gains {
+        /// Where to write the gains.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 /// Arguments of a tuning run.
@@ -69,23 +70,10 @@ pub struct TuneRunArgs {
     /// Where to write the best gains.
     #[arg(long, default_value = "out/tune/gains.toml")]
     out: PathBuf,
-    /// Evaluate only slice `i/n` of each generation and write its results (see README).
-    #[arg(long)]
-    shard: Option<String>,
-    /// Results already evaluated (from `tune merge`), replayed instead of re-run.
+    /// An earlier run's `results.jsonl`: its candidates are replayed instead of scanned
+    /// (to resume a run, or to give it a larger budget).
     #[arg(long)]
     results: Option<PathBuf>,
-}
-
-fn parse_shard(s: &str) -> Result<Shard> {
-    let (i, n) = s
-        .split_once('/')
-        .with_context(|| format!("--shard `{s}`: expected i/n, for example 0/4"))?;
-    let (index, count): (usize, usize) = (i.trim().parse()?, n.trim().parse()?);
-    if count == 0 || index >= count {
-        bail!("--shard `{s}`: need 0 <= i < n");
-    }
-    Ok(Shard { index, count })
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -97,19 +85,12 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
 
 /// Run the subcommand.
 pub fn run(args: TuneArgs) -> Result<()> {
-    if let Some(TuneCommand::Merge(m)) = args.command {
-        let paths: Vec<&Path> = m.files.iter().map(|p| p.as_path()).collect();
-        let all = read_results(&paths)?;
-        let mut evals: Vec<_> = all.into_values().collect();
-        evals.sort_by(|a, b| a.generation.cmp(&b.generation).then(a.key.cmp(&b.key)));
-        write_results(&m.out, &evals)?;
-        println!(
-            "merged {} evaluations from {} files into {}",
-            evals.len(),
-            m.files.len(),
-            m.out.display()
-        );
-        return Ok(());
+    match &args.command {
+        Some(TuneCommand::Objective) => return super::tune_job::objective(),
+        Some(TuneCommand::Score) => return super::tune_job::score_cohort(),
+        Some(TuneCommand::Start) => return super::tune_job::start_point(),
+        Some(TuneCommand::Gains { out }) => return super::tune_job::gains(out),
+        None => {}
     }
     let a = args.run;
     if a.scenarios.is_empty() && a.cohort == 0 {
@@ -140,7 +121,6 @@ pub fn run(args: TuneArgs) -> Result<()> {
         Some(p) => spinetwin_core::config::apply_gains_file(&scenarios[0].gains, p)?,
         None => scenarios[0].gains.clone(),
     };
-    let shard = a.shard.as_deref().map(parse_shard).transpose()?;
     let recorded = match &a.results {
         Some(p) if p.exists() => read_results(&[p.as_path()])?,
         _ => Default::default(),
@@ -168,7 +148,6 @@ pub fn run(args: TuneArgs) -> Result<()> {
         scenarios: &scenarios,
         start,
         budget: a.budget,
-        shard,
         recorded,
     };
     let wall = std::time::Instant::now();
@@ -186,24 +165,6 @@ pub fn run(args: TuneArgs) -> Result<()> {
         .out
         .parent()
         .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
-    if let Some(sh) = shard {
-        let path = dir.join(format!("results-shard-{}-of-{}.jsonl", sh.index, sh.count));
-        std::fs::create_dir_all(&dir)?;
-        write_results(&path, &outcome.evaluations)?;
-        println!(
-            "shard {}/{}: {} evaluations written to {} ({})",
-            sh.index,
-            sh.count,
-            outcome.evaluations.len(),
-            path.display(),
-            if outcome.complete {
-                "search finished"
-            } else {
-                "merge the shards and run again for the next generation"
-            }
-        );
-        return Ok(());
-    }
     std::fs::create_dir_all(&dir)?;
     write_results(&dir.join("results.jsonl"), &outcome.evaluations)?;
     let png = convergence_png(&outcome).context("drawing the convergence plot")?;

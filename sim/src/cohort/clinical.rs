@@ -37,7 +37,10 @@ const DOUBLE: [[(usize, usize, usize); 2]; 2] = [
 ];
 
 /// Severity classes of the targets, by the largest true Cobb angle.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
 pub enum Severity {
     /// Up to 20 deg (straight spines included).
     Mild,

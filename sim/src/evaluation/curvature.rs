@@ -4,11 +4,11 @@
 
 use super::PatientRow;
 use crate::scan::SimScanResult;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
 /// One true curve of one patient's scan.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CurveRow {
     /// Scenario name.
     pub patient: String,

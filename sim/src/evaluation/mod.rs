@@ -14,17 +14,17 @@ use crate::cohort::Severity;
 use crate::scan::{SimScanResult, run_sim_scan_with};
 use crate::scenario::SimScenario;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use spinetwin_core::anatomy::VertebraLevel;
 use spinetwin_core::localizer::Localizer;
 
-/// One patient's scan, from the twin's truth.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+/// One patient's scan, from the twin's truth; as JSON, the rows `evaluate --rows-out`
+/// writes and `evaluate --from-rows` aggregates.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PatientRow {
     /// Scenario name.
     pub name: String,
     /// Severity class by the largest true Cobb angle.
-    #[serde(skip)]
     pub severity: Severity,
     /// Largest true Cobb angle (deg, measured on the generated spine).
     pub cobb_max_deg: f64,
@@ -62,7 +62,6 @@ pub struct PatientRow {
     /// Wall time (s).
     pub wall_time_s: f64,
     /// Each true curve's angles.
-    #[serde(skip)]
     pub curves: Vec<curvature::CurveRow>,
 }
 

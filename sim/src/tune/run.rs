@@ -1,4 +1,4 @@
-//! Running the optimiser: candidates, parallel evaluation, sharding and replay.
+//! Running the optimiser: candidates, parallel evaluation and replay of recorded results.
 
 use super::objective::{INFEASIBLE, ScenarioResult, aggregate, scenario_result, score};
 use super::space::{TuneSpace, set_param};
@@ -39,15 +39,6 @@ fn unscored() -> f64 {
     INFEASIBLE
 }
 
-/// A deterministic slice `index` of `count` of each generation's candidates.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Shard {
-    /// Which slice (0-based).
-    pub index: usize,
-    /// How many slices.
-    pub count: usize,
-}
-
 /// What a tuning run produced.
 #[derive(Clone, Debug)]
 pub struct TuneOutcome {
@@ -61,8 +52,6 @@ pub struct TuneOutcome {
     pub best_gains: Option<Gains>,
     /// Generations run.
     pub generations: usize,
-    /// False when a shard stopped at a generation other shards must complete.
-    pub complete: bool,
 }
 
 /// Tuning failed.
@@ -104,14 +93,55 @@ pub fn candidate_key(unit: &[f64]) -> String {
         .join("")
 }
 
-fn shard_of(key: &str, count: usize) -> usize {
-    // FNV-1a over the key: deterministic across machines and runs.
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in key.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
+/// One patient with a candidate's settings: `start` gains, then each parameter of the
+/// space set to its value (in the space's order).
+pub fn candidate_scenario(
+    space: &TuneSpace,
+    base: &SimScenario,
+    start: &Gains,
+    values: &[f64],
+) -> SimScenario {
+    let mut s = base.clone();
+    s.gains = start.clone();
+    for (p, v) in space.param.iter().zip(values) {
+        set_param(&mut s, &p.name, *v);
     }
-    (h % count.max(1) as u64) as usize
+    s
+}
+
+/// The objective of one candidate on one patient: its scan (oracle localizer), scored
+/// as the tuning scores it; settings that fail validation are infeasible.
+pub fn scenario_objective(space: &TuneSpace, s: &SimScenario) -> ScenarioResult {
+    let invalid = |reason: String| ScenarioResult {
+        scenario: s.name.clone(),
+        feasible: false,
+        cost: INFEASIBLE,
+        climb_fraction: 0.0,
+        reason: Some(reason),
+        deviation_mean_abs_mm: None,
+        force_rms_error_n: None,
+        force_max_n: None,
+        contact_lost_s: 0.0,
+        sim_time_s: 0.0,
+    };
+    if let Err(e) = s.check(&s.name) {
+        return invalid(spinetwin_core::hal::error_chain(&e));
+    }
+    match run_sim_scan(s, &mut ()) {
+        Ok(r) => {
+            // The length the procedure finishes at, as it computes it.
+            let length_mm =
+                1e3 * spinetwin_core::procedure::ProcedureLimits::from_scenario(&s.scenario).length;
+            scenario_result(
+                &r.report,
+                &space.objective,
+                s.limits.f_crit_n,
+                s.gains.force.f_max_n,
+                length_mm,
+            )
+        }
+        Err(e) => invalid(spinetwin_core::hal::error_chain(&e)),
+    }
 }
 
 /// A configured tuning run.
@@ -124,9 +154,9 @@ pub struct TuneRun<'a> {
     pub start: Gains,
     /// Maximum number of candidate evaluations (besides the start).
     pub budget: usize,
-    /// Evaluate only this slice (and stop at the first generation not fully recorded).
-    pub shard: Option<Shard>,
-    /// Results already known (from shards), by candidate key.
+    /// Results already known (an earlier run's `results.jsonl`), by candidate key:
+    /// replayed instead of scanned, so a run resumed or given a larger budget repeats
+    /// none of its scans (the search is deterministic for a seed).
     pub recorded: HashMap<String, Evaluation>,
 }
 
@@ -139,11 +169,7 @@ impl TuneRun<'_> {
             .zip(unit)
             .map(|(p, u)| p.from_unit(*u))
             .collect();
-        let mut s = self.scenarios[0].clone();
-        s.gains = self.start.clone();
-        for (p, v) in self.space.param.iter().zip(&values) {
-            set_param(&mut s, &p.name, *v);
-        }
+        let s = candidate_scenario(self.space, &self.scenarios[0], &self.start, &values);
         (values, s.scenario.gains)
     }
 
@@ -155,44 +181,10 @@ impl TuneRun<'_> {
             .scenarios
             .par_iter()
             .map(|base| {
-                let mut s = base.clone();
-                s.gains = self.start.clone();
-                for (p, v) in self.space.param.iter().zip(&values) {
-                    set_param(&mut s, &p.name, *v);
-                }
-                let invalid = |reason: String| ScenarioResult {
-                    scenario: s.name.clone(),
-                    feasible: false,
-                    cost: INFEASIBLE,
-                    climb_fraction: 0.0,
-                    reason: Some(reason),
-                    deviation_mean_abs_mm: None,
-                    force_rms_error_n: None,
-                    force_max_n: None,
-                    contact_lost_s: 0.0,
-                    sim_time_s: 0.0,
-                };
-                if let Err(e) = s.check(&s.name) {
-                    return invalid(spinetwin_core::hal::error_chain(&e));
-                }
-                match run_sim_scan(&s, &mut ()) {
-                    Ok(r) => {
-                        // The length the procedure finishes at, as it computes it.
-                        let length_mm = 1e3
-                            * spinetwin_core::procedure::ProcedureLimits::from_scenario(
-                                &s.scenario,
-                            )
-                            .length;
-                        scenario_result(
-                            &r.report,
-                            w,
-                            s.limits.f_crit_n,
-                            s.gains.force.f_max_n,
-                            length_mm,
-                        )
-                    }
-                    Err(e) => invalid(spinetwin_core::hal::error_chain(&e)),
-                }
+                scenario_objective(
+                    self.space,
+                    &candidate_scenario(self.space, base, &self.start, &values),
+                )
             })
             .collect();
         Evaluation {
@@ -239,22 +231,13 @@ impl TuneRun<'_> {
         progress(1, start.objective);
         let generation = AtomicUsize::new(1);
         let new_results: Mutex<Vec<Evaluation>> = Mutex::new(Vec::new());
-        let pending = AtomicUsize::new(0);
         let objective = |x: &DVector<f64>| -> f64 {
             let unit: Vec<f64> = x.iter().copied().collect();
             let key = candidate_key(&unit);
             let g = generation.load(Ordering::SeqCst);
             let e = match self.recorded.get(&key) {
                 Some(e) => e.clone(),
-                None => {
-                    if let Some(sh) = self.shard
-                        && shard_of(&key, sh.count) != sh.index
-                    {
-                        pending.fetch_add(1, Ordering::SeqCst);
-                        return INFEASIBLE;
-                    }
-                    self.evaluate(g, &unit)
-                }
+                None => self.evaluate(g, &unit),
             };
             // Keep the search inside the box: clamping plus a penalty for leaving it.
             let outside: f64 = unit.iter().map(|u| (u - u.clamp(0.0, 1.0)).powi(2)).sum();
@@ -284,16 +267,10 @@ impl TuneRun<'_> {
             .build(objective)
             .map_err(|e| TuneError::Options(format!("{e:?}")))?;
         let mut generations = 0;
-        let mut complete = true;
         loop {
             generation.store(cmaes.generation() + 1, Ordering::SeqCst);
             let finished = cmaes.next_parallel();
             generations += 1;
-            if pending.swap(0, Ordering::SeqCst) > 0 {
-                // Other shards own the rest of this generation: stop here.
-                complete = false;
-                break;
-            }
             if finished.is_some() || done.load(Ordering::SeqCst) > self.budget {
                 break;
             }
@@ -319,7 +296,6 @@ impl TuneRun<'_> {
             best,
             best_gains,
             generations,
-            complete,
         })
     }
 }
