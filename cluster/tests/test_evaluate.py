@@ -12,6 +12,7 @@ from spinetwin_ray.evaluate import EvaluateJob, evaluate
 from spinetwin_ray.session import cluster
 
 SEED = 1603  # the tests' cohort (README, "Default gains")
+# The oracle localizer keeps the test short; `--localizer model` travels the same way.
 PATIENTS = 4
 FILES = ["patients.md", "patients.csv", "curves.csv", "distributions.svg", "success.svg"]
 
@@ -39,10 +40,10 @@ def test_cohort_equals_single_machine(tmp_path, binary, capfd):
     direct = tmp_path / "direct"
     subprocess.run(
         [str(binary), "evaluate", "--cohort", str(PATIENTS), "--cohort-seed", str(SEED),
-         "--out", str(direct)],
+         "--localizer", "oracle", "--out", str(direct)],
         check=True, capture_output=True, timeout=600,
     )
-    job = EvaluateJob(PATIENTS, SEED, tmp_path / "ray")
+    job = EvaluateJob(PATIENTS, SEED, tmp_path / "ray", localizer="oracle")
     with cluster(binary, job.inputs(), num_cpus=CPUS):
         evaluate(job, binary)
     _assert_same_outputs(direct, tmp_path / "ray")
@@ -52,7 +53,7 @@ def test_cohort_equals_single_machine(tmp_path, binary, capfd):
     capfd.readouterr()
 
     # A re-run scans nothing: every row is taken from the cache, untouched.
-    again = EvaluateJob(PATIENTS, SEED, tmp_path / "again", work=tmp_path / "ray.work")
+    again = EvaluateJob(PATIENTS, SEED, tmp_path / "again", localizer="oracle", work=tmp_path / "ray.work")
     with cluster(binary, again.inputs(), num_cpus=CPUS):
         evaluate(again, binary)
     assert f"{PATIENTS}/{PATIENTS} ({PATIENTS} already done)" in capfd.readouterr().err
@@ -71,7 +72,7 @@ def test_killed_worker_is_retried(tmp_path, binary):
     )
     flaky.chmod(0o755)
     out = tmp_path / "out"
-    job = EvaluateJob(1, SEED, out)
+    job = EvaluateJob(1, SEED, out, localizer="oracle")
     with cluster(flaky, job.inputs(), num_cpus=CPUS):
         evaluate(job, flaky)
     assert marker.exists(), "the first run was not made"

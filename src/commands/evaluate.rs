@@ -256,10 +256,21 @@ fn closed_loop(args: &EvaluateArgs, patients: &[SimScenario]) -> Result<()> {
         .find("| patient |")
         .unwrap_or(curvature_md.len());
     println!("{}", &curvature_md[..curve_table_end]);
+    let source = if args.from_rows.is_empty() {
+        format!(
+            "{} scans in {secs:.0} s wall ({:.0} scans per hour)",
+            rows.len(),
+            rows.len() as f64 / secs.max(1e-9) * 3600.0
+        )
+    } else {
+        format!(
+            "{} scans gathered from {} row files",
+            rows.len(),
+            args.from_rows.len()
+        )
+    };
     println!(
-        "{} scans in {secs:.0} s wall ({:.0} scans per hour); written: {} (patients.md, patients.csv, distributions.svg, success.svg)",
-        rows.len(),
-        rows.len() as f64 / secs.max(1e-9) * 3600.0,
+        "{source}; written: {} (patients.md, patients.csv, curves.csv, distributions.svg, success.svg)",
         args.out.display()
     );
     Ok(())
