@@ -19,6 +19,23 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run a command; 0 done, 1 an error (the binary's message shown), 2 no feasible
+    candidate (tune)."""
+    import ray
+
+    from .binary import SpinetwinError
+
+    try:
+        return _main(argv)
+    except SpinetwinError as e:
+        print(f"error: {e}", file=sys.stderr)
+    except ray.exceptions.RayTaskError as e:
+        cause = getattr(e, "cause", None)
+        print(f"error: {cause if isinstance(cause, SpinetwinError) else e}", file=sys.stderr)
+    return 1
+
+
+def _main(argv: list[str] | None) -> int:
     ap = argparse.ArgumentParser(prog="python -m spinetwin_ray", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
     e = sub.add_parser("evaluate", help="spinetwin evaluate over a generated cohort, a task per patient")
