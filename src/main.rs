@@ -1,5 +1,7 @@
 //! `spinetwin`: the command-line interface of the spinetwin digital twin.
 
+#[macro_use]
+mod console;
 mod commands;
 mod igtl_serve;
 mod localizer_arg;
@@ -73,7 +75,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            console::errln!("error: {e:#}");
             ExitCode::FAILURE
         }
     }

@@ -33,7 +33,7 @@ impl Outlets {
             Some(addr) => {
                 let s = IgtlStream::bind(addr, geometry)
                     .with_context(|| format!("--igtl-serve {addr}"))?;
-                println!(
+                outln!(
                     "  OpenIGTLink: serving {} and {} on {}",
                     crate::igtl_serve::IMAGE_REFERENCE,
                     crate::igtl_serve::PROBE_TO_REFERENCE,
@@ -57,9 +57,11 @@ impl Outlets {
     pub fn finish(self) -> Result<()> {
         if let Some(s) = self.igtl {
             let st = s.finish();
-            println!(
+            outln!(
                 "  OpenIGTLink: {} clients, {} messages sent, {} dropped by slow clients",
-                st.clients, st.queued, st.dropped
+                st.clients,
+                st.queued,
+                st.dropped
             );
         }
         match self.viz {

@@ -370,3 +370,30 @@ fn a_replay_of_a_damaged_recording_says_corrupt_at_its_offset_and_reads_no_damag
     assert_ne!(r.status.code(), Some(0), "{out}");
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn a_closed_console_pipe_does_not_end_the_scan_before_its_report() {
+    // `spinetwin scan | head -1`: the reader goes away before the scan prints. Rust
+    // ignores SIGPIPE, so `println!` used to panic there (exit 101, no report).
+    let d = dir("pipe");
+    let s = scenario(&d, "");
+    let report = d.join("report.json");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_spinetwin"))
+        .args(["scan", "--localizer", "oracle", "--scenario"])
+        .arg(&s)
+        .arg("--report")
+        .arg(&report)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(json["completed"], true);
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -24,32 +24,41 @@ pub fn export(scenario: &Scenario, out: &std::path::Path) -> Result<()> {
     let files = write_anatomy(out, &anatomy, &scenario.name)
         .with_context(|| format!("writing the anatomy of `{}`", scenario.name))?;
     let t = &anatomy.truth;
-    println!(
+    outln!(
         "anatomy of `{}` (geometry generated from the scenario, not a real patient)",
         scenario.name
     );
-    println!("  levels S1..T1: {}", t.levels.len());
-    println!(
+    outln!("  levels S1..T1: {}", t.levels.len());
+    outln!(
         "  kyphosis T4-T12 {:.1} deg, lordosis L1-S1 {:.1} deg",
-        t.kyphosis_deg, t.lordosis_deg
+        t.kyphosis_deg,
+        t.lordosis_deg
     );
     for c in &t.curves {
-        println!(
+        outln!(
             "  curve {}-{}-{} convex {:?}: Cobb requested {:.1} deg, measured {:.2} deg; spinous-process angle {:.2} deg",
-            c.lower, c.apex, c.upper, c.convex, c.cobb_requested_deg, c.cobb_deg, c.spa_deg
+            c.lower,
+            c.apex,
+            c.upper,
+            c.convex,
+            c.cobb_requested_deg,
+            c.cobb_deg,
+            c.spa_deg
         );
     }
     if t.curves.is_empty() {
-        println!("  no coronal curve");
+        outln!("  no coronal curve");
     }
     for (region, d) in &t.sp_depth_mm {
-        println!(
+        outln!(
             "  spinous-process tip depth {region}: {:.1}-{:.1} mm (mean {:.1})",
-            d.min_mm, d.max_mm, d.mean_mm
+            d.min_mm,
+            d.max_mm,
+            d.mean_mm
         );
     }
     for f in files {
-        println!("  wrote {}", f.display());
+        outln!("  wrote {}", f.display());
     }
     Ok(())
 }

@@ -27,7 +27,7 @@ fn bench_render(scenario: &spinetwin_core::config::Scenario, runs: usize) -> Res
     let build = std::time::Instant::now();
     let scene = Scene::new(&a).context("building the tissue meshes")?;
     let renderer = Renderer::new(scene, RenderParams::default());
-    println!(
+    outln!(
         "scene and renderer built in {:.0} ms",
         build.elapsed().as_secs_f64() * 1e3
     );
@@ -47,7 +47,7 @@ fn bench_render(scenario: &spinetwin_core::config::Scenario, runs: usize) -> Res
             renderer.render(p, &mut img);
         }
         let f = poses.len() as f64 / t.elapsed().as_secs_f64();
-        println!(
+        outln!(
             "  run {}: {:.0} frames/s ({:.2} ms per frame)",
             i + 1,
             f,
@@ -57,7 +57,7 @@ fn bench_render(scenario: &spinetwin_core::config::Scenario, runs: usize) -> Res
     }
     let single = fps[0];
     fps.sort_by(f64::total_cmp);
-    println!(
+    outln!(
         "renderer: 640x480, {} lines: single run {single:.0} frames/s, median of {runs} {:.0} frames/s",
         RenderParams::default().lines,
         fps[fps.len() / 2]
@@ -72,7 +72,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     if args.render {
         return bench_render(&scenario, runs);
     }
-    println!(
+    outln!(
         "benchmark: {} closed-loop scans of `{}` (simulation, oracle localizer, {} Hz physics), {} CPU threads available",
         runs,
         scenario.name,
@@ -84,7 +84,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let r = run_sim_scan(&scenario, &mut ())
             .context("simulation failed")?
             .report;
-        println!(
+        outln!(
             "  run {}: {:.1} s simulated in {:.3} s wall: {:.1}x real time{}",
             i + 1,
             r.sim_time_s,
@@ -101,6 +101,6 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let single = factors[0];
     factors.sort_by(f64::total_cmp);
     let median = factors[factors.len() / 2];
-    println!("real-time factor: single run {single:.1}x, median of {runs} {median:.1}x");
+    outln!("real-time factor: single run {single:.1}x, median of {runs} {median:.1}x");
     Ok(())
 }

@@ -35,17 +35,17 @@ pub fn run(args: CheckArgs) -> Result<()> {
                 let e = crate::localizer_arg::load_model(m)
                     .err()
                     .map_or_else(String::new, |e| format!("{e:#}"));
-                println!("FAIL {}: key `localizer.model`: {e}", f.display());
+                outln!("FAIL {}: key `localizer.model`: {e}", f.display());
             }
             Ok(s) => {
-                println!("ok   {} ({})", f.display(), s.name);
+                outln!("ok   {} ({})", f.display(), s.name);
                 if args.resolved {
-                    println!("{}", s.to_toml()?);
+                    outln!("{}", s.to_toml()?);
                 }
             }
             Err(e) => {
                 failed += 1;
-                println!("FAIL {}", spinetwin_core::hal::error_chain(&e));
+                outln!("FAIL {}", spinetwin_core::hal::error_chain(&e));
             }
         }
     }

@@ -75,10 +75,10 @@ pub fn run(args: DatasetArgs) -> Result<()> {
             args.step_mm * 1e-3,
             &mut labels,
         )?;
-        println!("{}: {n} frames (synthetic images)", s.name);
+        outln!("{}: {n} frames (synthetic images)", s.name);
         total += n;
     }
     labels.flush().context("writing labels.jsonl")?;
-    println!("{total} frames and {} written", labels_path.display());
+    outln!("{total} frames and {} written", labels_path.display());
     Ok(())
 }

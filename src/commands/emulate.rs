@@ -115,27 +115,29 @@ pub fn run(args: EmulateArgs) -> Result<()> {
     };
     let emu = Emulator::start(&scenario, &cfg).context("starting the emulators")?;
     let p = emu.ports().clone();
-    println!(
+    outln!(
         "spinetwin emulators for `{}` (simulated rig) on 127.0.0.1:",
         scenario.name
     );
-    println!(
+    outln!(
         "  UR controller ({generation:?}): RTDE {}, script interface {}, dashboard server {}",
-        p.rtde, p.script, p.dashboard
+        p.rtde,
+        p.script,
+        p.dashboard
     );
-    println!("  FT300: URCap socket {}", p.urcap);
+    outln!("  FT300: URCap socket {}", p.urcap);
     if let Some(s) = &p.ft_serial {
-        println!("  FT300: Modbus RTU stream on {s} (19200 8N1, slave 9)");
+        outln!("  FT300: Modbus RTU stream on {s} (19200 8N1, slave 9)");
     }
-    println!("  OpenIGTLink IMAGE server {}", p.igtl);
-    println!(
+    outln!("  OpenIGTLink IMAGE server {}", p.igtl);
+    outln!(
         "  Sonoptek-style WebSocket frames ws://127.0.0.1:{}/",
         p.sonoptek
     );
     if let Some(path) = &args.write_rig {
         std::fs::write(path, rig_text(&p, generation))
             .with_context(|| format!("writing {}", path.display()))?;
-        println!("  rig file written to {}", path.display());
+        outln!("  rig file written to {}", path.display());
     }
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -143,7 +145,7 @@ pub fn run(args: EmulateArgs) -> Result<()> {
         ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
             .context("installing the Ctrl-C handler")?;
     }
-    println!(
+    outln!(
         "running until Ctrl-C{}",
         match args.duration_s {
             Some(s) => format!(" or {s} s"),
@@ -159,7 +161,7 @@ pub fn run(args: EmulateArgs) -> Result<()> {
         std::thread::sleep(Duration::from_millis(50));
     }
     let s = emu.stop().context("the emulators failed")?;
-    println!(
+    outln!(
         "  ran {:.1} s of simulation in {:.1} s: {} RTDE packages, {} force samples, {} frames sent; {} scripts from other clients (held the arm, not interpreted), {} discarded",
         s.seconds,
         t0.elapsed().as_secs_f64(),
@@ -170,22 +172,22 @@ pub fn run(args: EmulateArgs) -> Result<()> {
         s.rejected_scripts
     );
     if let Some(why) = &s.last_rejection {
-        println!("  the last discarded script: {why}");
+        outln!("  the last discarded script: {why}");
     }
     if s.ignored_inputs > 0 {
-        println!(
+        outln!(
             "  {} RTDE input packages came before Start and were not taken",
             s.ignored_inputs
         );
     }
     if !s.dashboard_commands.is_empty() {
-        println!("  dashboard commands: {}", s.dashboard_commands.join(", "));
+        outln!("  dashboard commands: {}", s.dashboard_commands.join(", "));
     }
     if let Some(p) = &s.program {
-        println!("  the program loaded at the end: {p}");
+        outln!("  the program loaded at the end: {p}");
     }
     if let Some(why) = s.program_stop {
-        println!("  the control program last stopped: {why}");
+        outln!("  the control program last stopped: {why}");
     }
     Ok(())
 }

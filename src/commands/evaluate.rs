@@ -213,7 +213,7 @@ fn closed_loop(args: &EvaluateArgs, patients: &[SimScenario]) -> Result<()> {
             text.push('\n');
         }
         write_file(path, &text)?;
-        println!("{} rows written to {}", rows.len(), path.display());
+        outln!("{} rows written to {}", rows.len(), path.display());
         return Ok(());
     }
     let f_max_n = patients.first().map_or(30.0, |s| s.gains.force.f_max_n);
@@ -251,11 +251,11 @@ fn closed_loop(args: &EvaluateArgs, patients: &[SimScenario]) -> Result<()> {
     )?;
     let secs = wall.elapsed().as_secs_f64();
     let table_end = md.find("\n## Every patient").unwrap_or(md.len());
-    println!("{}", &md[..table_end]);
+    outln!("{}", &md[..table_end]);
     let curve_table_end = curvature_md
         .find("| patient |")
         .unwrap_or(curvature_md.len());
-    println!("{}", &curvature_md[..curve_table_end]);
+    outln!("{}", &curvature_md[..curve_table_end]);
     let source = if args.from_rows.is_empty() {
         format!(
             "{} scans in {secs:.0} s wall ({:.0} scans per hour)",
@@ -269,7 +269,7 @@ fn closed_loop(args: &EvaluateArgs, patients: &[SimScenario]) -> Result<()> {
             args.from_rows.len()
         )
     };
-    println!(
+    outln!(
         "{source}; written: {} (patients.md, patients.csv, curves.csv, distributions.svg, success.svg)",
         args.out.display()
     );
@@ -384,7 +384,7 @@ fn manual_comparison(args: &EvaluateArgs, scenarios: &[SimScenario]) -> Result<(
         let figure = args.out.join(format!("path_{}.png", s.name));
         plot(&cr.0, &cm.0, &figure)?;
         let _ = writeln!(figures, "\n![{}](path_{}.png)", s.name, s.name);
-        println!(
+        outln!(
             "{}: robot |dev| {} mm, manual |dev| {} mm; figure {}",
             s.name,
             opt(robot.deviation_mean_abs_mm, 2),
@@ -396,6 +396,6 @@ fn manual_comparison(args: &EvaluateArgs, scenarios: &[SimScenario]) -> Result<(
     md.push_str("\nFigures: the true spinous-process column frame by frame (blue robot, red manual) against the image centre (green), as in the paper's figures.\n");
     std::fs::write(args.out.join("evaluation.md"), &md).context("writing evaluation.md")?;
     std::fs::write(args.out.join("evaluation.csv"), &csv).context("writing evaluation.csv")?;
-    print!("{md}");
+    out!("{md}");
     Ok(())
 }

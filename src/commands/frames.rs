@@ -27,7 +27,7 @@ pub fn run(args: FramesArgs) -> Result<()> {
         let img = image::GrayImage::from_raw(640, 480, e.pixels).context("frame size")?;
         img.save(&path)
             .with_context(|| format!("writing {}", path.display()))?;
-        println!("{}: {}", path.display(), e.caption);
+        outln!("{}: {}", path.display(), e.caption);
     }
     Ok(())
 }

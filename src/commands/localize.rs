@@ -114,24 +114,24 @@ pub fn run(args: LocalizeArgs) -> Result<()> {
         "latency_p90_ms": quantile(&latency, 0.9),
         "latency_p99_ms": quantile(&latency, 0.99),
     });
-    println!(
+    outln!(
         "{} on {} ({} frames, synthetic images if made by `spinetwin dataset`):",
         model.name(),
         args.data.display(),
         labels.len()
     );
-    println!(
+    outln!(
         "  localization error mean {mean:.3} mm, PCK 2 mm {:.4}, PCK 5 mm {:.4}",
         pck(2.0),
         pck(5.0)
     );
-    println!(
+    outln!(
         "  detection precision {:.4}, recall {:.4}; region accuracy {:.4}",
         ratio(tp, tp + fp),
         ratio(tp, tp + fn_),
         region_ok as f64 / n
     );
-    println!(
+    outln!(
         "  latency per frame (tract, preprocess + inference + peak): median {:.2} ms, p90 {:.2} ms, p99 {:.2} ms",
         quantile(&latency, 0.5),
         quantile(&latency, 0.9),

@@ -12,7 +12,7 @@ use std::path::PathBuf;
 /// Ask the operator for a push of the mounting check, on the terminal.
 pub fn ask_push(axis: spinetwin_hw::mounting_check::PushAxis) {
     use std::io::Write;
-    println!("  >> mounting check: {}", axis.instruction());
+    outln!("  >> mounting check: {}", axis.instruction());
     let _ = std::io::stdout().flush();
 }
 
@@ -33,7 +33,7 @@ pub struct PreflightArgs {
 /// Print the checklist; fails unless every line passed.
 pub fn print(checks: &[Check]) -> Result<()> {
     for c in checks {
-        println!(
+        outln!(
             "  [{}] {}: {}",
             if c.ok { " ok " } else { "FAIL" },
             c.item,
@@ -52,7 +52,7 @@ pub fn run(args: PreflightArgs) -> Result<()> {
     if !(args.seconds > 0.0 && args.seconds <= 60.0) {
         bail!("--seconds {} must be above 0, at most 60", args.seconds);
     }
-    println!("preflight of rig `{}` ({}):", rig.name, args.rig.display());
+    outln!("preflight of rig `{}` ({}):", rig.name, args.rig.display());
     let checks = if args.frames_only {
         let mut frames =
             connect_frames(&rig, WallClock::new()).context("connecting the frame source")?;

@@ -126,7 +126,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
         _ => Default::default(),
     };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    println!(
+    outln!(
         "tuning {} parameters on {} scenarios, budget {} evaluations, {threads} threads (simulated scans, oracle localizer)",
         space.param.len(),
         scenarios.len(),
@@ -155,7 +155,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
     let minutes = wall.elapsed().as_secs_f64() / 60.0;
     bar.finish_and_clear();
     let scans = outcome.evaluations.len() * scenarios.len();
-    println!(
+    outln!(
         "{} candidates ({scans} closed-loop scans) in {:.1} s wall: {:.0} scans per minute",
         outcome.evaluations.len(),
         minutes * 60.0,
@@ -174,7 +174,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
         report_markdown(&space, &outcome, "convergence.png").as_bytes(),
     )?;
     let fmt = |v: Option<f64>| v.map_or("infeasible".to_owned(), |v| format!("{v:.4}"));
-    println!(
+    outln!(
         "start objective {}, best {}",
         fmt(outcome.start.objective),
         fmt(outcome.best.as_ref().and_then(|b| b.objective))
@@ -182,17 +182,17 @@ pub fn run(args: TuneArgs) -> Result<()> {
     match &outcome.best_gains {
         Some(g) => {
             write(&a.out, toml::to_string_pretty(g)?.as_bytes())?;
-            println!(
+            outln!(
                 "best gains written to {} (use with `spinetwin scan --gains`)",
                 a.out.display()
             );
         }
-        None => println!("no feasible candidate: no gains written"),
+        None => outln!("no feasible candidate: no gains written"),
     }
     if a.validate > 0 {
         validate(&a, &dir, &scenarios[0].gains, outcome.best_gains.as_ref())?;
     }
-    println!(
+    outln!(
         "report: {}, convergence plot: {}",
         dir.join("report.md").display(),
         dir.join("convergence.png").display()
@@ -229,7 +229,7 @@ fn validate(a: &TuneRunArgs, dir: &Path, start: &Gains, best: Option<&Gains>) ->
         let table =
             evaluation::markdown(&format!("Validation, {label}"), &rows, gains.force.f_max_n);
         let end = table.find("\n## Every patient").unwrap_or(table.len());
-        println!("{}", &table[..end]);
+        outln!("{}", &table[..end]);
         md.push_str(&format!(
             "\n{}",
             table

@@ -126,7 +126,7 @@ pub fn objective() -> Result<()> {
     let base = spinetwin_sim::cohort::clinical_patient(c.cohort_seed, patient);
     let s = candidate_scenario(&space, &base, &start, &values);
     let r = scenario_objective(&space, &s);
-    println!("{}", serde_json::to_string(&r)?);
+    outln!("{}", serde_json::to_string(&r)?);
     Ok(())
 }
 
@@ -135,7 +135,7 @@ pub fn score_cohort() -> Result<()> {
     let s: Scores = read_stdin("scores")?;
     let space = TuneSpace::load(&s.space)?;
     let w = &space.objective;
-    println!(
+    outln!(
         "{}",
         serde_json::json!({
             "objective": aggregate(&s.results, w),
@@ -164,7 +164,7 @@ pub fn start_point() -> Result<()> {
             (p.name.as_str(), v.clamp(p.min, p.max))
         })
         .collect();
-    println!("{}", serde_json::json!({ "values": values }));
+    outln!("{}", serde_json::json!({ "values": values }));
     Ok(())
 }
 
@@ -181,7 +181,7 @@ pub fn gains(out: &Path) -> Result<()> {
     }
     std::fs::write(out, toml::to_string_pretty(&s.scenario.gains)?)
         .with_context(|| format!("writing {}", out.display()))?;
-    println!(
+    outln!(
         "gains written to {} (use with `spinetwin scan --gains`)",
         out.display()
     );

@@ -152,9 +152,10 @@ impl RerunLogger {
         drop(self.queue);
         let report = self.worker.join();
         if dropped.total() > 0 {
-            eprintln!(
+            errln!(
                 "  rerun: the viewer fell behind; {} frames and {} other messages were not sent",
-                dropped.frames, dropped.other
+                dropped.frames,
+                dropped.other
             );
         }
         report

@@ -139,7 +139,7 @@ impl<W: std::io::Write + std::io::Seek> spinetwin_core::scan_loop::ScanObserver
         }
         if let Some(why) = self.recorder.and_then(|rec| rec.failure()) {
             self.warned = true;
-            eprintln!(
+            errln!(
                 "  warning: the recording failed at t = {:.2} s: {why}; the scan goes on, the report will be written",
                 r.t
             );
@@ -161,7 +161,7 @@ pub fn finish_outputs(
     }
     if let (Some(rec), Some(path)) = (recorder, record_path) {
         match rec.finish() {
-            Ok(n) => println!("  recorded {n} messages to {}", path.display()),
+            Ok(n) => outln!("  recorded {n} messages to {}", path.display()),
             Err(e) => failures.push(format!(
                 "recording {}: {}",
                 path.display(),

@@ -24,7 +24,7 @@ struct Transitions;
 
 impl ScanObserver for Transitions {
     fn on_transition(&mut self, t: &Transition) {
-        println!("  t={:7.2} s  {} -> {}: {}", t.t, t.from, t.to, t.reason);
+        outln!("  t={:7.2} s  {} -> {}: {}", t.t, t.from, t.to, t.reason);
     }
 }
 
@@ -50,10 +50,10 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<bool> {
         );
     }
     let mut localizer = localizer_arg::network(args.model.as_deref(), &scenario)?;
-    println!("connecting to rig `{}` ({})", rig.name, rig_path.display());
+    outln!("connecting to rig `{}` ({})", rig.name, rig_path.display());
     let mut hw = HwRig::connect(&rig, WallClock::new())
         .context("connecting to the rig; nothing was moved")?;
-    println!("preflight:");
+    outln!("preflight:");
     crate::commands::preflight::print(&hw.preflight(
         &rig,
         1.0,
@@ -61,9 +61,10 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<bool> {
     ))
     .context("nothing was moved")?;
     if !args.yes {
-        println!(
+        outln!(
             "The arm will approach the patient and scan `{}` (stop force {} N). Type `yes` to start:",
-            scenario.name, scenario.limits.f_crit_n
+            scenario.name,
+            scenario.limits.f_crit_n
         );
         // The answer is read on its own thread while the arm is held at rest (the
         // controller's watchdog needs commands meanwhile).
@@ -94,7 +95,7 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<bool> {
         // A second handler cannot be set in one process; then Ctrl-C ends the process
         // and the controller's watchdog stops the arm.
         if let Err(e) = ctrlc::set_handler(move || stop.request()) {
-            eprintln!(
+            errln!(
                 "  warning: no Ctrl-C handler ({e}); the watchdog still stops the arm if this process ends"
             );
         }

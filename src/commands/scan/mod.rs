@@ -41,7 +41,7 @@ pub fn run(args: ScanArgs) -> Result<bool> {
         Backend::Replay => replay::run(&args),
         Backend::Hw => {
             if !scenario.sim.fault.is_empty() {
-                eprintln!(
+                errln!(
                     "  note: the scenario's [[sim.fault]] entries are the simulator's; a real rig gets none of them"
                 );
             }

@@ -268,7 +268,7 @@ pub fn write(
     rgb.save(dir.join("coronal_measured.png"))
         .context("writing coronal_measured.png")?;
     let insertion = vol.frames as f64 / insert_seconds.max(1e-9);
-    println!(
+    outln!(
         "  reconstruction: {} frames inserted at {:.0} frames/s, {} holes filled; last frame to coronal image {:.2} s",
         vol.frames,
         insertion,

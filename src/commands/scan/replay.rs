@@ -47,19 +47,20 @@ pub fn run(args: &ScanArgs) -> Result<bool> {
         ..ReportContext::default()
     };
     let report = ScanReport::new(ctx, r.outcome, r.metrics);
-    println!("replayed {} frames from {shown}", r.frames);
+    outln!("replayed {} frames from {shown}", r.frames);
     if let Some(why) = &r.truncated {
-        println!("  the recording is truncated {why}; replayed up to the cut");
+        outln!("  the recording is truncated {why}; replayed up to the cut");
     }
     if let Some(first) = r.damage.first() {
-        println!(
+        outln!(
             "  the recording is CORRUPT at byte {}: {}; replayed up to it, nothing damaged was read as data",
-            first.offset, first.detail
+            first.offset,
+            first.detail
         );
         if r.damage.len() > 1 {
-            println!("  {} more damaged stretches after it", r.damage.len() - 1);
+            outln!("  {} more damaged stretches after it", r.damage.len() - 1);
         }
-        println!(
+        outln!(
             "  {} intact messages recovered after the damage (not replayed: the stream has a gap there)",
             r.recovered_after_damage
         );

@@ -71,7 +71,7 @@ impl ScanObserver for Progress {
     fn on_transition(&mut self, t: &Transition) {
         self.outlets.on_transition(t);
         let line = format!("  t={:7.2} s  {} -> {}: {}", t.t, t.from, t.to, t.reason);
-        self.bar.suspend(|| println!("{line}"));
+        self.bar.suspend(|| outln!("{line}"));
     }
 }
 
@@ -159,7 +159,7 @@ pub fn run(args: &ScanArgs, mut scenario: SimScenario) -> Result<bool> {
     {
         let stop = stop.clone();
         if let Err(e) = ctrlc::set_handler(move || stop.request()) {
-            eprintln!("  warning: no Ctrl-C handler ({e}): Ctrl-C ends the process");
+            errln!("  warning: no Ctrl-C handler ({e}): Ctrl-C ends the process");
         }
     }
     let mut failures: Vec<String> = Vec::new();

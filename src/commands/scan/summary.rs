@@ -24,9 +24,9 @@ fn summary_heading(r: &ScanReport) -> String {
 
 /// Print the summary table.
 pub fn print_summary(r: &ScanReport) {
-    println!("{}", summary_heading(r));
+    outln!("{}", summary_heading(r));
     for (k, v) in summary_rows(r) {
-        println!("  {k:<38} {v}");
+        outln!("  {k:<38} {v}");
     }
 }
 
@@ -184,6 +184,6 @@ fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
 pub fn write_report(path: &Path, json: &serde_json::Value) -> Result<()> {
     let text = serde_json::to_string_pretty(json)?;
     super::outputs::write_atomic(path, text.as_bytes())?;
-    println!("  report written to {}", path.display());
+    outln!("  report written to {}", path.display());
     Ok(())
 }
