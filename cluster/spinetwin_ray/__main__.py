@@ -27,11 +27,12 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return _main(argv)
-    except SpinetwinError as e:
-        print(f"error: {e}", file=sys.stderr)
-    except ray.exceptions.RayTaskError as e:
-        cause = getattr(e, "cause", None)
-        print(f"error: {cause if isinstance(cause, SpinetwinError) else e}", file=sys.stderr)
+    except (SpinetwinError, ray.exceptions.RayTaskError) as e:
+        # A task's error arrives wrapped by Ray, with the worker's traceback: show the
+        # binary's own message.
+        cause = getattr(e, "cause", e)
+        text = cause.message() if isinstance(cause, SpinetwinError) else str(e)
+        print(f"error: {text}", file=sys.stderr)
     return 1
 
 

@@ -22,8 +22,16 @@ class SpinetwinError(RuntimeError):
         self.args_run = args
         self.code = code
         self.stderr = stderr
-        tail = stderr.strip().splitlines()[-8:]
-        super().__init__(f"spinetwin {' '.join(args)} exited with {code}:\n" + "\n".join(tail))
+        super().__init__(self.message())
+
+    def __reduce__(self):
+        # Ray sends a task's error to the driver pickled: rebuild it from its fields.
+        return (SpinetwinError, (self.args_run, self.code, self.stderr))
+
+    def message(self) -> str:
+        """The command and the last lines of what the binary said."""
+        tail = self.stderr.strip().splitlines()[-8:]
+        return f"spinetwin {' '.join(self.args_run)} exited with {self.code}:\n" + "\n".join(tail)
 
 
 class WorkerLost(RuntimeError):

@@ -1,0 +1,65 @@
+"""The command line: a run against a cluster started apart (`ray start --head`, then
+`--address`), and a refusal of the binary shown as an error, exit code 1."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+CLUSTER = Path(__file__).resolve().parents[1]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _cli(args: list[str], binary: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
+    return subprocess.run(
+        [sys.executable, "-m", "spinetwin_ray", *args, "--binary", str(binary)],
+        cwd=CLUSTER, env=env, capture_output=True, text=True, timeout=600,
+    )
+
+
+@pytest.fixture
+def head():
+    """A one-node Ray cluster started as a lab starts its head node, on loopback."""
+    ray = str(Path(sys.executable).with_name("ray"))
+    port = _free_port()
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
+    subprocess.run(
+        [ray, "start", "--head", "--num-cpus", "2", "--node-ip-address", "127.0.0.1",
+         "--port", str(port), "--include-dashboard", "false", "--disable-usage-stats"],
+        check=True, capture_output=True, env=env, timeout=120,
+    )
+    try:
+        yield f"127.0.0.1:{port}"
+    finally:
+        subprocess.run([ray, "stop", "--force"], capture_output=True, env=env, timeout=120)
+
+
+def test_evaluate_on_a_cluster_started_apart(tmp_path, binary, head):
+    out = tmp_path / "out"
+    r = _cli(["evaluate", "--address", head, "--cohort", "1", "--cohort-seed", "1603",
+              "--localizer", "oracle", "--out", str(out)], binary)
+    assert r.returncode == 0, r.stderr
+    assert "1 scans gathered" in r.stdout
+    assert (out / "patients.csv").read_text().count("\n") == 2
+
+
+def test_a_refusal_of_the_binary_is_an_error_line_and_exit_1(tmp_path, binary):
+    empty = tmp_path / "empty-gains.toml"
+    empty.write_text("")
+    r = _cli(["evaluate", "--num-cpus", "1", "--cohort", "1", "--cohort-seed", "1603",
+              "--gains", str(empty), "--out", str(tmp_path / "out")], binary)
+    assert r.returncode == 1, r.stderr
+    last = r.stderr.strip().splitlines()
+    assert any(l.startswith("error: spinetwin evaluate") for l in last), r.stderr
+    assert "empty" in r.stderr, r.stderr
