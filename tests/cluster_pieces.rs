@@ -166,35 +166,15 @@ fn patient_ranges_are_checked() {
     std::fs::remove_dir_all(&d).ok();
 }
 
-const SPACE: &str = r#"seed = 5
-population = 2
-sigma = 0.2
-
-[objective]
-deviation = 1.0
-force = 1.0
-contact = 10.0
-time = 0.0
-over_f_max = 10.0
-worst_case = 0.5
-
-[[param]]
-name = "lateral.gain_near"
-min = 0.1
-max = 4.0
-scale = "log"
-
-[[param]]
-name = "force.v_lim_mm_s"
-min = 2
-max = 40
-"#;
+/// The small space the Ray Tune test uses too.
+fn small_space() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("cluster/tests/small-space.toml")
+}
 
 #[test]
 fn the_json_objective_is_the_in_process_tuners() {
     let d = tmp("objective");
-    let space = d.join("space.toml");
-    std::fs::write(&space, SPACE).unwrap();
+    let space = small_space();
     let sp = space.to_str().unwrap();
     let start: serde_json::Value = serde_json::from_str(&ok(with_stdin(
         &["tune", "start"],
@@ -251,8 +231,7 @@ fn the_json_objective_is_the_in_process_tuners() {
 #[test]
 fn bad_candidates_are_refused_with_the_key_named() {
     let d = tmp("bad");
-    let space = d.join("space.toml");
-    std::fs::write(&space, SPACE).unwrap();
+    let space = small_space();
     let sp = space.to_str().unwrap();
     let call = |json: String| with_stdin(&["tune", "objective"], &json);
     refused(

@@ -13,34 +13,10 @@ from spinetwin_ray.session import cluster
 
 REPO = Path(__file__).resolve().parents[2]
 SEED, PATIENTS = 1603, 2
-SPACE = """seed = 3
-population = 4
-sigma = 0.2
-
-[objective]
-deviation = 1.0
-force = 1.0
-contact = 10.0
-time = 0.0
-over_f_max = 10.0
-worst_case = 0.5
-
-[[param]]
-name = "lateral.gain_near"
-min = 0.1
-max = 4.0
-scale = "log"
-
-[[param]]
-name = "force.v_lim_mm_s"
-min = 2
-max = 40
-"""
 
 
 def test_tune_writes_gains_scan_accepts(tmp_path, binary):
-    space = tmp_path / "space.toml"
-    space.write_text(SPACE)
+    space = Path(__file__).with_name("small-space.toml")
     out = tmp_path / "tune"
     job = TuneJob(space, PATIENTS, SEED, budget=4, out=out)
     with cluster(binary, job.inputs(), num_cpus=CPUS):
