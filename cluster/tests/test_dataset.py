@@ -32,3 +32,11 @@ def test_dataset_equals_single_machine(tmp_path, binary):
             got = _tree(out)
             assert sorted(got) == sorted(want)
             assert [k for k in want if got[k] != want[k]] == []
+        # A re-run renders nothing: the finished parts are taken as they are.
+        parts = sorted((tmp_path / "ray-shared-False.work" / "parts").rglob("labels.jsonl"))
+        assert len(parts) == PATIENTS
+        stamps = [p.stat().st_mtime_ns for p in parts]
+        again = tmp_path / "again"
+        dataset(DatasetJob(PATIENTS, SEED, again, STEP_MM, work=tmp_path / "ray-shared-False.work"), binary)
+        assert [p.stat().st_mtime_ns for p in parts] == stamps
+        assert _tree(again) == want

@@ -44,6 +44,17 @@ def test_tune_writes_gains_scan_accepts(tmp_path, binary):
     assert start_trial, f"no trial at the start point {start}"
     assert abs(start_trial[0]["score"] - first["score"]) < 1e-9
 
+    # A re-run scans no (candidate, patient) pair it has: the start is the first trial
+    # again, its results come from the cache, untouched.
+    cached = sorted((tmp_path / "tune.work" / "objective").rglob("patient-*.json"))
+    assert len(cached) == PATIENTS * len({json.dumps(t["values"], sort_keys=True) for t in trials})
+    stamps = {p: p.stat().st_mtime_ns for p in cached}
+    again = TuneJob(space, PATIENTS, SEED, budget=1, out=tmp_path / "again", work=tmp_path / "tune.work")
+    with cluster(binary, again.inputs(), num_cpus=CPUS):
+        run_tune(again, binary)
+    assert sorted((tmp_path / "tune.work" / "objective").rglob("patient-*.json")) == cached
+    assert {p: p.stat().st_mtime_ns for p in cached} == stamps
+
     # The gains file is one `spinetwin scan --gains` accepts.
     short = tmp_path / "short.toml"
     short.write_text((REPO / "scenarios" / "mild.toml").read_text().replace(
