@@ -1,19 +1,25 @@
 //! A randomized fault campaign over simulated scans: each trial scans a generated patient
-//! (a 60 mm climb, oracle localizer) with one force-sensor fault drawn at a random time
-//! and size (a spike above F_crit, a non-finite sample, sensor silence longer than the
-//! timeout), recorded in memory, and checks from the twin's truth:
+//! (a 60 mm climb, oracle localizer) with one fault drawn at a random time and size (a
+//! force spike above F_crit, a non-finite force sample, force-sensor silence longer than
+//! its timeout, a stall of the probe's frames longer than theirs, a loss of the arm's
+//! link), recorded in memory, and checks from the twin's truth:
 //! - the procedure's safe stop came within its stated bound after the fault took effect
-//!   (one control cycle for F_crit and a non-finite sample; the sensor timeout plus a
-//!   cycle for silence);
+//!   (one control cycle for F_crit, a non-finite sample and a lost arm link; the
+//!   timeout plus a cycle for a silent sensor or stalled frames);
 //! - the arm came to rest, and the probe ended off the patient (true force under the
 //!   contact threshold) or the back-off's distance was spent;
 //! - the true force after the stop never rose above the true force at the stop;
 //! - a report was formed (its JSON), and the recording reads whole up to the stop.
 //!
+//! With the arm's link lost the loop can neither read nor command the arm: the arm runs
+//! out its last command's hold time and stops by itself, the loop ends at once and says
+//! it could not see the arm come to rest. Of the checks above only the stop's latency,
+//! the report and the recording apply to it.
+//!
 //! Simulated. `cargo bench --bench fault_campaign` (1000 trials, seed 19; `-- --trials N
 //! --seed S`).
-//! Frame stalls, localizer outliers, arm link loss and the emulator's protective stop are
-//! not drawn here (they are tested one by one in `tests/hil_scan.rs`).
+//! Localizer outliers and the emulator's protective stop are not drawn here (they are
+//! tested one by one in `tests/closed_loop.rs` and `tests/hil_scan.rs`).
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -53,12 +59,17 @@ fn trial(seed: u64, i: usize) -> Trial {
     let mut rng = ChaCha8Rng::seed_from_u64(seed * 1_000_003 + i as u64);
     let mut s = clinical_patient(seed, i % 60);
     s.scenario.scan.length_mm = Some(60.0);
-    let kind = match rng.random_range(0..3) {
+    let kind = match rng.random_range(0..5) {
         0 => FaultKind::Spike,
         1 => FaultKind::Nan,
-        _ => FaultKind::Dropout,
+        2 => FaultKind::Dropout,
+        3 => FaultKind::FrameStall,
+        _ => FaultKind::ArmLinkLoss,
     };
-    let timeout = s.scenario.scan.sensor_timeout_s;
+    let timeout = match kind {
+        FaultKind::FrameStall => s.scenario.scan.frame_timeout_s,
+        _ => s.scenario.scan.sensor_timeout_s,
+    };
     let at_s = rng.random_range(8.0..20.0);
     let fault = match kind {
         FaultKind::Spike => Fault {
@@ -71,6 +82,12 @@ fn trial(seed: u64, i: usize) -> Trial {
             kind,
             at_s,
             duration_s: 0.0,
+            magnitude_n: 0.0,
+        },
+        FaultKind::ArmLinkLoss => Fault {
+            kind,
+            at_s,
+            duration_s: rng.random_range(0.0..2.0),
             magnitude_n: 0.0,
         },
         _ => Fault {
@@ -87,9 +104,11 @@ fn trial(seed: u64, i: usize) -> Trial {
             .force_hz
             .unwrap_or(s.scenario.scan.control_hz);
     let bound_s = match kind {
-        FaultKind::Dropout => timeout + dt,
+        FaultKind::Dropout | FaultKind::FrameStall => timeout + dt,
         _ => dt,
     } + 1e-9;
+    // The arm cannot be seen or moved while its link is down (see the module's doc).
+    let arm_reachable = kind != FaultKind::ArmLinkLoss;
     let mut failures = Vec::new();
     let mut out = std::io::Cursor::new(Vec::new());
     let mut trace = Trace::default();
@@ -151,10 +170,13 @@ fn trial(seed: u64, i: usize) -> Trial {
         )),
         _ => {}
     }
-    if !result.report.outcome.came_to_rest {
+    if arm_reachable && !result.report.outcome.came_to_rest {
         failures.push("the arm did not come to rest".into());
     }
-    if let Some(b) = stop {
+    if !arm_reachable && result.report.outcome.came_to_rest {
+        failures.push("came to rest reported for an arm the loop could not read".into());
+    }
+    if let Some(b) = stop.filter(|_| arm_reachable) {
         let at_stop = trace
             .0
             .iter()
@@ -176,6 +198,8 @@ fn trial(seed: u64, i: usize) -> Trial {
         if last >= s.scenario.scan.contact_threshold_n {
             failures.push(format!("the probe ended on the patient ({last:.2} N)"));
         }
+    }
+    if let Some(b) = stop {
         match Recording::read(out.get_ref(), "campaign.mcap") {
             Ok(r) => {
                 if !r.damage.is_empty() || r.truncated.is_some() {
@@ -243,6 +267,8 @@ fn main() {
         ("F_crit spike", FaultKind::Spike),
         ("non-finite sample", FaultKind::Nan),
         ("sensor silence", FaultKind::Dropout),
+        ("frame stall", FaultKind::FrameStall),
+        ("arm link loss", FaultKind::ArmLinkLoss),
     ] {
         let of: Vec<&Trial> = trials.iter().filter(|t| t.kind == kind).collect();
         let mut lat: Vec<f64> = of

@@ -221,6 +221,60 @@ fn a_non_finite_sample_never_reaches_a_command() {
 }
 
 #[test]
+fn stalled_frames_abort_within_the_frame_timeout_and_the_probe_backs_off() {
+    let s = with_fault(FaultKind::FrameStall, 40.0, 100.0, 0.0);
+    let (r, cycles) = scan(&s);
+    assert!(
+        matches!(
+            r.report.outcome.abort_reason,
+            Some(AbortReason::StaleFrames { .. })
+        ),
+        "{:?}",
+        r.report.abort_reason
+    );
+    let took = r.faults[0].took_effect_at_s.expect("the stall took effect");
+    assert!(
+        (40.0..40.0 + 1.0 / s.probe.fps + 1e-9).contains(&took),
+        "{took}"
+    );
+    let t = abort_time(&r);
+    let bound = s.scan.frame_timeout_s + 1.0 / s.scan.force_hz.unwrap_or(s.scan.control_hz);
+    assert!(
+        t > took && t - took <= bound + 1e-9,
+        "aborted {:.3} s after the frames stopped (bound {bound:.3})",
+        t - took
+    );
+    assert!(r.report.outcome.came_to_rest);
+    assert!(
+        cycles
+            .iter()
+            .any(|c| c.t > t && c.command_tcp.linear.z < 0.0)
+    );
+}
+
+#[test]
+fn a_lost_arm_link_aborts_at_once_and_rest_is_not_claimed() {
+    let s = with_fault(FaultKind::ArmLinkLoss, 40.0, 0.5, 0.0);
+    let (r, _) = scan(&s);
+    assert!(
+        matches!(
+            r.report.outcome.abort_reason,
+            Some(AbortReason::Device {
+                device: DeviceKind::Arm,
+                ..
+            })
+        ),
+        "{:?}",
+        r.report.abort_reason
+    );
+    let took = r.faults[0].took_effect_at_s.expect("the loss took effect");
+    let t = abort_time(&r);
+    assert!(t - took <= 1.0 / s.scan.force_hz.unwrap_or(s.scan.control_hz) + 1e-9);
+    // The loop could not read the arm: it must not claim the arm came to rest.
+    assert!(!r.report.outcome.came_to_rest);
+}
+
+#[test]
 fn a_region_switch_ramps_the_setpoint_without_a_velocity_spike() {
     let mut s = scenario("moderate");
     s.gains.region.thoracic.force_n = 11.0;

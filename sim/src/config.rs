@@ -17,6 +17,12 @@ pub enum FaultKind {
     BiasDrift,
     /// Non-finite samples for `duration_s` (at least one sample).
     Nan,
+    /// The probe delivers no frames for `duration_s` (at least the one frame due).
+    FrameStall,
+    /// The arm's link is gone for `duration_s` (at least one read): its state cannot be
+    /// read and commands do not reach it; the arm runs out its last command's hold time
+    /// and stops by itself, as a UR does when its RTDE commands stop coming.
+    ArmLinkLoss,
 }
 
 /// One injected fault, timed from the start of the scan.

@@ -21,6 +21,7 @@ pub mod mesh;
 pub mod oracle;
 pub mod render;
 pub mod rig;
+pub mod rig_faults;
 pub mod robot;
 pub mod scan;
 pub mod scenario;

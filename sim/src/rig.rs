@@ -3,6 +3,7 @@
 
 use crate::anatomy::Anatomy;
 use crate::breathing::{BreathingMotion, profile};
+use crate::config::FaultKind;
 use crate::contact::{self, ContactModel, ContactParams, ContactState, SkinMesh, SolveInput};
 use crate::error::SimError;
 pub use crate::force_watch::ForceWatch;
@@ -14,7 +15,7 @@ use crate::scenario::SimScenario;
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use spinetwin_core::gravity::ToolGravity;
 use spinetwin_core::hal::{
-    Arm, ArmState, Clock, DeviceError, ForceTorqueSensor, FrameSource, ImagingSettings,
+    Arm, ArmState, Clock, DeviceError, DeviceKind, ForceTorqueSensor, FrameSource, ImagingSettings,
     SpeedCommand, Twist, UltrasoundFrame, Wrench, WrenchSample,
 };
 use spinetwin_core::probe::ProbeGeometry;
@@ -73,6 +74,8 @@ pub struct SimRig {
     contact_model: ContactModel,
     /// The skin mesh the probe presses.
     skin: SkinMesh,
+    /// Faults of the frames and the arm's link.
+    faults: crate::rig_faults::RigFaults,
     force_watch: ForceWatch,
     ft: Ft300,
     frames: Vec<UltrasoundFrame>,
@@ -197,6 +200,7 @@ impl SimRig {
             contact: ContactState::default(),
             contact_model: ContactModel::new(contact_params, dt),
             skin,
+            faults: crate::rig_faults::RigFaults::new(&sim.fault),
             force_watch: ForceWatch::new(scenario.limits.f_crit_n),
             ft,
             frames: Vec::new(),
@@ -305,9 +309,20 @@ impl SimRig {
         }
     }
 
-    /// Each injected force fault and when it took effect.
+    /// Each injected fault and when it took effect.
     pub fn fault_log(&self) -> Vec<(crate::config::Fault, Option<f64>)> {
-        self.ft.fault_log()
+        self.ft
+            .fault_log()
+            .into_iter()
+            .enumerate()
+            .map(|(i, (f, t))| (f, self.faults.took_effect(i).unwrap_or(t)))
+            .collect()
+    }
+
+    /// Whether the arm's link is down at this read (an injected `arm_link_loss`).
+    fn arm_link_lost(&mut self) -> bool {
+        let t = self.t;
+        self.faults.active(FaultKind::ArmLinkLoss, t)
     }
 
     /// The probe face and friction in use.
@@ -437,7 +452,9 @@ impl SimRig {
         }
         if self.next_frame_t <= self.t + eps {
             self.next_frame_t += self.frame_period;
-            self.capture_frame();
+            if !self.faults.active(FaultKind::FrameStall, self.t) {
+                self.capture_frame();
+            }
         }
         while let Some((at, _, _)) = self.in_flight.front() {
             if *at > self.t + eps {
@@ -503,8 +520,19 @@ impl SimHandles {
     }
 }
 
+/// The error an injected loss of the arm's link gives.
+fn arm_link_error() -> DeviceError {
+    DeviceError::Disconnected {
+        device: DeviceKind::Arm,
+        detail: "injected fault: arm link lost".into(),
+    }
+}
+
 impl Arm for SimHandles {
     fn state(&mut self) -> Result<ArmState, DeviceError> {
+        if self.0.borrow_mut().arm_link_lost() {
+            return Err(arm_link_error());
+        }
         let r = self.0.borrow();
         Ok(ArmState {
             t: r.t,
@@ -516,12 +544,20 @@ impl Arm for SimHandles {
 
     fn speed_tcp(&mut self, command: &SpeedCommand) -> Result<(), DeviceError> {
         // Commands were checked at the loop's command boundary (`LimitedArm`).
-        self.0.borrow_mut().send_speed(command);
+        let mut r = self.0.borrow_mut();
+        if r.arm_link_lost() {
+            return Err(arm_link_error());
+        }
+        r.send_speed(command);
         Ok(())
     }
 
     fn stop(&mut self, decel: f64) -> Result<(), DeviceError> {
-        self.0.borrow_mut().send_stop(decel);
+        let mut r = self.0.borrow_mut();
+        if r.arm_link_lost() {
+            return Err(arm_link_error());
+        }
+        r.send_stop(decel);
         Ok(())
     }
 }
