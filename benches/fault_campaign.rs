@@ -53,6 +53,8 @@ struct Trial {
     latency_s: Option<f64>,
     bound_s: f64,
     failures: Vec<String>,
+    /// A frame stall that began too late in the climb to need a stop.
+    no_stop_due: bool,
 }
 
 fn trial(seed: u64, i: usize) -> Trial {
@@ -121,6 +123,7 @@ fn trial(seed: u64, i: usize) -> Trial {
                     latency_s: None,
                     bound_s,
                     failures: vec![format!("recorder: {e}")],
+                    no_stop_due: false,
                 };
             }
         };
@@ -144,6 +147,7 @@ fn trial(seed: u64, i: usize) -> Trial {
                 latency_s: None,
                 bound_s,
                 failures,
+                no_stop_due: false,
             };
         }
     };
@@ -162,9 +166,25 @@ fn trial(seed: u64, i: usize) -> Trial {
         (Some(a), Some(b)) => Some(b - a),
         _ => None,
     };
+    // Frames are only required on the climb: a stall that begins less than the frame
+    // timeout before the climb ends normally needs no stop (the scan completes).
+    let climb_ended_in_time = kind == FaultKind::FrameStall
+        && result.report.outcome.final_state == ScanState::Done
+        && took.is_some_and(|a| {
+            result
+                .report
+                .outcome
+                .transitions
+                .iter()
+                .any(|t| t.from == ScanState::Scan && t.t >= a && t.t <= a + bound_s)
+        });
     match (took, latency_s) {
         (None, _) => failures.push("the fault never took effect".into()),
-        (Some(_), None) => failures.push("no safe stop".into()),
+        (Some(_), None) if climb_ended_in_time => {}
+        (Some(a), None) => failures.push(format!(
+            "no safe stop (fault at {a:.2} s; the scan ended {:?} at {:.2} s)",
+            result.report.outcome.final_state, result.report.outcome.ended_at
+        )),
         (Some(_), Some(l)) if l > bound_s || l < -1e-9 => failures.push(format!(
             "stopped {l:.4} s after the fault (bound {bound_s:.4} s)"
         )),
@@ -225,6 +245,7 @@ fn trial(seed: u64, i: usize) -> Trial {
         latency_s,
         bound_s,
         failures,
+        no_stop_due: climb_ended_in_time,
     }
 }
 
@@ -277,13 +298,21 @@ fn main() {
             .map(|l| l * 1e3)
             .collect();
         let bound = of.first().map_or(f64::NAN, |t| t.bound_s * 1e3);
+        let not_due = of.iter().filter(|t| t.no_stop_due).count();
         println!(
-            "  {label:<18} {:>4} trials: stop latency median {:.1} ms, p95 {:.1} ms, worst {:.1} ms (bound {bound:.1} ms); {} failed",
+            "  {label:<18} {:>4} trials: stop latency median {:.1} ms, p95 {:.1} ms, worst {:.1} ms (bound {bound:.1} ms); {} failed{}",
             of.len(),
             quantile(&mut lat.clone(), 0.5),
             quantile(&mut lat.clone(), 0.95),
             quantile(&mut lat, 1.0),
-            of.iter().filter(|t| !t.failures.is_empty()).count()
+            of.iter().filter(|t| !t.failures.is_empty()).count(),
+            if not_due > 0 {
+                format!(
+                    "; {not_due} began within the timeout of the climb's end (completed, no stop due)"
+                )
+            } else {
+                String::new()
+            }
         );
     }
     for (i, t) in failed.iter().take(20) {
