@@ -21,6 +21,43 @@ pub struct TrackingPlot {
     cycles: Vec<ForceRow>,
 }
 
+/// A chart of the plot: seconds against a value.
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// One line per stretch of `points` where the value is known (finite), labelled once.
+fn draw_known_runs(
+    chart: &mut Chart<'_, '_>,
+    points: &[(f64, f64)],
+    label: &str,
+    color: RGBColor,
+    width: u32,
+) -> Result<(), String> {
+    let mut first = true;
+    for run in points.split(|p| !p.1.is_finite()) {
+        if run.is_empty() {
+            continue;
+        }
+        let s = chart
+            .draw_series(LineSeries::new(
+                run.iter().copied(),
+                color.stroke_width(width),
+            ))
+            .map_err(|e| format!("{e:?}"))?;
+        if first {
+            let label = label.to_owned();
+            s.label(label).legend(move |(x, y)| {
+                PathElement::new([(x, y), (x + 18, y)], color.stroke_width(2))
+            });
+            first = false;
+        }
+    }
+    Ok(())
+}
+
 impl TrackingPlot {
     /// An empty plot for frames of this probe.
     pub fn new(geometry: ProbeGeometry) -> Self {
@@ -82,25 +119,8 @@ impl TrackingPlot {
                     .enumerate()
             {
                 let pick = |f: &(f64, f64, f64)| if k == 0 { f.2 } else { f.1 };
-                // One line per stretch where the value is known.
-                let mut first = true;
-                for run in self.frames.split(|f| !pick(f).is_finite()) {
-                    if run.is_empty() {
-                        continue;
-                    }
-                    let s = chart
-                        .draw_series(LineSeries::new(
-                            run.iter().map(|f| (f.0, pick(f))),
-                            color.stroke_width(2),
-                        ))
-                        .map_err(|e| format!("{e:?}"))?;
-                    if first {
-                        s.label(label).legend(move |(x, y)| {
-                            PathElement::new([(x, y), (x + 18, y)], color.stroke_width(2))
-                        });
-                        first = false;
-                    }
-                }
+                let points: Vec<(f64, f64)> = self.frames.iter().map(|f| (f.0, pick(f))).collect();
+                draw_known_runs(&mut chart, &points, label, color, 2)?;
             }
             chart
                 .configure_series_labels()
@@ -135,24 +155,9 @@ impl TrackingPlot {
                 ("true (twin)", RGBColor(230, 150, 0), |c| c.2),
             ];
             for (label, color, pick) in series {
-                let mut first = true;
-                for run in self.cycles.split(|c| !pick(c).is_finite()) {
-                    if run.is_empty() {
-                        continue;
-                    }
-                    let s = chart
-                        .draw_series(LineSeries::new(
-                            run.iter().map(|c| (c.0, pick(c))),
-                            color.stroke_width(if label == "measured (FT300)" { 2 } else { 1 }),
-                        ))
-                        .map_err(|e| format!("{e:?}"))?;
-                    if first {
-                        s.label(label).legend(move |(x, y)| {
-                            PathElement::new([(x, y), (x + 18, y)], color.stroke_width(2))
-                        });
-                        first = false;
-                    }
-                }
+                let points: Vec<(f64, f64)> = self.cycles.iter().map(|c| (c.0, pick(c))).collect();
+                let width = if label == "measured (FT300)" { 2 } else { 1 };
+                draw_known_runs(&mut chart, &points, label, color, width)?;
             }
             chart
                 .configure_series_labels()
