@@ -112,6 +112,7 @@ fn the_ur_driver_negotiates_moves_the_twin_and_stops_with_the_watchdog() {
                 .contains("watchdog"),
             "{summary:?}"
         );
+        assert_eq!(summary.watchdog_trips, 1, "{summary:?}");
     }
 }
 

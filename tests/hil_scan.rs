@@ -533,6 +533,11 @@ fn a_protective_or_emergency_stop_mid_scan_aborts_and_is_reported() {
         let dt = abort_time(&watch) - at;
         assert!((0.0..0.3).contains(&dt), "aborted {dt} s after the {words}");
         assert!(summary.final_command_speed_m_s < 1e-9, "{summary:?}");
+        // The twin's truth: the arm braked to rest where it was; the loop watched it
+        // over the healthy link and says so.
+        let st = summary.stop_truth.expect("the emulator saw the stop");
+        assert!(st.rest_after_s.is_some_and(|r| r < 0.5), "{st:?}");
+        assert!(outcome.came_to_rest, "{words}: {outcome:?}");
     }
 }
 

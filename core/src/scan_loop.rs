@@ -503,6 +503,9 @@ pub fn run_piloted(
         let arm = lp.cycle(t);
         lp.outcome.ended_at = t;
         if lp.pilot.state().is_terminal() {
+            // An arm that stopped itself (a protective stop) refuses its state but can
+            // still be watched coming to rest.
+            let arm = arm.or_else(|| lp.devices.arm.stopped_state());
             let end = *ended_at_cycle.get_or_insert(k);
             let at_rest = arm.as_ref().is_some_and(|a| rest.at_rest(t, a));
             if at_rest || (k - end) as f64 * dt > SETTLE_S || arm.is_none() {

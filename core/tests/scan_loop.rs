@@ -22,6 +22,9 @@ struct Faults {
     silent_after: Option<f64>,
     nan_at: Option<f64>,
     arm_fails_after: Option<f64>,
+    /// From this time the arm stops itself (a protective stop): its state is refused,
+    /// its motion can still be read.
+    arm_stops_after: Option<f64>,
 }
 
 struct World {
@@ -43,6 +46,20 @@ struct World {
 }
 
 impl World {
+    fn arm_state(&self) -> ArmState {
+        let base_from_tcp = Isometry3::from_parts(Translation3::from(self.pos), self.rot);
+        let tcp_twist_base = Twist {
+            linear: self.rot * self.vel.linear,
+            angular: self.rot * self.vel.angular,
+        };
+        ArmState {
+            t: self.t,
+            base_from_tcp,
+            tcp_twist_base,
+            joints: JointState::default(),
+        }
+    }
+
     fn new(faults: Faults) -> Self {
         Self {
             t: 0.0,
@@ -153,17 +170,17 @@ impl Arm for Rig {
                 detail: "link dropped".into(),
             });
         }
-        let base_from_tcp = Isometry3::from_parts(Translation3::from(w.pos), w.rot);
-        let tcp_twist_base = Twist {
-            linear: w.rot * w.vel.linear,
-            angular: w.rot * w.vel.angular,
-        };
-        Ok(ArmState {
-            t: w.t,
-            base_from_tcp,
-            tcp_twist_base,
-            joints: JointState::default(),
-        })
+        if w.faults.arm_stops_after.is_some_and(|t| w.t > t) {
+            return Err(DeviceError::Fault {
+                device: DeviceKind::Arm,
+                detail: "protective stop".into(),
+            });
+        }
+        Ok(w.arm_state())
+    }
+    fn stopped_state(&mut self) -> Option<ArmState> {
+        let w = self.0.borrow();
+        w.faults.arm_stops_after.is_some().then(|| w.arm_state())
     }
     fn speed_tcp(&mut self, c: &SpeedCommand) -> Result<(), DeviceError> {
         let mut w = self.0.borrow_mut();
@@ -459,6 +476,27 @@ fn a_device_error_aborts_with_its_reason() {
         !outcome.came_to_rest,
         "rest cannot be confirmed without arm state"
     );
+}
+
+#[test]
+fn an_arm_that_stopped_itself_is_watched_to_rest_over_its_healthy_link() {
+    let (outcome, _, world) = scan(
+        Faults {
+            arm_stops_after: Some(10.0),
+            ..Faults::default()
+        },
+        &scenario(),
+    );
+    match &outcome.abort_reason {
+        Some(AbortReason::Device {
+            device: DeviceKind::Arm,
+            detail,
+        }) => assert!(detail.contains("protective stop"), "{detail}"),
+        other => panic!("{other:?}"),
+    }
+    // Its state is refused, but its motion was read until it rested.
+    assert!(outcome.came_to_rest, "{outcome:?}");
+    assert!(world.borrow().vel.linear.norm() < 1e-3);
 }
 
 #[test]

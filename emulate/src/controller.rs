@@ -87,6 +87,8 @@ pub struct Controller {
     pub last_rejection: Option<Discarded>,
     /// Input packages that came before the session's Start (not taken).
     pub ignored_inputs: u64,
+    /// Times the RTDE watchdog stopped the program.
+    pub watchdog_trips: u64,
 }
 
 impl Default for Controller {
@@ -109,6 +111,7 @@ impl Default for Controller {
             rejected_scripts: 0,
             last_rejection: None,
             ignored_inputs: 0,
+            watchdog_trips: 0,
         }
     }
 }
@@ -237,6 +240,7 @@ impl Controller {
         }
         if let Some(hz) = self.watchdog_hz {
             if wall - self.counter_changed_at > 1.0 / hz {
+                self.watchdog_trips += 1;
                 self.stop_program("RTDE watchdog: the inputs stopped changing", arm, t);
                 return;
             }

@@ -169,12 +169,49 @@ pub struct Summary {
     pub last_rejection: Option<String>,
     /// RTDE input packages sent before Start (not taken).
     pub ignored_inputs: u64,
+    /// Times the RTDE watchdog stopped the program (the inputs stopped changing).
+    pub watchdog_trips: u64,
     /// The dashboard commands received, in order.
     pub dashboard_commands: Vec<String>,
     /// The program loaded when the emulator stopped, by name.
     pub program: Option<String>,
     /// The TCP speed the controller commanded when the emulator stopped (m/s).
     pub final_command_speed_m_s: f64,
+    /// The twin's truth about the last protective or emergency stop injected, if any.
+    pub stop_truth: Option<StopTruth>,
+}
+
+/// What the twin knows of an injected protective or emergency stop: the true contact
+/// force at it and after it, and when the arm came to rest.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StopTruth {
+    /// When the stop took effect (s, emulator time from its start).
+    pub at_s: f64,
+    /// The true contact force at the stop (N).
+    pub force_at_stop_n: f64,
+    /// The largest true contact force after the stop (N).
+    pub max_force_after_n: f64,
+    /// How long after the stop the TCP's true speed first fell under 0.1 mm/s (s).
+    pub rest_after_s: Option<f64>,
+}
+
+impl StopTruth {
+    fn new(at_s: f64, force_n: f64) -> Self {
+        Self {
+            at_s,
+            force_at_stop_n: force_n,
+            max_force_after_n: force_n,
+            rest_after_s: None,
+        }
+    }
+
+    /// One physics step after the stop at time `t`.
+    fn step(&mut self, t: f64, force_n: f64, tcp_speed_m_s: f64) {
+        self.max_force_after_n = self.max_force_after_n.max(force_n);
+        if self.rest_after_s.is_none() && tcp_speed_m_s < 1e-4 {
+            self.rest_after_s = Some(t - self.at_s);
+        }
+    }
 }
 
 /// The running emulator.
@@ -520,6 +557,9 @@ fn run(
         if f.emergency_stop {
             ctl.emergency_stop(&mut rig.arm, t);
         }
+        if f.protective_stop || f.emergency_stop {
+            summary.stop_truth = Some(StopTruth::new(t - t_rig0, rig.true_force_n()));
+        }
         if f.clear_stop {
             ctl.clear_stop();
         }
@@ -590,6 +630,10 @@ fn run(
                 summary.rtde_packages += sessions.len() as u64;
             }
             rig.step();
+            if let Some(st) = summary.stop_truth.as_mut() {
+                let speed = rig.arm.tcp_twist_base().linear.norm();
+                st.step(rig.time() - t_rig0, rig.true_force_n(), speed);
+            }
         }
         // Force samples.
         wrenches.clear();
@@ -659,6 +703,7 @@ fn run(
     summary.rejected_scripts = ctl.rejected_scripts;
     summary.last_rejection = ctl.last_rejection.as_ref().map(ToString::to_string);
     summary.ignored_inputs = ctl.ignored_inputs;
+    summary.watchdog_trips = ctl.watchdog_trips;
     summary.program = ctl.program.as_ref().map(|p| p.name().to_owned());
     summary.final_command_speed_m_s = rig.arm.commanded_twist().linear.norm();
     Ok(summary)

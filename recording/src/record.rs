@@ -341,6 +341,13 @@ impl<W: Write + Seek> Arm for RecordingArm<'_, W> {
         self.rec.write_json(|ch| ch.stop, self.last_t, &decel);
         self.inner.stop(decel)
     }
+    fn stopped_state(&mut self) -> Option<ArmState> {
+        // Recorded with the other states: a replay sees the arm come to rest too.
+        let s = self.inner.stopped_state()?;
+        self.last_t = s.t;
+        self.rec.write_json(|c| c.arm, s.t, &s);
+        Some(s)
+    }
 }
 
 impl<W: Write + Seek> ForceTorqueSensor for RecordingForce<'_, W> {

@@ -342,6 +342,9 @@ impl Arm for PlayArm<'_, '_> {
     fn stop(&mut self, _: f64) -> Result<(), DeviceError> {
         Ok(())
     }
+    fn stopped_state(&mut self) -> Option<ArmState> {
+        self.state().ok()
+    }
 }
 
 impl ForceTorqueSensor for PlayForce<'_, '_> {

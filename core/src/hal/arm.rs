@@ -47,4 +47,11 @@ pub trait Arm {
     fn speed_tcp(&mut self, command: &SpeedCommand) -> Result<(), DeviceError>;
     /// Bring the arm to rest with the given deceleration (m/s^2), like URScript `stopl`.
     fn stop(&mut self, decel: f64) -> Result<(), DeviceError>;
+    /// The arm's latest pose and motion while [`Arm::state`] refuses because the arm
+    /// stopped itself (a protective or emergency stop, its program stopped) over a
+    /// healthy link: what the loop watches to see it come to rest after such an abort.
+    /// `None` (the default) where the arm cannot be read at all.
+    fn stopped_state(&mut self) -> Option<ArmState> {
+        None
+    }
 }

@@ -183,6 +183,10 @@ impl<A: Arm> Arm for LimitedArm<A> {
         };
         self.inner.stop(decel)
     }
+
+    fn stopped_state(&mut self) -> Option<ArmState> {
+        self.inner.stopped_state()
+    }
 }
 
 impl<A: Arm + ?Sized> Arm for &mut A {
@@ -194,6 +198,9 @@ impl<A: Arm + ?Sized> Arm for &mut A {
     }
     fn stop(&mut self, decel: f64) -> Result<(), DeviceError> {
         (**self).stop(decel)
+    }
+    fn stopped_state(&mut self) -> Option<ArmState> {
+        (**self).stopped_state()
     }
 }
 

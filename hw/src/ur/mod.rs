@@ -288,19 +288,18 @@ impl Arm for UrArm {
                 detail: f,
             });
         }
-        let v = st.tcp_speed;
-        Ok(ArmState {
-            t: t_rx,
-            base_from_tcp: pose_from_ur(&st.tcp_pose),
-            tcp_twist_base: Twist {
-                linear: Vector3::new(v[0], v[1], v[2]),
-                angular: Vector3::new(v[3], v[4], v[5]),
-            },
-            joints: JointState {
-                positions: st.q,
-                velocities: st.qd,
-            },
-        })
+        Ok(motion_of(t_rx, &st))
+    }
+
+    fn stopped_state(&mut self) -> Option<ArmState> {
+        // A stopped program or a safety stop leaves the stream running: the arm can be
+        // watched while it brakes, as long as the link is healthy and the data fresh.
+        if self.link_error().is_some() {
+            return None;
+        }
+        let (t_rx, st) = self.status()?;
+        let fresh = self.clock.now_s() - t_rx <= self.link_timeout_s;
+        (fresh && st.is_finite()).then(|| motion_of(t_rx, &st))
     }
 
     fn speed_tcp(&mut self, c: &SpeedCommand) -> Result<(), DeviceError> {
@@ -346,5 +345,22 @@ impl Drop for UrArm {
         if let Some(h) = self.reader.take() {
             let _ = h.join();
         }
+    }
+}
+
+/// The arm's pose and motion in an RTDE state received at `t_rx`.
+fn motion_of(t_rx: f64, st: &Status) -> ArmState {
+    let v = st.tcp_speed;
+    ArmState {
+        t: t_rx,
+        base_from_tcp: pose_from_ur(&st.tcp_pose),
+        tcp_twist_base: Twist {
+            linear: Vector3::new(v[0], v[1], v[2]),
+            angular: Vector3::new(v[3], v[4], v[5]),
+        },
+        joints: JointState {
+            positions: st.q,
+            velocities: st.qd,
+        },
     }
 }

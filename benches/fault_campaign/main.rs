@@ -16,10 +16,14 @@
 //! it could not see the arm come to rest. Of the checks above only the stop's latency,
 //! the report and the recording apply to it.
 //!
-//! Simulated. `cargo bench --bench fault_campaign` (1000 trials, seed 19; `-- --trials N
-//! --seed S`).
-//! Localizer outliers and the emulator's protective stop are not drawn here (they are
-//! tested one by one in `tests/closed_loop.rs` and `tests/hil_scan.rs`).
+//! Then a subset through the emulator (`emulated.rs`): a protective stop injected into
+//! the UR emulator mid-climb, on the hardware drivers in real time, checked against the
+//! emulator's truth.
+//!
+//! Simulated. `cargo bench --bench fault_campaign` (1000 trials and 20 emulated, seed 19;
+//! `-- --trials N --emulated M --seed S`; `--only I,J` runs those simulated trials alone
+//! and prints their traces around the stop).
+//! Localizer outliers are not drawn here (they are tested in `tests/closed_loop.rs`).
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -34,16 +38,29 @@ use spinetwin_sim::config::{Fault, FaultKind};
 use spinetwin_sim::scan::{oracle_for, run_sim_scan_recorded};
 use std::time::Instant;
 
+mod emulated;
+
 /// The campaign's default seed (patients and faults); `--seed S` draws another.
 const SEED: u64 = 19;
 
-/// Per cycle: time, state and the twin's true contact force.
+/// Per cycle: time, state, the twin's true contact force, and for `--only` a line
+/// (the command's probe-axis and angular speed, the probe's depth).
 #[derive(Default)]
-struct Trace(Vec<(f64, ScanState, f64)>);
+struct Trace(Vec<(f64, ScanState, f64)>, Vec<String>);
 
 impl ScanObserver for Trace {
     fn on_cycle(&mut self, r: &CycleRecord) {
-        self.0.push((r.t, r.state, r.true_force_n.unwrap_or(0.0)));
+        let f = r.true_force_n.unwrap_or(0.0);
+        self.0.push((r.t, r.state, f));
+        self.1.push(format!(
+            "t {:.4} {:?} true {f:.3} N sensed {:.3} N; command v_z {:.2} mm/s, |w| {:.2} deg/s; z {:.3} mm",
+            r.t,
+            r.state,
+            r.force_n.unwrap_or(f64::NAN),
+            r.command_tcp.linear.z * 1e3,
+            r.command_tcp.angular.norm().to_degrees(),
+            r.position_init.z * 1e3
+        ));
     }
 }
 
@@ -55,6 +72,8 @@ struct Trial {
     failures: Vec<String>,
     /// A frame stall that began too late in the climb to need a stop.
     no_stop_due: bool,
+    /// The trace from a few cycles before the stop to the end (for `--only`).
+    trace_near_stop: Vec<String>,
 }
 
 fn trial(seed: u64, i: usize) -> Trial {
@@ -124,6 +143,7 @@ fn trial(seed: u64, i: usize) -> Trial {
                     bound_s,
                     failures: vec![format!("recorder: {e}")],
                     no_stop_due: false,
+                    trace_near_stop: Vec::new(),
                 };
             }
         };
@@ -148,6 +168,7 @@ fn trial(seed: u64, i: usize) -> Trial {
                 bound_s,
                 failures,
                 no_stop_due: false,
+                trace_near_stop: Vec::new(),
             };
         }
     };
@@ -240,12 +261,16 @@ fn trial(seed: u64, i: usize) -> Trial {
             Err(e) => failures.push(format!("the recording is unreadable: {e}")),
         }
     }
+    let first = stop.map_or(0, |b| {
+        trace.0.iter().position(|c| c.0 >= b - 0.1).unwrap_or(0)
+    });
     Trial {
         kind,
         latency_s,
         bound_s,
         failures,
         no_stop_due: climb_ended_in_time,
+        trace_near_stop: trace.1.split_off(first.min(trace.1.len())),
     }
 }
 
@@ -271,6 +296,38 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|v| v.parse().ok())
         .unwrap_or(SEED);
+    // `--only I,J,..`: those trials alone, each with its trace around the stop.
+    let only: Option<Vec<usize>> = args
+        .iter()
+        .position(|a| a == "--only")
+        .and_then(|i| args.get(i + 1))
+        .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect());
+    if let Some(only) = only {
+        for i in only {
+            let t = trial(seed, i);
+            println!(
+                "trial {i} ({:?}): {}",
+                t.kind,
+                if t.failures.is_empty() {
+                    "passed".into()
+                } else {
+                    t.failures.join("; ")
+                }
+            );
+            for line in &t.trace_near_stop {
+                println!("    {line}");
+            }
+        }
+        return;
+    }
+    if n > 0 {
+        simulated(seed, n);
+    }
+    emulated_subset(&args, seed);
+}
+
+/// The simulated trials, in parallel, and their figures.
+fn simulated(seed: u64, n: usize) {
     let t0 = Instant::now();
     let trials: Vec<Trial> = (0..n).into_par_iter().map(|i| trial(seed, i)).collect();
     let failed: Vec<(usize, &Trial)> = trials
@@ -319,4 +376,56 @@ fn main() {
         println!("  trial {i} ({:?}): {}", t.kind, t.failures.join("; "));
     }
     println!("({:.0} s wall)", t0.elapsed().as_secs_f64());
+}
+
+/// The emulated trials (`--emulated M`, default 20), one at a time, and their figures.
+fn emulated_subset(args: &[String], seed: u64) {
+    let m = args
+        .iter()
+        .position(|a| a == "--emulated")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20usize);
+    if m == 0 {
+        return;
+    }
+    // One at a time: each runs in real time against its own emulator.
+    let t1 = Instant::now();
+    let mut emulated = Vec::with_capacity(m);
+    for i in 0..m {
+        let t = emulated::trial(seed, i);
+        eprintln!(
+            "  emulated {}/{m}: {}",
+            i + 1,
+            if t.failures.is_empty() {
+                "passed"
+            } else {
+                "FAILED"
+            }
+        );
+        emulated.push(t);
+    }
+    let bad: Vec<(usize, &emulated::EmulatedTrial)> = emulated
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| !t.failures.is_empty())
+        .collect();
+    let mut lat: Vec<f64> = emulated
+        .iter()
+        .filter_map(|t| t.latency_s)
+        .map(|l| l * 1e3)
+        .collect();
+    println!(
+        "protective stop through the emulator (hardware drivers, real time): {m} scans, {} passed every check ({:.1} %); stop latency median {:.1} ms, p95 {:.1} ms, worst {:.1} ms (bound {:.1} ms)",
+        m - bad.len(),
+        100.0 * (m - bad.len()) as f64 / m as f64,
+        quantile(&mut lat.clone(), 0.5),
+        quantile(&mut lat.clone(), 0.95),
+        quantile(&mut lat, 1.0),
+        emulated.first().map_or(f64::NAN, |t| t.bound_s * 1e3)
+    );
+    for (i, t) in bad {
+        println!("  emulated trial {i}: {}", t.failures.join("; "));
+    }
+    println!("({:.0} s wall)", t1.elapsed().as_secs_f64());
 }
