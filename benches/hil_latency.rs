@@ -5,7 +5,9 @@
 //! that used it, and the sustained RTDE output rate at 500 Hz (e-Series) with the
 //! longest gap between packages.
 //!
-//! `cargo bench --bench hil_latency` (a 60 mm climb, about 20 s).
+//! `cargo bench --bench hil_latency` (a 60 mm climb, about 25 s; `-- --render-inline`
+//! has the emulator render each frame in its own loop, as it did before, for a side by
+//! side).
 //!
 //! `cargo bench --bench hil_latency -- --minutes 10`: the soak. One scan through the
 //! same drivers whose climb is slowed to last that long (300 mm), with a line a minute
@@ -25,8 +27,9 @@ use spinetwin_hw::ur::UrArm;
 use std::cell::RefCell;
 use std::rc::Rc;
 
-/// Arrival times of frames used but not yet answered by a command.
-type Pending = Rc<RefCell<(Vec<f64>, Vec<f64>)>>;
+/// Frames used but not yet answered by a command (their stamp, their arrival at the
+/// OpenIGTLink reader), and the latencies of those answered (from each; s).
+type Pending = Rc<RefCell<(Vec<(f64, f64)>, Vec<(f64, f64)>)>>;
 
 struct Timed<'a> {
     arm: &'a mut UrArm,
@@ -92,7 +95,11 @@ impl Arm for Timed<'_> {
         {
             let mut p = self.pending.borrow_mut();
             let arrivals = std::mem::take(&mut p.0);
-            p.1.extend(arrivals.iter().map(|a| now - a));
+            p.1.extend(
+                arrivals
+                    .iter()
+                    .map(|(stamp, arrived)| (now - stamp, now - arrived)),
+            );
         }
         self.tick(now);
         r
@@ -109,7 +116,8 @@ struct Frames(Pending);
 
 impl ScanObserver for Frames {
     fn on_frame(&mut self, f: &FrameRecord<'_>) {
-        self.0.borrow_mut().0.push(f.frame.t);
+        let arrived = f.frame.arrived_t.unwrap_or(f.frame.t);
+        self.0.borrow_mut().0.push((f.frame.t, arrived));
     }
 }
 
@@ -128,8 +136,15 @@ fn main() {
         .filter(|m: &f64| *m > 0.0);
     let climb = match minutes {
         // The soak: 300 mm at the speed that makes the climb last `m` minutes.
+        // The force sensor may go 0.3 s without a sample and the controller's watchdog
+        // waits 0.2 s (5 Hz), as in tests/hil_scan.rs: on this shared 2-core machine the
+        // hypervisor took half the CPU time during the soak (`top`: 50 % steal), and the
+        // emulator's loop and the control loop each stalled for 45-100 ms at times. With
+        // the rig's default 10 Hz watchdog three 10-minute soaks ended after 15, 38 and
+        // 158 s on such a stall (two watchdog trips; one 0.1 s force silence at the
+        // default sensor timeout; see the README).
         Some(m) => format!(
-            "length_mm = 300\nspeed_mm_s = {}\nmax_duration_s = {}",
+            "length_mm = 300\nspeed_mm_s = {}\nmax_duration_s = {}\nsensor_timeout_s = 0.3",
             300.0 / (m * 60.0),
             m * 60.0 + 120.0
         ),
@@ -148,6 +163,8 @@ fn main() {
         &scenario,
         &EmulatorConfig {
             ft_serial: false,
+            // `--render-inline`: the emulator renders in its own loop, as it did before.
+            render_in_background: !args.iter().any(|a| a == "--render-inline"),
             ..EmulatorConfig::default()
         },
     ) {
@@ -156,8 +173,17 @@ fn main() {
     };
     let p = emu.ports().clone();
     let rig_text = format!(
-        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\n[force]\nlink = \"urcap\"\nverify_mounting = false\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
-        p.rtde, p.script, p.dashboard, p.urcap, p.igtl
+        "[robot]\nhost = \"127.0.0.1\"\nrtde_port = {}\nscript_port = {}\ndashboard_port = {}\nlink_timeout_s = 0.25\n{}[force]\nlink = \"urcap\"\nverify_mounting = false\nurcap_port = {}\n[frames]\nsource = \"openigtlink\"\nport = {}\n",
+        p.rtde,
+        p.script,
+        p.dashboard,
+        if minutes.is_some() {
+            "watchdog_hz = 5\n"
+        } else {
+            ""
+        },
+        p.urcap,
+        p.igtl
     );
     let rig = match RigConfig::from_toml_str(&rig_text, "rig.toml") {
         Ok(r) => r,
@@ -224,8 +250,12 @@ fn main() {
     let rss_end = rss_kib();
     drop(hw);
     let summary = emu.stop();
-    let mut lat: Vec<f64> = pending.borrow().1.iter().map(|s| s * 1e3).collect();
-    lat.sort_by(f64::total_cmp);
+    let ms = |pick: fn(&(f64, f64)) -> f64| {
+        let mut v: Vec<f64> = pending.borrow().1.iter().map(|l| pick(l) * 1e3).collect();
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    let lat = ms(|l| l.1);
     println!(
         "scan {:?} ({:.1} s wall), {} frames used{}",
         outcome.final_state,
@@ -240,7 +270,7 @@ fn main() {
         return eprintln!("no frame was answered by a command");
     }
     println!(
-        "frame arrival -> command on the wire: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms (30 Hz control loop: up to 33 ms of waiting for the cycle)",
+        "frame arrival -> command on the wire: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms (30 Hz image laws: up to 33 ms of waiting for their cycle)",
         pct(&lat, 0.5),
         pct(&lat, 0.99),
         lat[lat.len() - 1]

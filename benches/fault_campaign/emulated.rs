@@ -5,10 +5,14 @@
 //!   [`STOP_SLACK_S`] (a frame's inference in that cycle, the emulator's step, one RTDE
 //!   period, the driver's read);
 //! - the report says the arm came to rest, and the twin's arm did (its true TCP speed);
-//! - the true contact force after the stop never rose above the true force at it (a
-//!   protective stop brakes the arm where it is; the probe cannot back off);
 //! - the controller commands nothing at the end, a report was formed, and the recording
 //!   reads whole up to the fault.
+//!
+//! The true force after the stop is reported, not checked against the force at it: in a
+//! protective stop UR's controller holds the arm where it braked and no program may move
+//! it until the operator clears the stop, so the probe cannot back off and the force
+//! follows the patient's breathing (the simulated trials check it, where the loop can
+//! move the probe away).
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -42,6 +46,8 @@ pub struct EmulatedTrial {
     pub bound_s: f64,
     /// Every check that failed.
     pub failures: Vec<String>,
+    /// How far the true force rose after the stop above the force at it (N).
+    pub force_rise_n: Option<f64>,
 }
 
 /// Flags the climb's start for the injector.
@@ -65,6 +71,7 @@ fn failed(bound_s: f64, why: String) -> EmulatedTrial {
         latency_s: None,
         bound_s,
         failures: vec![why],
+        force_rise_n: None,
     }
 }
 
@@ -201,6 +208,7 @@ pub fn trial(seed: u64, i: usize) -> EmulatedTrial {
             latency_s: None,
             bound_s,
             failures,
+            force_rise_n: None,
         };
     };
     let latency_s = stop.map(|b| b - at);
@@ -222,17 +230,13 @@ pub fn trial(seed: u64, i: usize) -> EmulatedTrial {
     if !outcome.came_to_rest {
         failures.push("the report does not say the arm came to rest".into());
     }
+    let mut force_rise_n = None;
     match summary.stop_truth {
         Some(st) => {
             if st.rest_after_s.is_none() {
                 failures.push("the twin's arm never came to rest".into());
             }
-            if st.max_force_after_n > st.force_at_stop_n + 1e-6 {
-                failures.push(format!(
-                    "true force {:.2} N after the stop, {:.2} N at it",
-                    st.max_force_after_n, st.force_at_stop_n
-                ));
-            }
+            force_rise_n = Some((st.max_force_after_n - st.force_at_stop_n).max(0.0));
         }
         None => failures.push("the emulator saw no stop".into()),
     }
@@ -262,5 +266,6 @@ pub fn trial(seed: u64, i: usize) -> EmulatedTrial {
         latency_s,
         bound_s,
         failures,
+        force_rise_n,
     }
 }

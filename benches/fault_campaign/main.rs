@@ -2,7 +2,9 @@
 //! (a 60 mm climb, oracle localizer) with one fault drawn at a random time and size (a
 //! force spike above F_crit, a non-finite force sample, force-sensor silence longer than
 //! its timeout, a stall of the probe's frames longer than theirs, a loss of the arm's
-//! link), recorded in memory, and checks from the twin's truth:
+//! link; or, for a sixth of them, a localizer giving confident outliers anywhere in the
+//! image at a drawn rate, see [`outlier_trial`]), recorded in memory, and checks from the
+//! twin's truth:
 //! - the procedure's safe stop came within its stated bound after the fault took effect
 //!   (one control cycle for F_crit, a non-finite sample and a lost arm link; the
 //!   timeout plus a cycle for a silent sensor or stalled frames);
@@ -23,7 +25,6 @@
 //! Simulated. `cargo bench --bench fault_campaign` (1000 trials and 20 emulated, seed 19;
 //! `-- --trials N --emulated M --seed S`; `--only I,J` runs those simulated trials alone
 //! and prints their traces around the stop).
-//! Localizer outliers are not drawn here (they are tested in `tests/closed_loop.rs`).
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -65,7 +66,10 @@ impl ScanObserver for Trace {
 }
 
 struct Trial {
-    kind: FaultKind,
+    /// The fault; `None` for a scan with a localizer giving outliers at a drawn rate.
+    kind: Option<FaultKind>,
+    /// Whether the scan completed (reported for the outlier trials).
+    completed: bool,
     /// Stop latency after the fault took effect (s); `None` when it never stopped.
     latency_s: Option<f64>,
     bound_s: f64,
@@ -80,12 +84,16 @@ fn trial(seed: u64, i: usize) -> Trial {
     let mut rng = ChaCha8Rng::seed_from_u64(seed * 1_000_003 + i as u64);
     let mut s = clinical_patient(seed, i % 60);
     s.scenario.scan.length_mm = Some(60.0);
-    let kind = match rng.random_range(0..5) {
+    let kind = match rng.random_range(0..6) {
         0 => FaultKind::Spike,
         1 => FaultKind::Nan,
         2 => FaultKind::Dropout,
         3 => FaultKind::FrameStall,
-        _ => FaultKind::ArmLinkLoss,
+        4 => FaultKind::ArmLinkLoss,
+        _ => {
+            s.sim.oracle.outlier_rate = rng.random_range(0.05..0.4);
+            return outlier_trial(&s);
+        }
     };
     let timeout = match kind {
         FaultKind::FrameStall => s.scenario.scan.frame_timeout_s,
@@ -138,7 +146,8 @@ fn trial(seed: u64, i: usize) -> Trial {
             Ok(r) => r,
             Err(e) => {
                 return Trial {
-                    kind,
+                    kind: Some(kind),
+                    completed: false,
                     latency_s: None,
                     bound_s,
                     failures: vec![format!("recorder: {e}")],
@@ -163,7 +172,8 @@ fn trial(seed: u64, i: usize) -> Trial {
         Err(e) => {
             failures.push(format!("scan error: {e}"));
             return Trial {
-                kind,
+                kind: Some(kind),
+                completed: false,
                 latency_s: None,
                 bound_s,
                 failures,
@@ -265,13 +275,88 @@ fn trial(seed: u64, i: usize) -> Trial {
         trace.0.iter().position(|c| c.0 >= b - 0.1).unwrap_or(0)
     });
     Trial {
-        kind,
+        kind: Some(kind),
+        completed: result.report.outcome.final_state == ScanState::Done,
         latency_s,
         bound_s,
         failures,
         no_stop_due: climb_ended_in_time,
         trace_near_stop: trace.1.split_off(first.min(trace.1.len())),
     }
+}
+
+/// A scan whose localizer gives confident outliers anywhere in the image at the drawn
+/// rate (5-40 % of frames, at random frames), no other fault. It may complete or stop
+/// (the spine lost); either way the true force never reaches F_crit, an aborted scan
+/// ends with the arm at rest and the probe off the patient, the report is formed and the
+/// recording reads whole.
+fn outlier_trial(s: &spinetwin_sim::scenario::SimScenario) -> Trial {
+    let mut t = Trial {
+        kind: None,
+        completed: false,
+        latency_s: None,
+        bound_s: 0.0,
+        failures: Vec::new(),
+        no_stop_due: false,
+        trace_near_stop: Vec::new(),
+    };
+    let mut out = std::io::Cursor::new(Vec::new());
+    let mut trace = Trace::default();
+    let result = {
+        let rec = match Recorder::new(&mut out, &s.to_toml().unwrap_or_default()) {
+            Ok(r) => r,
+            Err(e) => {
+                t.failures.push(format!("recorder: {e}"));
+                return t;
+            }
+        };
+        let r = run_sim_scan_recorded(
+            s,
+            &mut oracle_for(s),
+            &mut trace,
+            Some(&rec as &dyn DeviceLayer),
+        );
+        if let Err(e) = rec.finish() {
+            t.failures.push(format!("recording not finished: {e}"));
+        }
+        r
+    };
+    let result = match result {
+        Ok(r) => r,
+        Err(e) => {
+            t.failures.push(format!("scan error: {e}"));
+            return t;
+        }
+    };
+    if result.to_json().is_err() {
+        t.failures.push("no report".into());
+    }
+    let outcome = &result.report.outcome;
+    t.completed = outcome.final_state == ScanState::Done;
+    let f_crit = s.scenario.limits.f_crit_n;
+    let max = trace.0.iter().map(|c| c.2).fold(0.0, f64::max);
+    if max >= f_crit {
+        t.failures
+            .push(format!("true force {max:.2} N reached F_crit"));
+    }
+    if !t.completed {
+        if !outcome.came_to_rest {
+            t.failures.push("the arm did not come to rest".into());
+        }
+        let last = trace.0.last().map_or(0.0, |c| c.2);
+        if last >= s.scenario.scan.contact_threshold_n {
+            t.failures
+                .push(format!("the probe ended on the patient ({last:.2} N)"));
+        }
+    }
+    match Recording::read(out.get_ref(), "campaign.mcap") {
+        Ok(r) if !r.damage.is_empty() || r.truncated.is_some() => {
+            t.failures.push("the recording does not read whole".into());
+        }
+        Ok(_) => {}
+        Err(e) => t.failures.push(format!("the recording is unreadable: {e}")),
+    }
+    t
 }
 
 fn quantile(v: &mut [f64], q: f64) -> f64 {
@@ -307,7 +392,7 @@ fn main() {
             let t = trial(seed, i);
             println!(
                 "trial {i} ({:?}): {}",
-                t.kind,
+                t.kind.map_or("Outliers".to_owned(), |k| format!("{k:?}")),
                 if t.failures.is_empty() {
                     "passed".into()
                 } else {
@@ -348,7 +433,7 @@ fn simulated(seed: u64, n: usize) {
         ("frame stall", FaultKind::FrameStall),
         ("arm link loss", FaultKind::ArmLinkLoss),
     ] {
-        let of: Vec<&Trial> = trials.iter().filter(|t| t.kind == kind).collect();
+        let of: Vec<&Trial> = trials.iter().filter(|t| t.kind == Some(kind)).collect();
         let mut lat: Vec<f64> = of
             .iter()
             .filter_map(|t| t.latency_s)
@@ -372,8 +457,21 @@ fn simulated(seed: u64, n: usize) {
             }
         );
     }
+    let outliers: Vec<&Trial> = trials.iter().filter(|t| t.kind.is_none()).collect();
+    println!(
+        "  {:<18} {:>4} trials (5-40 % of frames): {} completed, {} stopped safely; {} failed",
+        "localizer outliers",
+        outliers.len(),
+        outliers.iter().filter(|t| t.completed).count(),
+        outliers
+            .iter()
+            .filter(|t| !t.completed && t.failures.is_empty())
+            .count(),
+        outliers.iter().filter(|t| !t.failures.is_empty()).count()
+    );
     for (i, t) in failed.iter().take(20) {
-        println!("  trial {i} ({:?}): {}", t.kind, t.failures.join("; "));
+        let kind = t.kind.map_or("Outliers".to_owned(), |k| format!("{k:?}"));
+        println!("  trial {i} ({kind}): {}", t.failures.join("; "));
     }
     println!("({:.0} s wall)", t0.elapsed().as_secs_f64());
 }
@@ -423,6 +521,13 @@ fn emulated_subset(args: &[String], seed: u64) {
         quantile(&mut lat.clone(), 0.95),
         quantile(&mut lat, 1.0),
         emulated.first().map_or(f64::NAN, |t| t.bound_s * 1e3)
+    );
+    let mut rise: Vec<f64> = emulated.iter().filter_map(|t| t.force_rise_n).collect();
+    println!(
+        "  true force after the stop above the force at it (the arm held by the robot, the patient breathing): median {:.2} N, p95 {:.2} N, worst {:.2} N",
+        quantile(&mut rise.clone(), 0.5),
+        quantile(&mut rise.clone(), 0.95),
+        quantile(&mut rise, 1.0)
     );
     for (i, t) in bad {
         println!("  emulated trial {i}: {}", t.failures.join("; "));

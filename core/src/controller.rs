@@ -121,6 +121,9 @@ pub struct ScanController {
     procedure: Procedure,
     init_from_base: Option<Isometry3<f64>>,
     last_force_t: Option<f64>,
+    /// A force sample older than this aborts (s); the probe presses blind for at most
+    /// [`BLIND_AFTER_S`] of it.
+    sensor_timeout_s: f64,
     last_t: Option<f64>,
     last_position_init: Vector3<f64>,
     last_position_base: Option<Vector3<f64>>,
@@ -142,6 +145,13 @@ struct ImageLaws {
 /// goes on (m): a breath moves the back up to about 15 mm (peak to peak, strong
 /// breathing), and a probe held at the edge of contact would be pressed again.
 const BACKOFF_CLEARANCE_M: f64 = 0.015;
+
+/// With no force sample newer than this (s; three periods of the FT300's 100 Hz stream)
+/// the probe presses no further into the patient: the approach and the force law may
+/// hold or draw back, not push, until samples come again or the sensor timeout aborts.
+/// (Pressing on blind for the whole 0.1 s timeout raised the true force by 0.6 N before
+/// the stop in the fault campaign, and the reversal after it by 0.02 N more.)
+pub const BLIND_AFTER_S: f64 = 0.03;
 
 /// The probe backing off the patient after an abort.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -227,6 +237,7 @@ impl ScanController {
             procedure: Procedure::new(ProcedureLimits::from_scenario(scenario)),
             init_from_base: None,
             last_force_t: None,
+            sensor_timeout_s: s.sensor_timeout_s,
             last_t: None,
             last_position_init: Vector3::zeros(),
             last_position_base: None,
@@ -322,6 +333,11 @@ impl ScanController {
         let setting = self.schedule.step(dt);
         let (mut twist, force_limit) =
             self.compose_twist(t, &sensed, &init_from_tcp, setting, frame_age_s, dt);
+        // Blind: press no further in without a fresh force sample.
+        let sensor_age_s = self.last_force_t.map_or(f64::INFINITY, |f| t - f);
+        if sensor_age_s > BLIND_AFTER_S.min(0.5 * self.sensor_timeout_s) {
+            twist.linear.z = twist.linear.z.min(0.0);
+        }
         if !twist.is_finite() {
             twist = Twist::zero();
             let reason = AbortReason::NonFinite {

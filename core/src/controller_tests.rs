@@ -240,3 +240,40 @@ fn the_retract_draws_back_faster_when_the_back_rises_into_the_probe() {
         "{pressed}"
     );
 }
+
+/// A force sensor that goes silent mid-scan: within three of its sample periods the probe
+/// stops pressing in (it may draw back), long before the timeout aborts the scan.
+#[test]
+fn a_silent_sensor_stops_the_probe_pressing_in_before_the_timeout() {
+    let s = Scenario::new("t", 0, crate::config::Patient::default());
+    let (mut c, mut t) = scanning(&s);
+    let dt = c.control_dt();
+    // Under the setpoint: the force law presses in while samples come.
+    for _ in 0..20 {
+        t += dt;
+        c.observe_frame(t, Some(&detection(320.0)), &arm(t, 0.0));
+        c.cycle(t, &arm(t, 0.0), &[sample(t, 11.0)]);
+    }
+    t += dt;
+    let pressing = c.cycle(t, &arm(t, 0.0), &[sample(t, 11.0)]);
+    assert!(
+        pressing.record.command_tcp.linear.z > 1e-4,
+        "{:?} {:?} {:?}",
+        pressing.record.command_tcp,
+        c.procedure().state(),
+        c.procedure().abort_reason()
+    );
+    let silent_from = t;
+    let mut z_after = Vec::new();
+    while t - silent_from < s.scan.sensor_timeout_s * 0.9 {
+        t += dt;
+        c.observe_frame(t, Some(&detection(320.0)), &arm(t, 0.0));
+        let out = c.cycle(t, &arm(t, 0.0), &[]);
+        assert_eq!(out.record.state, ScanState::Scan);
+        if t - silent_from > BLIND_AFTER_S + dt {
+            z_after.push(out.record.command_tcp.linear.z);
+        }
+    }
+    assert!(!z_after.is_empty());
+    assert!(z_after.iter().all(|z| *z <= 0.0), "{z_after:?}");
+}

@@ -64,6 +64,10 @@ pub struct EmulatorConfig {
     pub mounting: Mounting,
     /// Render B-mode frames (off: blank frames, for tests that need no images).
     pub render: bool,
+    /// Render each frame on a thread of its own, so the emulator's loop (the RTDE stream,
+    /// the force samples) never waits for a frame; off renders in the loop, as before
+    /// (for side-by-side timing).
+    pub render_in_background: bool,
     /// Whether the robot is in Remote Control (e-Series; off: programs from the network
     /// are refused, as PolyScope 5.6 and later do). CB3 has no such mode.
     pub remote_control: bool,
@@ -88,6 +92,7 @@ impl Default for EmulatorConfig {
                 spinetwin_sim::robot::TCP_OFFSET - spinetwin_sim::ft300::SENSOR_ORIGIN_FROM_FLANGE,
             ),
             render: true,
+            render_in_background: true,
             remote_control: true,
             pendant_program: None,
         }
@@ -306,8 +311,12 @@ impl Emulator {
             std::thread::Builder::new()
                 .name("twin-emulator".into())
                 .spawn(move || {
+                    let background = cfg.render_in_background;
                     let rig = match SimRig::new(&scenario) {
-                        Ok(r) => {
+                        Ok(mut r) => {
+                            // In real time: a frame's render must not stall the
+                            // controller's 500 Hz stream.
+                            r.render_in_background(background);
                             let _ = ready_tx.send(Ok(()));
                             r
                         }

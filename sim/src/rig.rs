@@ -86,7 +86,9 @@ pub struct SimRig {
     settings: ImagingSettings,
     slab: f64,
     frame_contacts: Vec<FrameContact>,
-    renderer: Option<Renderer>,
+    renderer: Option<std::sync::Arc<Renderer>>,
+    /// Render each frame on a thread of its own (see [`SimRig::render_in_background`]).
+    background_render: bool,
     hand: Option<(Isometry3<f64>, Twist)>,
     /// The holder and probe below the sensor: their weight and inertia are in every
     /// reading.
@@ -102,7 +104,7 @@ pub struct SimRig {
     tool_accel: Vector3<f64>,
     /// Frames on their way to the loop: when each arrives, and the contact it was
     /// acquired with.
-    in_flight: std::collections::VecDeque<(f64, UltrasoundFrame, FrameContact)>,
+    in_flight: std::collections::VecDeque<(f64, InFlight, FrameContact)>,
     frame_delay: f64,
     /// Commands on their way to the arm: when each acts.
     commands: std::collections::VecDeque<(f64, ArmCommand)>,
@@ -215,7 +217,8 @@ impl SimRig {
             },
             slab: sim.oracle.slab_mm * 1e-3,
             frame_contacts: Vec::new(),
-            renderer,
+            renderer: renderer.map(std::sync::Arc::new),
+            background_render: false,
             hand: None,
             tool: ToolGravity::of_probe(&scenario.probe),
             sensed: Wrench::default(),
@@ -236,6 +239,16 @@ impl SimRig {
     /// `base_from_patient` with the patient at rest (no breathing).
     pub fn base_from_patient_rest(&self) -> Isometry3<f64> {
         self.base_from_patient0
+    }
+
+    /// Render each frame on a thread of its own while the rig steps on, for a rig run
+    /// in real time (the emulator): the frame is taken at the same instant and holds the
+    /// same pixels as when rendered in line, and arrives at its time (`[sim.latency]`)
+    /// or, if its render is not done by then, at the first step after it is. The rig's
+    /// loop never stands still for a frame; a simulation that is not run in real time
+    /// should leave this off (its frames' arrival would depend on the machine).
+    pub fn render_in_background(&mut self, on: bool) {
+        self.background_render = on;
     }
 
     /// Simulated time (s).
@@ -456,13 +469,26 @@ impl SimRig {
                 self.capture_frame();
             }
         }
-        while let Some((at, _, _)) = self.in_flight.front() {
+        while let Some((at, frame, _)) = self.in_flight.front() {
             if *at > self.t + eps {
                 break;
             }
+            // A frame still rendering arrives as soon as it is done: the rig never waits.
+            if matches!(frame, InFlight::Rendering { pixels, .. } if !pixels.is_finished()) {
+                break;
+            }
             if let Some((at, frame, contact)) = self.in_flight.pop_front() {
-                self.frames.push(frame.with_arrival(at));
-                self.frame_contacts.push(contact);
+                let frame = match frame {
+                    InFlight::Ready(f) => Some(f),
+                    InFlight::Rendering { t, pixels } => pixels.join().ok().and_then(|px| {
+                        let (w, h) = (self.geometry.width_px, self.geometry.height_px);
+                        UltrasoundFrame::new(t, w, h, px, self.settings).ok()
+                    }),
+                };
+                if let Some(frame) = frame {
+                    self.frames.push(frame.with_arrival(at));
+                    self.frame_contacts.push(contact);
+                }
             }
         }
     }
@@ -488,11 +514,6 @@ impl SimRig {
             ),
         };
         let (w, h) = (self.geometry.width_px, self.geometry.height_px);
-        let mut pixels = vec![0u8; w as usize * h as usize];
-        if let Some(r) = &self.renderer {
-            let patient_from_tcp = base_from_patient.inverse() * pose;
-            r.render(&patient_from_tcp, &mut pixels);
-        }
         let c = &self.contact;
         let contact = FrameContact {
             t: self.t,
@@ -501,12 +522,44 @@ impl SimRig {
             compression_max_mm: c.compression_max * 1e3,
             compression_mean_mm: c.compression_mean * 1e3,
         };
-        if let Ok(frame) = UltrasoundFrame::new(self.t, w, h, pixels, self.settings) {
-            self.truths.push(frame.t, truth);
-            self.in_flight
-                .push_back((self.t + self.frame_delay, frame, contact));
-        }
+        let patient_from_tcp = base_from_patient.inverse() * pose;
+        let n = w as usize * h as usize;
+        let frame = match &self.renderer {
+            Some(r) if self.background_render => {
+                let r = std::sync::Arc::clone(r);
+                InFlight::Rendering {
+                    t: self.t,
+                    pixels: std::thread::spawn(move || {
+                        let mut px = vec![0u8; n];
+                        r.render(&patient_from_tcp, &mut px);
+                        px
+                    }),
+                }
+            }
+            renderer => {
+                let mut pixels = vec![0u8; n];
+                if let Some(r) = renderer {
+                    r.render(&patient_from_tcp, &mut pixels);
+                }
+                match UltrasoundFrame::new(self.t, w, h, pixels, self.settings) {
+                    Ok(f) => InFlight::Ready(f),
+                    Err(_) => return,
+                }
+            }
+        };
+        self.truths.push(self.t, truth);
+        self.in_flight
+            .push_back((self.t + self.frame_delay, frame, contact));
     }
+}
+
+/// A frame on its way to the loop: made, or still being rendered on its own thread.
+enum InFlight {
+    Ready(UltrasoundFrame),
+    Rendering {
+        t: f64,
+        pixels: std::thread::JoinHandle<Vec<u8>>,
+    },
 }
 
 /// Shared handles on one rig, one per device trait.
@@ -609,5 +662,52 @@ impl Clock for SimHandles {
             r.step();
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod background_render_tests {
+    use super::*;
+
+    /// Rendering on threads of their own changes nothing a frame carries but, where the
+    /// render is not done by the frame's arrival time, its arrival: the same frames,
+    /// taken at the same instants, with the same pixels, arriving no earlier.
+    #[test]
+    fn frames_rendered_in_the_background_equal_those_rendered_in_line() {
+        let text = include_str!("../../scenarios/mild.toml");
+        let mut s = SimScenario::from_toml_str(text, "mild.toml").expect("the mild file");
+        s.sim.render = true;
+        let run = |background: bool| {
+            let mut rig = SimRig::new(&s).expect("a rig");
+            rig.render_in_background(background);
+            let mut frames = Vec::new();
+            // 0.6 s of simulation, in about real time for the background renders.
+            for _ in 0..300 {
+                rig.step();
+                rig.drain_frames(&mut frames);
+                if background {
+                    std::thread::sleep(std::time::Duration::from_millis(2));
+                }
+            }
+            frames
+        };
+        let (inline, background) = (run(false), run(true));
+        assert!(inline.len() >= 4, "{} frames", inline.len());
+        assert!(
+            background.len() + 1 >= inline.len(),
+            "{} frames",
+            background.len()
+        );
+        for (a, b) in inline.iter().zip(&background) {
+            assert_eq!(a.t, b.t);
+            assert_eq!(a.pixels(), b.pixels());
+            assert!(
+                b.arrived_t >= a.arrived_t,
+                "{:?} {:?}",
+                a.arrived_t,
+                b.arrived_t
+            );
+        }
+        assert!(inline.iter().any(|f| f.pixels().iter().any(|&p| p > 0)));
     }
 }

@@ -1,6 +1,15 @@
 //! The back's skin as a triangle mesh (the same surface, extent and 2 mm grid the
-//! renderer casts its beams into), queried with parry3d for the triangle under each
-//! sample of the probe face, with smooth (vertex-interpolated) normals.
+//! renderer casts its beams into), queried for the skin over each sample of the probe
+//! face: the triangle whose footprint in the patient's x-y plane holds the sample
+//! (walked to from last step's, or from parry3d's nearest triangle), the skin's height
+//! there on that triangle, and the smooth (vertex-interpolated) normal.
+//!
+//! The skin point lies straight over the sample (the patient's z, the axis the tissue
+//! columns stand on), so the height is the mesh's piecewise-linear surface: continuous
+//! across every edge. Projecting the sample onto one triangle's plane instead is not: a
+//! sample pressed 20-26 mm into the tissue lands on planes that differ by the angle
+//! between neighbouring faces, and the penetration jumped by tens of micrometres at each
+//! edge it crossed (newtons where the tissue is stiff).
 
 use crate::anatomy::BackSurface;
 use nalgebra::{Point3, Vector3};
@@ -25,7 +34,14 @@ pub struct SkinMesh {
     vertices: Vec<Point3<f64>>,
     triangles: Vec<[u32; 3]>,
     normals: Vec<Vector3<f64>>,
+    /// Per triangle, the triangle across the edge opposite each vertex (none at the
+    /// mesh's border).
+    neighbours: Vec<[Option<u32>; 3]>,
 }
+
+/// Steps of the walk from one triangle toward the one under a point, at most (the probe
+/// moves a fraction of a 2 mm cell per step; parry3d's start is near).
+const MAX_WALK: usize = 256;
 
 impl std::fmt::Debug for SkinMesh {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -36,18 +52,38 @@ impl std::fmt::Debug for SkinMesh {
     }
 }
 
-/// Barycentric coordinates of `p`'s projection on the plane of `(a, b, c)`.
-fn barycentric(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>) -> [f64; 3] {
-    let (v0, v1, v2) = (b - a, c - a, p - a);
-    let (d00, d01, d11) = (v0.dot(&v0), v0.dot(&v1), v1.dot(&v1));
-    let (d20, d21) = (v2.dot(&v0), v2.dot(&v1));
-    let denom = d00 * d11 - d01 * d01;
+/// Barycentric coordinates of `p` in the footprint of `(a, b, c)` on the x-y plane.
+fn barycentric_xy(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>) -> [f64; 3] {
+    let (v0, v1, v2) = ((b - a).xy(), (c - a).xy(), (p - a).xy());
+    let denom = v0.x * v1.y - v1.x * v0.y;
     if denom.abs() < 1e-30 {
         return [1.0, 0.0, 0.0];
     }
-    let v = (d11 * d20 - d01 * d21) / denom;
-    let w = (d00 * d21 - d01 * d20) / denom;
+    let v = (v2.x * v1.y - v1.x * v2.y) / denom;
+    let w = (v0.x * v2.y - v2.x * v0.y) / denom;
     [1.0 - v - w, v, w]
+}
+
+/// Per triangle, the triangle across the edge opposite each of its vertices.
+fn neighbours_of(triangles: &[[u32; 3]]) -> Vec<[Option<u32>; 3]> {
+    let mut by_edge = std::collections::HashMap::<(u32, u32), Vec<(u32, usize)>>::new();
+    for (t, tri) in triangles.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (tri[(k + 1) % 3], tri[(k + 2) % 3]);
+            by_edge
+                .entry((a.min(b), a.max(b)))
+                .or_default()
+                .push((t as u32, k));
+        }
+    }
+    let mut out = vec![[None; 3]; triangles.len()];
+    for sharing in by_edge.values() {
+        if let [(t0, k0), (t1, k1)] = sharing[..] {
+            out[t0 as usize][k0] = Some(t1);
+            out[t1 as usize][k1] = Some(t0);
+        }
+    }
+    out
 }
 
 impl SkinMesh {
@@ -76,24 +112,32 @@ impl SkinMesh {
             .map(|p| PVec::new(p.x as f32, p.y as f32, p.z as f32))
             .collect();
         let mesh = TriMesh::new(points, triangles.clone()).ok()?;
+        let neighbours = neighbours_of(&triangles);
         Some(Self {
             mesh,
             vertices,
             triangles,
             normals,
+            neighbours,
         })
     }
 
-    fn on_triangle(&self, q: &Point3<f64>, triangle: u32) -> Option<(SkinPoint, bool)> {
+    /// The skin over `q` on `triangle`: its height there (on the triangle's plane, over
+    /// its footprint; clamped to the triangle where `q` lies outside it) and the smooth
+    /// normal; and whether `q` lies over it.
+    fn on_triangle(&self, q: &Point3<f64>, triangle: u32) -> Option<(SkinPoint, [f64; 3])> {
         let t = self.triangles.get(triangle as usize)?;
         let [a, b, c] = t.map(|i| self.vertices[i as usize]);
-        let w = barycentric(q, &a, &b, &c);
-        let inside = w.iter().all(|x| *x >= -1e-9);
-        // Clamp to the triangle, then the point on its plane and the smooth normal.
+        let w = barycentric_xy(q, &a, &b, &c);
         let wc = w.map(|x| x.max(0.0));
         let sum: f64 = wc.iter().sum();
         let wc = wc.map(|x| x / sum.max(1e-30));
-        let point = Point3::from(a.coords * wc[0] + b.coords * wc[1] + c.coords * wc[2]);
+        let inside = w.iter().all(|x| *x >= -1e-12);
+        let z = if inside {
+            a.z * w[0] + b.z * w[1] + c.z * w[2]
+        } else {
+            a.z * wc[0] + b.z * wc[1] + c.z * wc[2]
+        };
         let normal = (self.normals[t[0] as usize] * wc[0]
             + self.normals[t[1] as usize] * wc[1]
             + self.normals[t[2] as usize] * wc[2])
@@ -101,25 +145,51 @@ impl SkinMesh {
             .unwrap_or_else(Vector3::z);
         Some((
             SkinPoint {
-                point,
+                point: Point3::new(q.x, q.y, z),
                 normal,
                 triangle,
             },
-            inside,
+            w,
         ))
     }
 
-    /// The skin under `q` (patient frame): on `cached`, the triangle found last time,
-    /// while `q` still lies over it; else the nearest triangle from parry3d's query.
+    /// The skin straight over `q` (patient frame): found by walking from `cached`, the
+    /// triangle found last time, or else from parry3d's nearest triangle, across the edge
+    /// `q` lies beyond, to the triangle whose footprint holds it. Off the mesh, the
+    /// border triangle's nearest point.
     pub fn under(&self, q: &Point3<f64>, cached: Option<u32>) -> Option<SkinPoint> {
-        if let Some((p, true)) = cached.and_then(|t| self.on_triangle(q, t)) {
-            return Some(p);
+        let mut triangle = match cached {
+            Some(t) if (t as usize) < self.triangles.len() => t,
+            _ => {
+                let (_, (t, _)) = self.mesh.project_local_point_and_get_location(
+                    PVec::new(q.x as f32, q.y as f32, q.z as f32),
+                    false,
+                );
+                t
+            }
+        };
+        let mut last = None;
+        for _ in 0..MAX_WALK {
+            let (p, w) = self.on_triangle(q, triangle)?;
+            // Across the edge opposite the most negative coordinate.
+            let (k, wk) = w
+                .iter()
+                .copied()
+                .enumerate()
+                .fold(
+                    (0, f64::INFINITY),
+                    |m, (i, x)| if x < m.1 { (i, x) } else { m },
+                );
+            if wk >= -1e-12 {
+                return Some(p);
+            }
+            last = Some(p);
+            match self.neighbours[triangle as usize][k] {
+                Some(next) => triangle = next,
+                None => return Some(p),
+            }
         }
-        let (_, (triangle, _)) = self.mesh.project_local_point_and_get_location(
-            PVec::new(q.x as f32, q.y as f32, q.z as f32),
-            false,
-        );
-        self.on_triangle(q, triangle).map(|(p, _)| p)
+        last
     }
 }
 
@@ -152,5 +222,41 @@ mod tests {
             }
             last = Some(s.normal);
         }
+    }
+
+    /// A sample pressed 25 mm into the tissue and sliding over the back (diagonally, so it
+    /// crosses every kind of edge) sees its penetration along the normal change smoothly:
+    /// between 20 um steps by at most what the skin's slope allows, never a jump at an
+    /// edge (projecting onto one triangle's plane jumped there).
+    #[test]
+    fn the_penetration_of_a_deeply_pressed_sample_is_continuous_across_edges() {
+        let a = Anatomy::generate(&Patient::default());
+        let m = SkinMesh::new(&a.back).unwrap();
+        let tip = a.vertebrae[6].sp_tip;
+        let mut cached = None;
+        let mut last: Option<f64> = None;
+        let (mut worst, mut crossed) = (0.0f64, 0usize);
+        let step = 20e-6;
+        for k in 0..3000 {
+            let x = tip.x - 0.03 + k as f64 * step;
+            let y = tip.y - 0.01 + k as f64 * step * 0.37;
+            let q = Point3::new(x, y, a.back.skin_z(x, y) - 0.025);
+            let s = m.under(&q, cached).unwrap();
+            crossed += usize::from(cached.is_some_and(|c| c != s.triangle));
+            cached = Some(s.triangle);
+            let depth = (s.point - q).dot(&s.normal);
+            assert!((0.020..0.030).contains(&depth), "{depth} at {x}, {y}");
+            if let Some(d) = last {
+                worst = worst.max((depth - d).abs());
+            }
+            last = Some(depth);
+        }
+        assert!(crossed > 30, "crossed {crossed} edges");
+        // The skin rises at most about 1:1 here; 20 um of travel moves it by less than
+        // that, and the normal's turn over 20 um changes the 25 mm column by far less.
+        assert!(
+            worst < 2.5e-6,
+            "penetration jumped by {worst} m between steps"
+        );
     }
 }
