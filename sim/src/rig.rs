@@ -680,6 +680,10 @@ mod background_render_tests {
         let run = |background: bool| {
             let mut rig = SimRig::new(&s).expect("a rig");
             rig.render_in_background(background);
+            // Held 3 mm into the skin (from the start gap), so the frames show tissue.
+            let press = s.sim.start_gap_mm * 1e-3 + 0.003;
+            let pose = rig.probe_pose() * nalgebra::Translation3::new(0.0, 0.0, press);
+            rig.set_hand(pose, Twist::zero());
             let mut frames = Vec::new();
             // 0.6 s of simulation, in about real time for the background renders.
             for _ in 0..300 {
