@@ -9,7 +9,7 @@
 //! has the emulator render each frame in its own loop, as it did before, for a side by
 //! side).
 //!
-//! `cargo bench --bench hil_latency -- --minutes 10`: the soak. One scan through the
+//! `cargo bench --bench hil_latency -- --minutes 10 [--rig-defaults]`: the soak. One scan through the
 //! same drivers whose climb is slowed to last that long (300 mm), with a line a minute
 //! (packages per second over the minute, resident memory), then the whole run's figures:
 //! packages per second, the longest gap, the emulator's watchdog trips (target 0), the
@@ -134,15 +134,23 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|v| v.parse().ok())
         .filter(|m: &f64| *m > 0.0);
+    let defaults = args.iter().any(|a| a == "--rig-defaults");
     let climb = match minutes {
         // The soak: 300 mm at the speed that makes the climb last `m` minutes.
         // The force sensor may go 0.3 s without a sample and the controller's watchdog
         // waits 0.2 s (5 Hz), as in tests/hil_scan.rs: on this shared 2-core machine the
         // hypervisor took half the CPU time during the soak (`top`: 50 % steal), and the
-        // emulator's loop and the control loop each stalled for 45-100 ms at times. With
-        // the rig's default 10 Hz watchdog three 10-minute soaks ended after 15, 38 and
-        // 158 s on such a stall (two watchdog trips; one 0.1 s force silence at the
-        // default sensor timeout; see the README).
+        // emulator's loop and the control loop each stalled for 45-100 ms at times while
+        // the emulator still rendered in its loop. With the rig's default 10 Hz watchdog
+        // three 10-minute soaks then ended after 15, 38 and 158 s on such a stall (two
+        // watchdog trips; one 0.1 s force silence at the default sensor timeout; see the
+        // README).
+        // `--rig-defaults` soaks at the defaults (10 Hz, 0.1 s) instead.
+        Some(m) if defaults => format!(
+            "length_mm = 300\nspeed_mm_s = {}\nmax_duration_s = {}",
+            300.0 / (m * 60.0),
+            m * 60.0 + 120.0
+        ),
         Some(m) => format!(
             "length_mm = 300\nspeed_mm_s = {}\nmax_duration_s = {}\nsensor_timeout_s = 0.3",
             300.0 / (m * 60.0),
@@ -177,7 +185,7 @@ fn main() {
         p.rtde,
         p.script,
         p.dashboard,
-        if minutes.is_some() {
+        if minutes.is_some() && !defaults {
             "watchdog_hz = 5\n"
         } else {
             ""
