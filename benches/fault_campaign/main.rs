@@ -36,7 +36,7 @@ use spinetwin_recording::record::Recorder;
 use spinetwin_recording::replay::Recording;
 use spinetwin_sim::cohort::clinical_patient;
 use spinetwin_sim::config::{Fault, FaultKind};
-use spinetwin_sim::scan::{oracle_for, run_sim_scan_recorded};
+use spinetwin_sim::scan::{SimScanResult, oracle_for, run_sim_scan_recorded};
 use std::time::Instant;
 
 mod emulated;
@@ -78,6 +78,32 @@ struct Trial {
     no_stop_due: bool,
     /// The trace from a few cycles before the stop to the end (for `--only`).
     trace_near_stop: Vec<String>,
+}
+
+/// One scan of `s`, recorded in memory, traced: the result (or why there is none), the
+/// trace, the recording's bytes, and what failed on the way (the recording's finish).
+fn recorded_scan(
+    s: &spinetwin_sim::scenario::SimScenario,
+) -> (Result<SimScanResult, String>, Trace, Vec<u8>, Vec<String>) {
+    let mut out = std::io::Cursor::new(Vec::new());
+    let mut trace = Trace::default();
+    let mut failures = Vec::new();
+    let result = match Recorder::new(&mut out, &s.to_toml().unwrap_or_default()) {
+        Ok(rec) => {
+            let r = run_sim_scan_recorded(
+                s,
+                &mut oracle_for(s),
+                &mut trace,
+                Some(&rec as &dyn DeviceLayer),
+            );
+            if let Err(e) = rec.finish() {
+                failures.push(format!("recording not finished: {e}"));
+            }
+            r.map_err(|e| format!("scan error: {e}"))
+        }
+        Err(e) => Err(format!("recorder: {e}")),
+    };
+    (result, trace, out.into_inner(), failures)
 }
 
 fn trial(seed: u64, i: usize) -> Trial {
@@ -138,39 +164,11 @@ fn trial(seed: u64, i: usize) -> Trial {
     } + 1e-9;
     // The arm cannot be seen or moved while its link is down (see the module's doc).
     let arm_reachable = kind != FaultKind::ArmLinkLoss;
-    let mut failures = Vec::new();
-    let mut out = std::io::Cursor::new(Vec::new());
-    let mut trace = Trace::default();
-    let result = {
-        let rec = match Recorder::new(&mut out, &s.to_toml().unwrap_or_default()) {
-            Ok(r) => r,
-            Err(e) => {
-                return Trial {
-                    kind: Some(kind),
-                    completed: false,
-                    latency_s: None,
-                    bound_s,
-                    failures: vec![format!("recorder: {e}")],
-                    no_stop_due: false,
-                    trace_near_stop: Vec::new(),
-                };
-            }
-        };
-        let r = run_sim_scan_recorded(
-            &s,
-            &mut oracle_for(&s),
-            &mut trace,
-            Some(&rec as &dyn DeviceLayer),
-        );
-        if let Err(e) = rec.finish() {
-            failures.push(format!("recording not finished: {e}"));
-        }
-        r
-    };
+    let (result, mut trace, out, mut failures) = recorded_scan(&s);
     let result = match result {
         Ok(r) => r,
         Err(e) => {
-            failures.push(format!("scan error: {e}"));
+            failures.push(e);
             return Trial {
                 kind: Some(kind),
                 completed: false,
@@ -251,7 +249,7 @@ fn trial(seed: u64, i: usize) -> Trial {
         }
     }
     if let Some(b) = stop {
-        match Recording::read(out.get_ref(), "campaign.mcap") {
+        match Recording::read(&out, "campaign.mcap") {
             Ok(r) => {
                 if !r.damage.is_empty() || r.truncated.is_some() {
                     failures.push("the recording does not read whole".into());
@@ -300,31 +298,12 @@ fn outlier_trial(s: &spinetwin_sim::scenario::SimScenario) -> Trial {
         no_stop_due: false,
         trace_near_stop: Vec::new(),
     };
-    let mut out = std::io::Cursor::new(Vec::new());
-    let mut trace = Trace::default();
-    let result = {
-        let rec = match Recorder::new(&mut out, &s.to_toml().unwrap_or_default()) {
-            Ok(r) => r,
-            Err(e) => {
-                t.failures.push(format!("recorder: {e}"));
-                return t;
-            }
-        };
-        let r = run_sim_scan_recorded(
-            s,
-            &mut oracle_for(s),
-            &mut trace,
-            Some(&rec as &dyn DeviceLayer),
-        );
-        if let Err(e) = rec.finish() {
-            t.failures.push(format!("recording not finished: {e}"));
-        }
-        r
-    };
+    let (result, trace, out, failures) = recorded_scan(s);
+    t.failures = failures;
     let result = match result {
         Ok(r) => r,
         Err(e) => {
-            t.failures.push(format!("scan error: {e}"));
+            t.failures.push(e);
             return t;
         }
     };
@@ -349,7 +328,7 @@ fn outlier_trial(s: &spinetwin_sim::scenario::SimScenario) -> Trial {
                 .push(format!("the probe ended on the patient ({last:.2} N)"));
         }
     }
-    match Recording::read(out.get_ref(), "campaign.mcap") {
+    match Recording::read(&out, "campaign.mcap") {
         Ok(r) if !r.damage.is_empty() || r.truncated.is_some() => {
             t.failures.push("the recording does not read whole".into());
         }

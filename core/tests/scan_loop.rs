@@ -454,22 +454,29 @@ fn a_non_finite_sample_never_reaches_a_command() {
     ));
 }
 
-#[test]
-fn a_device_error_aborts_with_its_reason() {
-    let (outcome, _, world) = scan(
-        Faults {
-            arm_fails_after: Some(10.0),
-            ..Faults::default()
-        },
-        &scenario(),
-    );
+/// A scan with `faults` that must abort on an arm fault whose detail holds `words`.
+fn arm_abort(
+    faults: Faults,
+    words: &str,
+) -> (spinetwin_core::scan_loop::ScanOutcome, Rc<RefCell<World>>) {
+    let (outcome, _, world) = scan(faults, &scenario());
     match &outcome.abort_reason {
         Some(AbortReason::Device {
             device: DeviceKind::Arm,
             detail,
-        }) => assert!(detail.contains("link dropped")),
+        }) => assert!(detail.contains(words), "{detail}"),
         other => panic!("{other:?}"),
     }
+    (outcome, world)
+}
+
+#[test]
+fn a_device_error_aborts_with_its_reason() {
+    let faults = Faults {
+        arm_fails_after: Some(10.0),
+        ..Faults::default()
+    };
+    let (outcome, world) = arm_abort(faults, "link dropped");
     // The loop told the arm to stop even though it could not read it.
     assert_eq!(world.borrow().target, Twist::zero());
     assert!(
@@ -480,20 +487,11 @@ fn a_device_error_aborts_with_its_reason() {
 
 #[test]
 fn an_arm_that_stopped_itself_is_watched_to_rest_over_its_healthy_link() {
-    let (outcome, _, world) = scan(
-        Faults {
-            arm_stops_after: Some(10.0),
-            ..Faults::default()
-        },
-        &scenario(),
-    );
-    match &outcome.abort_reason {
-        Some(AbortReason::Device {
-            device: DeviceKind::Arm,
-            detail,
-        }) => assert!(detail.contains("protective stop"), "{detail}"),
-        other => panic!("{other:?}"),
-    }
+    let faults = Faults {
+        arm_stops_after: Some(10.0),
+        ..Faults::default()
+    };
+    let (outcome, world) = arm_abort(faults, "protective stop");
     // Its state is refused, but its motion was read until it rested.
     assert!(outcome.came_to_rest, "{outcome:?}");
     assert!(world.borrow().vel.linear.norm() < 1e-3);
