@@ -27,9 +27,9 @@ use spinetwin_hw::ur::UrArm;
 use std::cell::RefCell;
 use std::rc::Rc;
 
-/// Frames used but not yet answered by a command (their stamp, their arrival at the
-/// OpenIGTLink reader), and the latencies of those answered (from each; s).
-type Pending = Rc<RefCell<(Vec<(f64, f64)>, Vec<(f64, f64)>)>>;
+/// Arrival times (at the OpenIGTLink reader) of frames used but not yet answered by a
+/// command, and the latencies of those answered (s).
+type Pending = Rc<RefCell<(Vec<f64>, Vec<f64>)>>;
 
 struct Timed<'a> {
     arm: &'a mut UrArm,
@@ -95,11 +95,7 @@ impl Arm for Timed<'_> {
         {
             let mut p = self.pending.borrow_mut();
             let arrivals = std::mem::take(&mut p.0);
-            p.1.extend(
-                arrivals
-                    .iter()
-                    .map(|(stamp, arrived)| (now - stamp, now - arrived)),
-            );
+            p.1.extend(arrivals.iter().map(|a| now - a));
         }
         self.tick(now);
         r
@@ -116,8 +112,9 @@ struct Frames(Pending);
 
 impl ScanObserver for Frames {
     fn on_frame(&mut self, f: &FrameRecord<'_>) {
+        // The frame's own time is the sender's stamp (its acquisition); this is its arrival.
         let arrived = f.frame.arrived_t.unwrap_or(f.frame.t);
-        self.0.borrow_mut().0.push((f.frame.t, arrived));
+        self.0.borrow_mut().0.push(arrived);
     }
 }
 
@@ -258,12 +255,8 @@ fn main() {
     let rss_end = rss_kib();
     drop(hw);
     let summary = emu.stop();
-    let ms = |pick: fn(&(f64, f64)) -> f64| {
-        let mut v: Vec<f64> = pending.borrow().1.iter().map(|l| pick(l) * 1e3).collect();
-        v.sort_by(f64::total_cmp);
-        v
-    };
-    let lat = ms(|l| l.1);
+    let mut lat: Vec<f64> = pending.borrow().1.iter().map(|s| s * 1e3).collect();
+    lat.sort_by(f64::total_cmp);
     println!(
         "scan {:?} ({:.1} s wall), {} frames used{}",
         outcome.final_state,

@@ -44,16 +44,20 @@ mod emulated;
 /// The campaign's default seed (patients and faults); `--seed S` draws another.
 const SEED: u64 = 19;
 
-/// Per cycle: time, state, the twin's true contact force, and for `--only` a line
-/// (the command's probe-axis and angular speed, the probe's depth).
+/// Per cycle: time, state, the twin's true contact force, and, for `--only` (when the
+/// lines are kept), a line with the command's probe-axis and angular speed and the
+/// probe's depth.
 #[derive(Default)]
-struct Trace(Vec<(f64, ScanState, f64)>, Vec<String>);
+struct Trace(Vec<(f64, ScanState, f64)>, Option<Vec<String>>);
 
 impl ScanObserver for Trace {
     fn on_cycle(&mut self, r: &CycleRecord) {
         let f = r.true_force_n.unwrap_or(0.0);
         self.0.push((r.t, r.state, f));
-        self.1.push(format!(
+        let Some(lines) = self.1.as_mut() else {
+            return;
+        };
+        lines.push(format!(
             "t {:.4} {:?} true {f:.3} N sensed {:.3} N; command v_z {:.2} mm/s, |w| {:.2} deg/s; z {:.3} mm",
             r.t,
             r.state,
@@ -84,9 +88,9 @@ struct Trial {
 /// trace, the recording's bytes, and what failed on the way (the recording's finish).
 fn recorded_scan(
     s: &spinetwin_sim::scenario::SimScenario,
+    mut trace: Trace,
 ) -> (Result<SimScanResult, String>, Trace, Vec<u8>, Vec<String>) {
     let mut out = std::io::Cursor::new(Vec::new());
-    let mut trace = Trace::default();
     let mut failures = Vec::new();
     let result = match Recorder::new(&mut out, &s.to_toml().unwrap_or_default()) {
         Ok(rec) => {
@@ -106,7 +110,7 @@ fn recorded_scan(
     (result, trace, out.into_inner(), failures)
 }
 
-fn trial(seed: u64, i: usize) -> Trial {
+fn trial(seed: u64, i: usize, lines: bool) -> Trial {
     let mut rng = ChaCha8Rng::seed_from_u64(seed * 1_000_003 + i as u64);
     let mut s = clinical_patient(seed, i % 60);
     s.scenario.scan.length_mm = Some(60.0);
@@ -164,7 +168,8 @@ fn trial(seed: u64, i: usize) -> Trial {
     } + 1e-9;
     // The arm cannot be seen or moved while its link is down (see the module's doc).
     let arm_reachable = kind != FaultKind::ArmLinkLoss;
-    let (result, mut trace, out, mut failures) = recorded_scan(&s);
+    let (result, trace, out, mut failures) =
+        recorded_scan(&s, Trace(Vec::new(), lines.then(Vec::new)));
     let result = match result {
         Ok(r) => r,
         Err(e) => {
@@ -279,7 +284,9 @@ fn trial(seed: u64, i: usize) -> Trial {
         bound_s,
         failures,
         no_stop_due: climb_ended_in_time,
-        trace_near_stop: trace.1.split_off(first.min(trace.1.len())),
+        trace_near_stop: trace
+            .1
+            .map_or_else(Vec::new, |mut l| l.split_off(first.min(l.len()))),
     }
 }
 
@@ -298,7 +305,7 @@ fn outlier_trial(s: &spinetwin_sim::scenario::SimScenario) -> Trial {
         no_stop_due: false,
         trace_near_stop: Vec::new(),
     };
-    let (result, trace, out, failures) = recorded_scan(s);
+    let (result, trace, out, failures) = recorded_scan(s, Trace::default());
     t.failures = failures;
     let result = match result {
         Ok(r) => r,
@@ -346,20 +353,18 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
+/// The value after `name` on the command line, parsed; `None` when absent or unreadable.
+fn option<T: std::str::FromStr>(args: &[String], name: &str) -> Option<T> {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let n = args
-        .iter()
-        .position(|a| a == "--trials")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1000usize);
-    let seed = args
-        .iter()
-        .position(|a| a == "--seed")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(SEED);
+    let n = option(&args, "--trials").unwrap_or(1000usize);
+    let seed = option(&args, "--seed").unwrap_or(SEED);
     // `--only I,J,..`: those trials alone, each with its trace around the stop.
     let only: Option<Vec<usize>> = args
         .iter()
@@ -368,7 +373,7 @@ fn main() {
         .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect());
     if let Some(only) = only {
         for i in only {
-            let t = trial(seed, i);
+            let t = trial(seed, i, true);
             println!(
                 "trial {i} ({:?}): {}",
                 t.kind.map_or("Outliers".to_owned(), |k| format!("{k:?}")),
@@ -393,7 +398,10 @@ fn main() {
 /// The simulated trials, in parallel, and their figures.
 fn simulated(seed: u64, n: usize) {
     let t0 = Instant::now();
-    let trials: Vec<Trial> = (0..n).into_par_iter().map(|i| trial(seed, i)).collect();
+    let trials: Vec<Trial> = (0..n)
+        .into_par_iter()
+        .map(|i| trial(seed, i, false))
+        .collect();
     let failed: Vec<(usize, &Trial)> = trials
         .iter()
         .enumerate()
@@ -457,12 +465,7 @@ fn simulated(seed: u64, n: usize) {
 
 /// The emulated trials (`--emulated M`, default 20), one at a time, and their figures.
 fn emulated_subset(args: &[String], seed: u64) {
-    let m = args
-        .iter()
-        .position(|a| a == "--emulated")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(20usize);
+    let m = option(args, "--emulated").unwrap_or(20usize);
     if m == 0 {
         return;
     }

@@ -333,17 +333,17 @@ impl ScanController {
         let setting = self.schedule.step(dt);
         let (mut twist, force_limit) =
             self.compose_twist(t, &sensed, &init_from_tcp, setting, frame_age_s, dt);
-        // Blind: press no further in without a fresh force sample.
-        let sensor_age_s = self.last_force_t.map_or(f64::INFINITY, |f| t - f);
-        if sensor_age_s > BLIND_AFTER_S.min(0.5 * self.sensor_timeout_s) {
-            twist.linear.z = twist.linear.z.min(0.0);
-        }
         if !twist.is_finite() {
             twist = Twist::zero();
             let reason = AbortReason::NonFinite {
                 device: DeviceKind::Arm,
             };
             transition = self.procedure.abort(t, reason, position_init).cloned();
+        }
+        // Blind: press no further in without a fresh force sample (after the finiteness
+        // check: `min` would turn a NaN into 0).
+        if self.sensor_age_s(t) > BLIND_AFTER_S.min(0.5 * self.sensor_timeout_s) {
+            twist.linear.z = twist.linear.z.min(0.0);
         }
         let state = self.procedure.state();
         if state == ScanState::Aborted {
@@ -407,6 +407,11 @@ impl ScanController {
         }
     }
 
+    /// Age of the newest force sample at time `t` (s; infinite before the first).
+    fn sensor_age_s(&self, t: f64) -> f64 {
+        self.last_force_t.map_or(f64::INFINITY, |f| t - f)
+    }
+
     /// The TCP in the init frame (the last finite one when the arm's pose is not
     /// finite), and the climbed length: the TCP's motion along its own +y, summed over
     /// the scan phase.
@@ -447,7 +452,7 @@ impl ScanController {
             t,
             force_n: sensed.force_n,
             force_peak_n: sensed.peak_n,
-            sensor_age_s: self.last_force_t.map_or(f64::INFINITY, |f| t - f),
+            sensor_age_s: self.sensor_age_s(t),
             frame_age_s,
             non_finite: sensed.non_finite,
             position_init,

@@ -241,8 +241,10 @@ pub fn pose_from_ur(p: &[f64; 6]) -> Isometry3<f64> {
     )
 }
 
-impl Arm for UrArm {
-    fn state(&mut self) -> Result<ArmState, DeviceError> {
+impl UrArm {
+    /// The newest RTDE state over a healthy link: fresh (within the link timeout) and
+    /// finite; whatever the robot's own state (a stopped program, a safety stop).
+    fn fresh_status(&self) -> Result<(f64, Status), DeviceError> {
         if let Some(e) = self.link_error() {
             return Err(lost(e));
         }
@@ -259,6 +261,13 @@ impl Arm for UrArm {
         if !st.is_finite() {
             return Err(protocol("RTDE state holds non-finite values"));
         }
+        Ok((t_rx, st))
+    }
+}
+
+impl Arm for UrArm {
+    fn state(&mut self) -> Result<ArmState, DeviceError> {
+        let (t_rx, st) = self.fresh_status()?;
         if st.program_token != self.info.token {
             let f = format!(
                 "another program replaced ours (its token register holds {}, ours is {})",
@@ -294,12 +303,8 @@ impl Arm for UrArm {
     fn stopped_state(&mut self) -> Option<ArmState> {
         // A stopped program or a safety stop leaves the stream running: the arm can be
         // watched while it brakes, as long as the link is healthy and the data fresh.
-        if self.link_error().is_some() {
-            return None;
-        }
-        let (t_rx, st) = self.status()?;
-        let fresh = self.clock.now_s() - t_rx <= self.link_timeout_s;
-        (fresh && st.is_finite()).then(|| motion_of(t_rx, &st))
+        let (t_rx, st) = self.fresh_status().ok()?;
+        Some(motion_of(t_rx, &st))
     }
 
     fn speed_tcp(&mut self, c: &SpeedCommand) -> Result<(), DeviceError> {

@@ -124,7 +124,7 @@ impl SkinMesh {
 
     /// The skin over `q` on `triangle`: its height there (on the triangle's plane, over
     /// its footprint; clamped to the triangle where `q` lies outside it) and the smooth
-    /// normal; and whether `q` lies over it.
+    /// normal; and `q`'s barycentric coordinates in the footprint (all >= 0 over it).
     fn on_triangle(&self, q: &Point3<f64>, triangle: u32) -> Option<(SkinPoint, [f64; 3])> {
         let t = self.triangles.get(triangle as usize)?;
         let [a, b, c] = t.map(|i| self.vertices[i as usize]);
@@ -132,12 +132,7 @@ impl SkinMesh {
         let wc = w.map(|x| x.max(0.0));
         let sum: f64 = wc.iter().sum();
         let wc = wc.map(|x| x / sum.max(1e-30));
-        let inside = w.iter().all(|x| *x >= -1e-12);
-        let z = if inside {
-            a.z * w[0] + b.z * w[1] + c.z * w[2]
-        } else {
-            a.z * wc[0] + b.z * wc[1] + c.z * wc[2]
-        };
+        let z = a.z * wc[0] + b.z * wc[1] + c.z * wc[2];
         let normal = (self.normals[t[0] as usize] * wc[0]
             + self.normals[t[1] as usize] * wc[1]
             + self.normals[t[2] as usize] * wc[2])
