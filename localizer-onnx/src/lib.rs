@@ -14,7 +14,11 @@ use spinetwin_core::localizer::{
 };
 use std::collections::HashMap;
 use std::path::Path;
+use std::sync::Arc;
 use tract_onnx::prelude::*;
+
+mod resize;
+pub use resize::SeparableResize;
 
 /// The frame size the contract takes (px).
 pub const MODEL_FRAME: (u32, u32) = (640, 480);
@@ -62,16 +66,60 @@ pub struct ModelInfo {
     pub region_classes: Option<Vec<RegionClass>>,
     /// Every metadata entry (`spinetwin.training` says what data trained it).
     pub metadata: HashMap<String, String>,
+    /// How frames reach the network.
+    pub input_path: InputPath,
+}
+
+/// How a frame reaches the network.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InputPath {
+    /// tract runs the whole graph on the frame as the contract gives it.
+    WholeGraph,
+    /// The graph's leading resize (`rows @ frame @ cols`, constant matrices) is applied
+    /// in Rust from the file's own matrices, over each row's nonzero band; tract runs
+    /// the rest of the graph on the resized image (`height x width`).
+    SeparableResize {
+        /// Network input height (px).
+        height: usize,
+        /// Network input width (px).
+        width: usize,
+    },
+}
+
+impl std::fmt::Display for InputPath {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::WholeGraph => write!(f, "whole graph in tract"),
+            Self::SeparableResize { height, width } => write!(
+                f,
+                "the model's resize to {width}x{height} applied sparsely in Rust, the network in tract"
+            ),
+        }
+    }
+}
+
+/// Which input path to use when loading.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum PreferredPath {
+    /// The separable resize where the graph begins with one, else the whole graph.
+    #[default]
+    Fastest,
+    /// Always the whole graph (for comparisons).
+    WholeGraph,
 }
 
 type Plan = TypedSimplePlan<TypedModel>;
+type State = TypedSimpleState<TypedModel, Arc<Plan>>;
 
 /// The ONNX localizer.
 pub struct OnnxLocalizer {
     name: String,
     info: ModelInfo,
-    plan: Plan,
+    /// The plan's run state, kept between frames (no allocation per frame).
+    state: State,
+    resize: Option<SeparableResize>,
     input: Vec<f32>,
+    input_shape: [usize; 4],
     heatmap: Vec<f32>,
     clock: Option<fn() -> f64>,
 }
@@ -113,6 +161,15 @@ impl OnnxLocalizer {
 
     /// Load and check a model from its bytes; `name` names it in reports and errors.
     pub fn from_bytes(bytes: &[u8], name: &str) -> Result<Self, ModelError> {
+        Self::from_bytes_with(bytes, name, PreferredPath::Fastest)
+    }
+
+    /// As [`OnnxLocalizer::from_bytes`], choosing the input path.
+    pub fn from_bytes_with(
+        bytes: &[u8],
+        name: &str,
+        path: PreferredPath,
+    ) -> Result<Self, ModelError> {
         let contract = |detail: String| ModelError::Contract {
             path: name.to_owned(),
             detail,
@@ -125,7 +182,7 @@ impl OnnxLocalizer {
             return Err(contract("the file is empty".into()));
         }
         let onnx = tract_onnx::onnx();
-        let proto = onnx.proto_model_for_read(&mut &bytes[..]).map_err(parse)?;
+        let mut proto = onnx.proto_model_for_read(&mut &bytes[..]).map_err(parse)?;
         let metadata: HashMap<String, String> = proto
             .metadata_props
             .iter()
@@ -223,9 +280,20 @@ impl OnnxLocalizer {
             None
         };
         let (w, h) = (MODEL_FRAME.0 as usize, MODEL_FRAME.1 as usize);
+        let resize = match (path, proto.graph.as_mut()) {
+            (PreferredPath::Fastest, Some(g)) => resize::split_leading_resize(g, "frame", h, w),
+            _ => None,
+        };
+        let input_shape = match &resize {
+            Some(r) => {
+                let (rh, rw) = r.output_size();
+                [1, 1, rh, rw]
+            }
+            None => [1, 1, h, w],
+        };
         let model = onnx
             .model_for_proto_model(&proto)
-            .and_then(|m| m.with_input_fact(0, f32::fact([1, 1, h, w]).into()))
+            .and_then(|m| m.with_input_fact(0, f32::fact(input_shape).into()))
             .and_then(|m| m.into_optimized())
             .map_err(parse)?;
         // The output shapes the contract names.
@@ -242,16 +310,27 @@ impl OnnxLocalizer {
         if has_region && shape(1) != Some(vec![1, 4]) {
             return Err(contract(format!("region_logits shape {:?}", shape(1))));
         }
-        let plan = model.into_runnable().map_err(parse)?;
+        let plan = Arc::new(model.into_runnable().map_err(parse)?);
+        let state = State::new(plan).map_err(parse)?;
+        let input_path = match &resize {
+            Some(r) => {
+                let (height, width) = r.output_size();
+                InputPath::SeparableResize { height, width }
+            }
+            None => InputPath::WholeGraph,
+        };
         Ok(Self {
             name: name.to_owned(),
             info: ModelInfo {
                 heatmap_size,
                 region_classes,
                 metadata,
+                input_path,
             },
-            plan,
-            input: vec![0.0; w * h],
+            state,
+            resize,
+            input: vec![0.0; input_shape.iter().product()],
+            input_shape,
             heatmap: Vec::new(),
             clock: None,
         })
@@ -273,12 +352,17 @@ impl OnnxLocalizer {
         &mut self,
         frame: &UltrasoundFrame,
     ) -> Result<Detection, Box<dyn std::error::Error + Send + Sync>> {
-        for (d, s) in self.input.iter_mut().zip(frame.pixels()) {
-            *d = f32::from(*s) / 255.0;
+        match &mut self.resize {
+            Some(r) => r.apply(frame.pixels(), &mut self.input),
+            None => {
+                for (d, s) in self.input.iter_mut().zip(frame.pixels()) {
+                    *d = f32::from(*s) / 255.0;
+                }
+            }
         }
         let (w, h) = (MODEL_FRAME.0 as usize, MODEL_FRAME.1 as usize);
-        let tensor = Tensor::from_shape(&[1, 1, h, w], &self.input)?;
-        let out = self.plan.run(tvec!(tensor.into()))?;
+        let tensor = Tensor::from_shape(&self.input_shape, &self.input)?;
+        let out = self.state.run(tvec!(tensor.into()))?;
         let heat = out.first().ok_or("no heatmap output")?.as_slice::<f32>()?;
         let n = self.info.heatmap_size;
         let (x, y, value) = heatmap_peak(heat, n).ok_or("heatmap is not finite")?;

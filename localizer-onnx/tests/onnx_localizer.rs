@@ -5,7 +5,7 @@
 
 use spinetwin_core::hal::{ImagingSettings, UltrasoundFrame};
 use spinetwin_core::localizer::{LocalizeError, Localizer};
-use spinetwin_localizer_onnx::{ModelError, OnnxLocalizer};
+use spinetwin_localizer_onnx::{InputPath, ModelError, OnnxLocalizer, PreferredPath};
 use std::path::PathBuf;
 
 fn fixture(name: &str) -> PathBuf {
@@ -102,4 +102,74 @@ fn mismatched_models_name_what_is_wrong_and_the_contract() {
     // An empty file says so.
     let e = OnnxLocalizer::from_bytes(&[], "empty.onnx").unwrap_err();
     assert!(e.to_string().contains("empty"), "{e}");
+}
+
+/// A frame with structure: speckle-like noise, a bright curved cap and a dark column.
+fn textured_frame(seed: u32) -> UltrasoundFrame {
+    let (w, h) = (640u32, 480u32);
+    let mut state = seed.wrapping_mul(2_654_435_761).wrapping_add(1);
+    let px: Vec<u8> = (0..w * h)
+        .map(|i| {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            let (x, y) = (f64::from(i % w), f64::from(i / w));
+            let cap = (-((x - 300.0 - f64::from(seed % 60)).powi(2) / 800.0
+                + (y - 180.0 - 0.002 * (x - 300.0).powi(2)).powi(2) / 30.0))
+                .exp();
+            let shadow = if (x - 300.0).abs() < 25.0 && y > 190.0 {
+                0.2
+            } else {
+                1.0
+            };
+            let v = (60.0 + f64::from(state % 80)) * shadow + 200.0 * cap;
+            v.min(255.0) as u8
+        })
+        .collect();
+    UltrasoundFrame::new(0.0, w, h, px, ImagingSettings::default()).unwrap()
+}
+
+#[test]
+fn the_sparse_input_resize_gives_what_the_whole_graph_gives() {
+    let shipped =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/models/spinetwin-localizer.onnx");
+    for path in [fixture("tiny-localizer.onnx"), shipped] {
+        let bytes = std::fs::read(&path).unwrap();
+        let name = path.display().to_string();
+        let mut fast = OnnxLocalizer::from_bytes(&bytes, &name).unwrap();
+        let mut whole =
+            OnnxLocalizer::from_bytes_with(&bytes, &name, PreferredPath::WholeGraph).unwrap();
+        assert!(
+            matches!(fast.info().input_path, InputPath::SeparableResize { .. }),
+            "{name}: {:?}",
+            fast.info().input_path
+        );
+        assert_eq!(whole.info().input_path, InputPath::WholeGraph);
+        for seed in 0..4 {
+            let f = textured_frame(seed);
+            let (a, b) = (fast.localize(&f).unwrap(), whole.localize(&f).unwrap());
+            let (ha, hb) = (fast.heatmap().unwrap(), whole.heatmap().unwrap());
+            let worst = ha
+                .values
+                .iter()
+                .zip(hb.values)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
+            assert!(
+                worst < 1e-4,
+                "{name} seed {seed}: heatmaps differ by {worst}"
+            );
+            assert!(
+                (a.u_px - b.u_px).abs() < 0.05
+                    && (a.v_px - b.v_px).abs() < 0.05
+                    && (a.confidence - b.confidence).abs() < 1e-4,
+                "{name} seed {seed}: {a:?} vs {b:?}"
+            );
+            let (ra, rb) = (a.region.unwrap().0, b.region.unwrap().0);
+            assert!(
+                ra.iter().zip(rb).all(|(x, y)| (x - y).abs() < 1e-4),
+                "{name}: {ra:?} vs {rb:?}"
+            );
+        }
+    }
 }
