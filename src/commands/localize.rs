@@ -192,6 +192,7 @@ pub fn run(args: LocalizeArgs) -> Result<()> {
         "latency_median_ms": quantile(&latency, 0.5),
         "latency_p90_ms": quantile(&latency, 0.9),
         "latency_p99_ms": quantile(&latency, 0.99),
+        "input_path": model.info().input_path.to_string(),
     });
     outln!(
         "{} on {} ({} frames, synthetic images if made by `spinetwin dataset`):",
@@ -221,7 +222,8 @@ pub fn run(args: LocalizeArgs) -> Result<()> {
         outln!("    {row:?}");
     }
     outln!(
-        "  latency per frame (tract, preprocess + inference + peak): median {:.2} ms, p90 {:.2} ms, p99 {:.2} ms",
+        "  latency per frame (tract, preprocess + inference + peak; {}): median {:.2} ms, p90 {:.2} ms, p99 {:.2} ms",
+        model.info().input_path,
         quantile(&latency, 0.5),
         quantile(&latency, 0.9),
         quantile(&latency, 0.99)

@@ -10,7 +10,8 @@ Contract (also in ``assets/models/README.md``):
   ``spinetwin.input`` ("1x1x480x640 float32 pixel/255"), ``spinetwin.frame_size``
   ("640x480"), ``spinetwin.network_input_size``, ``spinetwin.heatmap_size``,
   ``spinetwin.region_classes`` (comma separated), ``spinetwin.preset``,
-  ``spinetwin.training`` (JSON: what data trained it).
+  ``spinetwin.training`` (JSON: what data trained it), ``spinetwin.graph`` (``fast-v1``:
+  the transposed convolutions written in their sub-pixel form, see ``fastgraph``).
 """
 
 import json
@@ -19,6 +20,7 @@ import onnx
 import torch
 
 from . import FRAME_H, FRAME_W, REGIONS
+from .fastgraph import make_fast
 from .model import ExportedLocalizer
 
 
@@ -50,4 +52,5 @@ def export(net, preset, path: str, provenance: dict) -> None:
         p = m.metadata_props.add()
         p.key, p.value = k, v
     m.producer_name = "spinetwin-train"
+    make_fast(m)
     onnx.save(m, path)

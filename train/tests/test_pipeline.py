@@ -140,6 +140,9 @@ def test_tiny_train_export_round_trip(tmp_path):
     assert meta["spinetwin.heatmap_size"] == str(p.heatmap_size)
     assert meta["spinetwin.region_classes"] == ",".join(REGIONS)
     assert [i.name for i in m.graph.input] == ["frame"]
+    # The deconvolutions in their sub-pixel form (checked equal to PyTorch below).
+    assert meta["spinetwin.graph"] == "fast-v1"
+    assert not [n for n in m.graph.node if n.op_type == "ConvTranspose"]
     # onnxruntime on raw frames = PyTorch on the preprocessed ones.
     raw = np.stack([ds.load_png(str(tmp_path / f"frames/f{i:03}.png")) for i in range(4)])
     heat, logits, _ = run_onnx(path, raw)
@@ -151,6 +154,28 @@ def test_tiny_train_export_round_trip(tmp_path):
     xy, conf, reg = decode(heat, logits)
     m = metrics(xy, conf, reg, fr.subset(np.arange(16) < 4))
     assert 0.0 <= m["pck_5mm"] <= 1.0 and m["frames"] == 4
+
+
+def test_the_sub_pixel_form_equals_a_transposed_convolution_with_bias(tmp_path):
+    from spinetwin_train.fastgraph import make_fast
+
+    torch.manual_seed(0)
+    deconv = torch.nn.ConvTranspose2d(3, 5, 4, 2, 1, bias=True).eval()
+    x = torch.randn(2, 3, 7, 9)
+    path = str(tmp_path / "d.onnx")
+    torch.onnx.export(deconv, (x,), path, dynamo=False, input_names=["x"],
+                      output_names=["y"], opset_version=17)
+    m = onnx.load(path)
+    assert make_fast(m) == {"deconvolutions": 1}
+    assert [n.op_type for n in m.graph.node] == ["Conv", "DepthToSpace"]
+    fast = str(tmp_path / "f.onnx")
+    onnx.save(m, fast)
+    import onnxruntime as ort
+
+    (y,) = ort.InferenceSession(fast, providers=["CPUExecutionProvider"]).run(None, {"x": x.numpy()})
+    with torch.no_grad():
+        want = deconv(x).numpy()
+    assert y.shape == want.shape and np.abs(y - want).max() < 1e-5
 
 
 def test_paper_preset_is_resnet18_with_a_56x56_heatmap_and_takes_imagenet_weights():
