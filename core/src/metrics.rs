@@ -97,6 +97,40 @@ pub struct ScanMetrics {
     /// Of the climb frames with a region label and a region output, the share whose most
     /// probable class is the true one.
     pub region_accuracy: Option<f64>,
+    /// The localizer's own time per climb frame, where it measures one (the learned
+    /// network: resize, inference, peak; wall time, through its injected clock).
+    pub localizer_latency: Option<LatencyStats>,
+}
+
+/// Median, 90th percentile and largest of a sample of times (ms).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct LatencyStats {
+    /// Median (ms).
+    pub median_ms: f64,
+    /// 90th percentile (ms, nearest rank).
+    pub p90_ms: f64,
+    /// Largest (ms).
+    pub max_ms: f64,
+    /// Sample size.
+    pub n: usize,
+}
+
+impl LatencyStats {
+    /// Statistics of `ms`, or `None` for an empty sample.
+    pub fn of(ms: &[f64]) -> Option<Self> {
+        let mut v: Vec<f64> = ms.iter().copied().filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+        Some(Self {
+            median_ms: at(0.5),
+            p90_ms: at(0.9),
+            max_ms: v[v.len() - 1],
+            n: v.len(),
+        })
+    }
 }
 
 fn ratio(a: usize, b: usize) -> Option<f64> {
@@ -130,6 +164,7 @@ pub struct MetricsCollector {
     false_neg: usize,
     region_right: usize,
     region_total: usize,
+    latency_ms: Vec<f64>,
 }
 
 impl MetricsCollector {
@@ -160,6 +195,7 @@ impl MetricsCollector {
             false_neg: 0,
             region_right: 0,
             region_total: 0,
+            latency_ms: Vec::new(),
         }
     }
 
@@ -203,6 +239,7 @@ impl MetricsCollector {
             detection_precision: ratio(self.true_pos, self.true_pos + self.false_pos),
             detection_recall: ratio(self.true_pos, self.true_pos + self.false_neg),
             region_accuracy: ratio(self.region_right, self.region_total),
+            localizer_latency: LatencyStats::of(&self.latency_ms),
         }
     }
 }
@@ -213,6 +250,9 @@ impl ScanObserver for MetricsCollector {
             return;
         }
         self.frames += 1;
+        if let Some(l) = f.detection.and_then(|d| d.latency_s) {
+            self.latency_ms.push(l * 1e3);
+        }
         self.estimate_px
             .push(self.geometry.offset_px(f.track.estimate_px));
         if let Some(truth) = f.truth {
@@ -408,5 +448,13 @@ mod tests {
         assert!((r.pck_2mm.unwrap() - 2.0 / 5.0).abs() < 1e-9);
         assert!((r.pck_5mm.unwrap() - 3.0 / 5.0).abs() < 1e-9);
         assert!((r.detection_recall.unwrap() - 4.0 / 5.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn latency_quantiles_skip_what_is_not_a_time() {
+        let ms: Vec<f64> = (1..=10).map(f64::from).chain([f64::NAN]).collect();
+        let l = LatencyStats::of(&ms).unwrap();
+        assert_eq!((l.median_ms, l.p90_ms, l.max_ms, l.n), (6.0, 9.0, 10.0, 10));
+        assert_eq!(LatencyStats::of(&[f64::NAN]), None);
     }
 }

@@ -42,6 +42,21 @@ pub fn angles_text(r: &ScanReport) -> String {
     s
 }
 
+/// Wall time per frame over the whole scan, and the network's own share where the
+/// localizer measures it.
+fn wall_per_frame(r: &ScanReport) -> String {
+    let per_frame = (r.frames > 0).then(|| 1e3 * r.wall_time_s / r.frames as f64);
+    match r.metrics.localizer_latency {
+        Some(l) => format!(
+            "{} ms / median {:.2} ms, p90 {:.2} ms",
+            fmt(per_frame, 1),
+            l.median_ms,
+            l.p90_ms
+        ),
+        None => format!("{} ms / -", fmt(per_frame, 1)),
+    }
+}
+
 /// The summary table's rows.
 fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
     vec![
@@ -177,6 +192,7 @@ fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
                 r.sim_time_s, r.wall_time_s, r.realtime_factor
             ),
         ),
+        ("wall per frame (all work / network)", wall_per_frame(r)),
     ]
 }
 
