@@ -18,7 +18,7 @@ use std::sync::Arc;
 use tract_onnx::prelude::*;
 
 mod resize;
-pub use resize::SeparableResize;
+use resize::SeparableResize;
 
 /// The frame size the contract takes (px).
 pub const MODEL_FRAME: (u32, u32) = (640, 480);
