@@ -102,12 +102,19 @@ pub struct ScanMetrics {
     pub localizer_latency: Option<LatencyStats>,
 }
 
+/// The `q` quantile of an ascending sample: the value at rank `round(q (n - 1))`, or
+/// `None` for an empty sample.
+pub fn sorted_quantile(sorted: &[f64], q: f64) -> Option<f64> {
+    let last = sorted.len().checked_sub(1)?;
+    sorted.get((last as f64 * q).round() as usize).copied()
+}
+
 /// Median, 90th percentile and largest of a sample of times (ms).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct LatencyStats {
     /// Median (ms).
     pub median_ms: f64,
-    /// 90th percentile (ms, nearest rank).
+    /// 90th percentile (ms, [`sorted_quantile`]).
     pub p90_ms: f64,
     /// Largest (ms).
     pub max_ms: f64,
@@ -119,15 +126,11 @@ impl LatencyStats {
     /// Statistics of `ms`, or `None` for an empty sample.
     pub fn of(ms: &[f64]) -> Option<Self> {
         let mut v: Vec<f64> = ms.iter().copied().filter(|x| x.is_finite()).collect();
-        if v.is_empty() {
-            return None;
-        }
         v.sort_by(f64::total_cmp);
-        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
         Some(Self {
-            median_ms: at(0.5),
-            p90_ms: at(0.9),
-            max_ms: v[v.len() - 1],
+            median_ms: sorted_quantile(&v, 0.5)?,
+            p90_ms: sorted_quantile(&v, 0.9)?,
+            max_ms: sorted_quantile(&v, 1.0)?,
             n: v.len(),
         })
     }

@@ -16,10 +16,9 @@ fn frames(dir: &Path, n: usize) -> anyhow::Result<Vec<UltrasoundFrame>> {
     let labels = std::fs::read_to_string(dir.join("labels.jsonl"))?;
     let mut out = Vec::new();
     for line in labels.lines().take(n) {
-        let name = line
-            .split("\"frame\":\"")
-            .nth(1)
-            .and_then(|r| r.split('"').next())
+        let label: serde_json::Value = serde_json::from_str(line)?;
+        let name = label["frame"]
+            .as_str()
             .ok_or_else(|| anyhow::anyhow!("no frame in {line}"))?;
         let img = image::open(dir.join(name))?.into_luma8();
         let (w, h) = img.dimensions();

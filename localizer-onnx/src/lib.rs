@@ -86,6 +86,16 @@ pub enum InputPath {
     },
 }
 
+impl InputPath {
+    /// The network's input shape on this path.
+    fn network_input_shape(self) -> [usize; 4] {
+        match self {
+            Self::WholeGraph => [1, 1, MODEL_FRAME.1 as usize, MODEL_FRAME.0 as usize],
+            Self::SeparableResize { height, width } => [1, 1, height, width],
+        }
+    }
+}
+
 impl std::fmt::Display for InputPath {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
@@ -119,7 +129,6 @@ pub struct OnnxLocalizer {
     state: State,
     resize: Option<SeparableResize>,
     input: Vec<f32>,
-    input_shape: [usize; 4],
     heatmap: Vec<f32>,
     clock: Option<fn() -> f64>,
 }
@@ -284,13 +293,14 @@ impl OnnxLocalizer {
             (PreferredPath::Fastest, Some(g)) => resize::split_leading_resize(g, "frame", h, w),
             _ => None,
         };
-        let input_shape = match &resize {
+        let input_path = match &resize {
             Some(r) => {
-                let (rh, rw) = r.output_size();
-                [1, 1, rh, rw]
+                let (height, width) = r.output_size();
+                InputPath::SeparableResize { height, width }
             }
-            None => [1, 1, h, w],
+            None => InputPath::WholeGraph,
         };
+        let input_shape = input_path.network_input_shape();
         let model = onnx
             .model_for_proto_model(&proto)
             .and_then(|m| m.with_input_fact(0, f32::fact(input_shape).into()))
@@ -312,13 +322,6 @@ impl OnnxLocalizer {
         }
         let plan = Arc::new(model.into_runnable().map_err(parse)?);
         let state = State::new(plan).map_err(parse)?;
-        let input_path = match &resize {
-            Some(r) => {
-                let (height, width) = r.output_size();
-                InputPath::SeparableResize { height, width }
-            }
-            None => InputPath::WholeGraph,
-        };
         Ok(Self {
             name: name.to_owned(),
             info: ModelInfo {
@@ -330,7 +333,6 @@ impl OnnxLocalizer {
             state,
             resize,
             input: vec![0.0; input_shape.iter().product()],
-            input_shape,
             heatmap: Vec::new(),
             clock: None,
         })
@@ -361,7 +363,8 @@ impl OnnxLocalizer {
             }
         }
         let (w, h) = (MODEL_FRAME.0 as usize, MODEL_FRAME.1 as usize);
-        let tensor = Tensor::from_shape(&self.input_shape, &self.input)?;
+        let shape = self.info.input_path.network_input_shape();
+        let tensor = Tensor::from_shape(&shape, &self.input)?;
         let out = self.state.run(tvec!(tensor.into()))?;
         let heat = out.first().ok_or("no heatmap output")?.as_slice::<f32>()?;
         let n = self.info.heatmap_size;

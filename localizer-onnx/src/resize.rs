@@ -33,9 +33,9 @@ impl Banded {
         let mut weights = Vec::with_capacity(n_rows);
         for row in m.chunks_exact(n_cols).take(n_rows) {
             let first = row.iter().position(|w| *w != 0.0).unwrap_or(0);
-            let last = row.iter().rposition(|w| *w != 0.0).map_or(first, |l| l + 1);
+            let end = row.iter().rposition(|w| *w != 0.0).map_or(first, |l| l + 1);
             start.push(first);
-            weights.push(row[first..last.max(first)].to_vec());
+            weights.push(row[first..end].to_vec());
         }
         Self { start, weights }
     }

@@ -8,6 +8,7 @@ use clap::Args;
 use spinetwin_core::anatomy::RegionClass;
 use spinetwin_core::hal::{ImagingSettings, UltrasoundFrame};
 use spinetwin_core::localizer::Localizer;
+use spinetwin_core::metrics::sorted_quantile;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -38,10 +39,7 @@ struct Label {
 }
 
 fn quantile(sorted: &[f64], q: f64) -> f64 {
-    sorted
-        .get(((sorted.len().saturating_sub(1)) as f64 * q).round() as usize)
-        .copied()
-        .unwrap_or(f64::NAN)
+    sorted_quantile(sorted, q).unwrap_or(f64::NAN)
 }
 
 /// The region classes' names in the network's output order (the confusion matrix's).
