@@ -2,6 +2,7 @@
 //! from the image centre, force tracking, contact loss, scanned length, and perception
 //! accuracy against ground truth where the frames carry it.
 
+use crate::anatomy::VertebraLevel;
 use crate::controller::CycleRecord;
 use crate::probe::ProbeGeometry;
 use crate::procedure::ScanState;
@@ -100,6 +101,12 @@ pub struct ScanMetrics {
     /// The localizer's own time per climb frame, where it measures one (the learned
     /// network: resize, inference, peak; wall time, through its injected clock).
     pub localizer_latency: Option<LatencyStats>,
+    /// Of the climb frames with a spinous process in the image, the share where the
+    /// counted level is that process's true level: how far the levels the report names
+    /// (curve ends) can be trusted along the scan, not only at its top.
+    pub level_agreement: Option<f64>,
+    /// The same within one level.
+    pub level_within_one: Option<f64>,
 }
 
 /// The `q` quantile of an ascending sample: the value at rank `round(q (n - 1))`, or
@@ -168,6 +175,10 @@ pub struct MetricsCollector {
     region_right: usize,
     region_total: usize,
     latency_ms: Vec<f64>,
+    counted_level: Option<VertebraLevel>,
+    level_right: usize,
+    level_near: usize,
+    level_total: usize,
 }
 
 impl MetricsCollector {
@@ -199,6 +210,10 @@ impl MetricsCollector {
             region_right: 0,
             region_total: 0,
             latency_ms: Vec::new(),
+            counted_level: None,
+            level_right: 0,
+            level_near: 0,
+            level_total: 0,
         }
     }
 
@@ -243,6 +258,8 @@ impl MetricsCollector {
             detection_recall: ratio(self.true_pos, self.true_pos + self.false_neg),
             region_accuracy: ratio(self.region_right, self.region_total),
             localizer_latency: LatencyStats::of(&self.latency_ms),
+            level_agreement: ratio(self.level_right, self.level_total),
+            level_within_one: ratio(self.level_near, self.level_total),
         }
     }
 }
@@ -272,6 +289,15 @@ impl ScanObserver for MetricsCollector {
                     self.region_right += 1;
                 }
             }
+            // The truth's level is the visible process's where there is one.
+            if let (true, Some(l), Some(c)) =
+                (truth.sp_px.is_some(), truth.level, self.counted_level)
+            {
+                self.level_total += 1;
+                let off = (l.index() as i64 - c.index() as i64).abs();
+                self.level_right += usize::from(off == 0);
+                self.level_near += usize::from(off <= 1);
+            }
         }
         let Some((u, v)) = f.truth.and_then(|t| t.sp_px) else {
             return;
@@ -291,6 +317,7 @@ impl ScanObserver for MetricsCollector {
     }
 
     fn on_cycle(&mut self, r: &CycleRecord) {
+        self.counted_level = Some(r.level);
         let dt = self.last_t.map_or(0.0, |l| r.t - l);
         self.last_t = Some(r.t);
         if let Some(p) = r.force_peak_n {
@@ -451,6 +478,55 @@ mod tests {
         assert!((r.pck_2mm.unwrap() - 2.0 / 5.0).abs() < 1e-9);
         assert!((r.pck_5mm.unwrap() - 3.0 / 5.0).abs() < 1e-9);
         assert!((r.detection_recall.unwrap() - 4.0 / 5.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn level_agreement_over_frames_with_a_visible_process() {
+        use crate::hal::{ImagingSettings, UltrasoundFrame};
+        use crate::tracking::KalmanStep;
+        use crate::truth::FrameTruth;
+        let mut m = MetricsCollector::new(ProbeGeometry::default(), 2.0);
+        let arm = crate::hal::ArmState {
+            t: 0.0,
+            base_from_tcp: nalgebra::Isometry3::identity(),
+            tcp_twist_base: crate::hal::Twist::zero(),
+            joints: Default::default(),
+        };
+        let f = UltrasoundFrame::new(0.0, 4, 4, vec![0; 16], ImagingSettings::default()).unwrap();
+        let l = |n: &str| n.parse::<VertebraLevel>().unwrap();
+        // (counted, true, process visible): two right, one a level off, one two off,
+        // and a gap frame (nearest level) that does not count.
+        for (counted, truth, visible) in [
+            ("L5", "L5", true),
+            ("L5", "L4", true),
+            ("L3", "L3", true),
+            ("L3", "L1", true),
+            ("L3", "L2", false),
+        ] {
+            let mut c = record(1.0, ScanState::Scan, 15.0);
+            c.level = l(counted);
+            m.on_cycle(&c);
+            m.on_frame(&FrameRecord {
+                frame: &f,
+                detection: None,
+                track: KalmanStep {
+                    estimate_px: 320.0,
+                    variance_px2: 1.0,
+                    accepted: false,
+                },
+                state: ScanState::Scan,
+                arm: &arm,
+                heatmap: None,
+                truth: Some(FrameTruth {
+                    sp_px: visible.then_some((320.0, 100.0)),
+                    region: None,
+                    level: Some(l(truth)),
+                }),
+            });
+        }
+        let r = m.metrics();
+        assert_eq!(r.level_agreement, Some(0.5));
+        assert_eq!(r.level_within_one, Some(0.75));
     }
 
     #[test]

@@ -25,6 +25,11 @@ const PRIOR_FACTOR: f64 = 1.25;
 /// A cue counts as the next level up only when the probe has climbed at least
 /// `min_spacing`, and half the typical spacing where the prior is given, since the last
 /// counted one.
+///
+/// The scan starts over the sacrum, so the first passage is S1's only when it comes
+/// within that same gate of where the counter started; one that comes later is L5's (the
+/// sacrum under the start gave no passage: on the training cohort the learned network
+/// missed it on 9 of 30 scans, whose first passage came 22-46 mm up, seed 1601).
 #[derive(Clone, Debug)]
 pub struct LevelCounter {
     level: VertebraLevel,
@@ -35,6 +40,7 @@ pub struct LevelCounter {
     inside: bool,
     run: u32,
     seen_first: bool,
+    started_at: Option<f64>,
     last_count_at: f64,
     drop: Option<f64>,
     depths: VecDeque<f64>,
@@ -55,6 +61,7 @@ impl LevelCounter {
             inside: false,
             run: 0,
             seen_first: false,
+            started_at: None,
             last_count_at: f64::NEG_INFINITY,
             drop: None,
             depths: VecDeque::new(),
@@ -120,6 +127,7 @@ impl LevelCounter {
         depth: Option<f64>,
         climbed: f64,
     ) -> Option<VertebraLevel> {
+        let started_at = *self.started_at.get_or_insert(climbed);
         if self.seen_first
             && let Some(s) = self.typical_spacing()
             && climbed - self.last_count_at >= PRIOR_FACTOR * s
@@ -169,7 +177,12 @@ impl LevelCounter {
         if !self.seen_first {
             self.seen_first = true;
             self.last_count_at = climbed;
-            return None;
+            // Within the gate of the start: the level the scan started on. Beyond it:
+            // the start's level gave no passage, and this is the next one's.
+            if climbed - started_at < self.gate() {
+                return None;
+            }
+            return self.count(climbed);
         }
         if climbed - self.last_count_at < self.gate() {
             return None;
@@ -259,6 +272,27 @@ mod tests {
         }
         assert_eq!(c.level().index(), 3, "{:?}", c.level());
         assert_eq!(c.counted_by_prior(), 3);
+    }
+
+    #[test]
+    fn a_first_passage_far_above_the_start_is_the_next_level() {
+        let spacing = vec![0.035; 18];
+        // Unconfident for 30 mm from the start (S1 gave no passage), then a passage:
+        // more than half a spacing up, it is L5's.
+        let mut late = LevelCounter::new(VertebraLevel::S1, 0.5, 0.010).with_prior(spacing.clone());
+        let mut counted = Vec::new();
+        for k in 0..=80 {
+            let y = k as f64 * 0.0005;
+            counted.extend(late.observe(if y < 0.030 { 0.1 } else { 0.9 }, y));
+        }
+        assert_eq!(counted, [VertebraLevel::S1.above().unwrap()]);
+        // A passage 5 mm up is S1's own: nothing counted.
+        let mut early = LevelCounter::new(VertebraLevel::S1, 0.5, 0.010).with_prior(spacing);
+        for k in 0..=80 {
+            let y = k as f64 * 0.0005;
+            assert_eq!(early.observe(if y < 0.005 { 0.1 } else { 0.9 }, y), None);
+        }
+        assert_eq!(early.level(), VertebraLevel::S1);
     }
 
     #[test]

@@ -110,6 +110,9 @@ pub struct CurvatureSummary {
     /// Levels the length prior counted without a cue, median and most over completed
     /// scans.
     pub levels_by_prior: (u32, u32),
+    /// Over completed scans, the share of climb frames with a spinous process where the
+    /// counted level was its true level: median, 5th percentile and lowest.
+    pub level_agreement: Option<[f64; 3]>,
     /// Least-squares slope of the true SPA (measuring code) on Cobb, through the origin.
     pub spa_over_cobb_slope: Option<f64>,
     /// The same for the measured SPA.
@@ -178,6 +181,14 @@ pub fn summarise(curves: &[CurveRow], patients: &[PatientRow]) -> CurvatureSumma
                 v.get(v.len() / 2).copied().unwrap_or(0),
                 v.last().copied().unwrap_or(0),
             )
+        },
+        level_agreement: {
+            let mut v: Vec<f64> = completed.iter().filter_map(|p| p.level_agreement).collect();
+            v.sort_by(f64::total_cmp);
+            quantile(&v, 0.5)
+                .zip(quantile(&v, 0.05))
+                .zip(v.first().copied())
+                .map(|((m, p5), lo)| [m, p5, lo])
         },
         spa_over_cobb_slope: slope_through_origin(
             done.iter()
@@ -285,6 +296,15 @@ pub fn markdown(curves: &[CurveRow], s: &CurvatureSummary) -> String {
         "Of the 17 levels above S1, the length prior counted a median of {} and at most {} per scan where no cue (gap, depth drop) came.\n",
         s.levels_by_prior.0, s.levels_by_prior.1
     );
+    if let Some([m, p5, lo]) = s.level_agreement {
+        let _ = writeln!(
+            md,
+            "Along the climb (not only at the top), the counted level was the true level of the spinous process in the image on a median {:.0} % of such frames per completed scan (5th percentile {:.0} %, lowest {:.0} %): the curve ends named below are as counted, and can be a level or more off where this is low.\n",
+            100.0 * m,
+            100.0 * p5,
+            100.0 * lo
+        );
+    }
     let _ = writeln!(
         md,
         "SPA against Cobb: the true SPA is {} times Cobb (least squares through the origin; measured: {}), and smaller than Cobb on {} of {} curves of 10 deg or more (axial rotation turns the processes toward the concave side and flattens their path).\n",
@@ -373,6 +393,47 @@ mod tests {
             lamina_looked_for: looked,
             lamina_deg: lamina,
         }
+    }
+
+    fn patient(name: &str, completed: bool, agreement: Option<f64>) -> PatientRow {
+        PatientRow {
+            name: name.into(),
+            severity: crate::cohort::Severity::of_cobb(30.0),
+            cobb_max_deg: 30.0,
+            completed,
+            abort: None,
+            f_crit_abort: false,
+            deviation_mean_abs_mm: Some(0.5),
+            force_rms_error_n: Some(0.3),
+            force_max_n: Some(16.0),
+            steps_over_f_crit: 0,
+            contact_lost_s: 0.0,
+            spa_error_abs_max_deg: None,
+            spa_missed: 0,
+            levels_counted: Some(spinetwin_core::anatomy::VertebraLevel::T1),
+            levels_by_prior: Some(2),
+            top_level_truth: Some(spinetwin_core::anatomy::VertebraLevel::T1),
+            level_agreement: agreement,
+            reached_top: completed,
+            sim_time_s: 100.0,
+            wall_time_s: 10.0,
+            curves: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn level_agreement_is_summarised_over_completed_scans() {
+        let patients = [
+            patient("a", true, Some(0.9)),
+            patient("b", true, Some(0.3)),
+            patient("c", true, Some(0.6)),
+            // An incomplete scan's agreement is not among them.
+            patient("d", false, Some(0.0)),
+        ];
+        let s = summarise(&[], &patients);
+        assert_eq!(s.level_agreement, Some([0.6, 0.3, 0.3]));
+        assert!(markdown(&[], &s).contains("on a median 60 % of such frames"));
+        assert_eq!(summarise(&[], &[]).level_agreement, None);
     }
 
     #[test]

@@ -55,6 +55,10 @@ pub struct PatientRow {
     pub levels_by_prior: Option<u32>,
     /// The true level under the probe at the end.
     pub top_level_truth: Option<VertebraLevel>,
+    /// Of the climb frames with a spinous process in the image, the share where the
+    /// counted level was that process's true level.
+    #[serde(default)]
+    pub level_agreement: Option<f64>,
     /// The true level at the end is within one level of the scan's top.
     pub reached_top: bool,
     /// Simulated scan time (s).
@@ -110,6 +114,7 @@ impl PatientRow {
             levels_counted: rep.levels_counted,
             levels_by_prior: rep.levels_counted_by_prior,
             top_level_truth: rep.top_level_truth,
+            level_agreement: rep.metrics.level_agreement,
             reached_top,
             sim_time_s: rep.sim_time_s,
             wall_time_s: rep.wall_time_s,
@@ -142,6 +147,7 @@ impl PatientRow {
             levels_counted: None,
             levels_by_prior: None,
             top_level_truth: None,
+            level_agreement: None,
             reached_top: false,
             sim_time_s: 0.0,
             wall_time_s: 0.0,
