@@ -14,7 +14,9 @@ use crate::probe::ProbeGeometry;
 use crate::procedure::{
     AbortReason, Procedure, ProcedureInput, ProcedureLimits, ScanState, Transition,
 };
-use crate::tracking::{FrameTrack, Kalman1d, KalmanStep, LevelCounter, PathHeading};
+use crate::tracking::{
+    FrameTrack, Kalman1d, KalmanStep, LevelCounter, PathHeading, SPINE_DEPTH_M, SpineArc,
+};
 use nalgebra::{Isometry3, Vector3};
 use serde::Serialize;
 
@@ -128,6 +130,8 @@ pub struct ScanController {
     last_position_init: Vector3<f64>,
     last_position_base: Option<Vector3<f64>>,
     climbed: f64,
+    /// The climb along the vertebral bodies, where the level counter works.
+    spine_arc: SpineArc,
     last_seen_climbed: f64,
 }
 
@@ -242,6 +246,7 @@ impl ScanController {
             last_position_init: Vector3::zeros(),
             last_position_base: None,
             climbed: 0.0,
+            spine_arc: SpineArc::new(SPINE_DEPTH_M),
             last_seen_climbed: 0.0,
         }
     }
@@ -297,7 +302,11 @@ impl ScanController {
         let init_from_tcp = self.init_from_tcp(arm);
         let confidence = detection.map_or(0.0, |d| d.confidence);
         let depth = detection.map(|d| self.geometry.tcp_from_image(d.u_px, d.v_px).z);
-        self.levels.observe_depth(confidence, depth, self.climbed);
+        let region = detection
+            .and_then(|d| d.region)
+            .and_then(|p| p.argmax().0.region());
+        self.levels
+            .observe_frame(confidence, depth, region, self.spine_arc.arc());
         match detection.and_then(|d| d.region) {
             Some(p) => {
                 let (class, prob) = p.argmax();
@@ -429,12 +438,16 @@ impl ScanController {
         self.last_position_init = position_init;
         let position_base = arm.base_from_tcp.translation.vector;
         if non_finite != Some(DeviceKind::Arm) {
-            if let Some(prev) = self.last_position_base
-                && self.procedure.state() == ScanState::Scan
-            {
-                self.climbed +=
-                    (position_base - prev).dot(&(arm.base_from_tcp.rotation * Vector3::y()));
-            }
+            let climbing = self.procedure.state() == ScanState::Scan;
+            let step = match self.last_position_base {
+                Some(prev) if climbing => {
+                    (position_base - prev).dot(&(arm.base_from_tcp.rotation * Vector3::y()))
+                }
+                _ => 0.0,
+            };
+            self.climbed += step;
+            self.spine_arc
+                .update(&arm.base_from_tcp.rotation, step, climbing);
             self.last_position_base = Some(position_base);
         }
         (position_init, init_from_tcp)

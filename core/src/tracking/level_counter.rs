@@ -1,4 +1,4 @@
-use crate::anatomy::VertebraLevel;
+use crate::anatomy::{SpineRegion, VertebraLevel};
 use std::collections::VecDeque;
 
 /// Frames whose median depth is compared: a misread lasting up to two frames is not a tip.
@@ -6,6 +6,9 @@ const DEPTH_WINDOW: usize = 5;
 /// Typical spacings without a cue after which the prior counts a level (chosen on the
 /// training cohort from 1.15-2.0).
 const PRIOR_FACTOR: f64 = 1.25;
+/// Confident frames in a row of one region for that region's first level to be set
+/// (chosen on the training cohort, seed 1601, from 3-25).
+const ANCHOR_FRAMES: u32 = 12;
 
 /// Counts vertebrae as the probe climbs, starting at S1, from three cues:
 ///
@@ -25,6 +28,11 @@ const PRIOR_FACTOR: f64 = 1.25;
 /// A cue counts as the next level up only when the probe has climbed at least
 /// `min_spacing`, and half the typical spacing where the prior is given, since the last
 /// counted one.
+///
+/// **Region anchors** ([`LevelCounter::observe_frame`]). A count that went wrong once
+/// would stay wrong to the top; where the region head says the process in the image is
+/// lumbar (or thoracic) for 12 confident frames in a row for the first time, the level
+/// is set to L5 (or T12), the region's first, whatever was counted before.
 ///
 /// The scan starts over the sacrum, so the first passage is S1's only when it comes
 /// within that same gate of where the counter started; one that comes later is L5's (the
@@ -47,6 +55,11 @@ pub struct LevelCounter {
     deepest: f64,
     spacing: Option<Vec<f64>>,
     by_prior: u32,
+    /// The region of the current run of confident frames and its length.
+    region_run: Option<(SpineRegion, u32)>,
+    anchored_lumbar: bool,
+    anchored_thoracic: bool,
+    by_anchor: u32,
 }
 
 impl LevelCounter {
@@ -68,6 +81,10 @@ impl LevelCounter {
             deepest: f64::NEG_INFINITY,
             spacing: None,
             by_prior: 0,
+            region_run: None,
+            anchored_lumbar: false,
+            anchored_thoracic: false,
+            by_anchor: 0,
         }
     }
 
@@ -94,6 +111,48 @@ impl LevelCounter {
         self.by_prior
     }
 
+    /// Times a region anchor changed the counted level (0, 1 or 2).
+    pub fn corrected_by_region(&self) -> u32 {
+        self.by_anchor
+    }
+
+    /// The region anchor: the first run of [`ANCHOR_FRAMES`] confident frames of the
+    /// lumbar (thoracic) region sets L5 (T12).
+    fn anchor(&mut self, confident: bool, region: Option<SpineRegion>, at: f64) -> bool {
+        let region = region.filter(|_| confident);
+        self.region_run = match (region, self.region_run) {
+            (Some(r), Some((q, n))) if r == q => Some((r, n + 1)),
+            (Some(r), _) => Some((r, 1)),
+            (None, _) => None,
+        };
+        let Some((r, n)) = self.region_run else {
+            return false;
+        };
+        if n < ANCHOR_FRAMES {
+            return false;
+        }
+        let (done, first) = match r {
+            SpineRegion::Sacrum => return false,
+            SpineRegion::Lumbar => (&mut self.anchored_lumbar, VertebraLevel::S1.above()),
+            SpineRegion::Thoracic => (&mut self.anchored_thoracic, Some(VertebraLevel::T12)),
+        };
+        if *done {
+            return false;
+        }
+        *done = true;
+        let Some(first) = first else { return false };
+        self.seen_first = true;
+        if self.level == first {
+            return false;
+        }
+        self.level = first;
+        self.last_count_at = at;
+        self.by_anchor += 1;
+        self.depths.clear();
+        self.deepest = f64::NEG_INFINITY;
+        true
+    }
+
     fn typical_spacing(&self) -> Option<f64> {
         self.spacing
             .as_ref()
@@ -113,8 +172,9 @@ impl LevelCounter {
         Some(self.level)
     }
 
-    /// One frame: the detection confidence and the climbed distance (m). Returns the new
-    /// level when this frame counted one.
+    /// One frame: the detection confidence and the climbed distance (m; the controller
+    /// gives the arc along the vertebral bodies, [`crate::tracking::SpineArc`], where the
+    /// typical spacings lie). Returns the new level when this frame counted one.
     pub fn observe(&mut self, confidence: f64, climbed: f64) -> Option<VertebraLevel> {
         self.observe_depth(confidence, None, climbed)
     }
@@ -125,6 +185,18 @@ impl LevelCounter {
         &mut self,
         confidence: f64,
         depth: Option<f64>,
+        climbed: f64,
+    ) -> Option<VertebraLevel> {
+        self.observe_frame(confidence, depth, None, climbed)
+    }
+
+    /// One frame with the detected depth and the region head's most probable region
+    /// (`None` for a gap or without a region head).
+    pub fn observe_frame(
+        &mut self,
+        confidence: f64,
+        depth: Option<f64>,
+        region: Option<SpineRegion>,
         climbed: f64,
     ) -> Option<VertebraLevel> {
         let started_at = *self.started_at.get_or_insert(climbed);
@@ -138,6 +210,9 @@ impl LevelCounter {
             return self.count(climbed);
         }
         let confident = confidence > self.threshold;
+        if self.anchor(confident, region, climbed) {
+            return Some(self.level);
+        }
         if let (true, Some(d), Some(drop)) = (confident && self.inside, depth, self.drop) {
             self.depths.push_back(d);
             if self.depths.len() > DEPTH_WINDOW {
@@ -293,6 +368,49 @@ mod tests {
             assert_eq!(early.observe(if y < 0.005 { 0.1 } else { 0.9 }, y), None);
         }
         assert_eq!(early.level(), VertebraLevel::S1);
+    }
+
+    #[test]
+    fn the_first_long_run_of_a_region_sets_its_first_level() {
+        use SpineRegion::{Lumbar, Sacrum, Thoracic};
+        let mut c = LevelCounter::new(VertebraLevel::S1, 0.5, 0.010);
+        let mut y = 0.0;
+        let mut feed = |c: &mut LevelCounter, frames: &[(f64, Option<SpineRegion>)]| {
+            let mut set = None;
+            for &(conf, region) in frames {
+                y += 0.0005;
+                set = set.or(c.observe_frame(conf, None, region, y));
+            }
+            set
+        };
+        let run = |n: usize, conf: f64, r: Option<SpineRegion>| vec![(conf, r); n];
+        // S1's passage at the start, a gap, then L5's (lumbar): the passage counts L5 and
+        // the lumbar anchor agrees.
+        feed(&mut c, &run(20, 0.9, Some(Sacrum)));
+        feed(&mut c, &run(40, 0.1, None));
+        feed(&mut c, &run(20, 0.9, Some(Lumbar)));
+        assert_eq!(c.level(), VertebraLevel::S1.above().unwrap());
+        assert_eq!(c.corrected_by_region(), 0);
+        // A gap, then the first thoracic process: its passage counts one level (L4),
+        // eleven thoracic frames and one unconfident frame do not anchor...
+        feed(&mut c, &run(40, 0.1, None));
+        let mut frames = run(11, 0.9, Some(Thoracic));
+        frames.push((0.1, None));
+        feed(&mut c, &frames);
+        let l4 = c.level();
+        assert_eq!(l4.index(), 2);
+        // ...twelve in a row set T12, whatever was counted.
+        assert_eq!(
+            feed(&mut c, &run(12, 0.9, Some(Thoracic))),
+            Some(VertebraLevel::T12)
+        );
+        assert_eq!(c.corrected_by_region(), 1);
+        // Only the first run anchors: the next passage counts T11 and a long thoracic run
+        // after it leaves T11.
+        feed(&mut c, &run(40, 0.1, None));
+        feed(&mut c, &run(30, 0.9, Some(Thoracic)));
+        assert_eq!(c.level(), "T11".parse().unwrap());
+        assert_eq!(c.corrected_by_region(), 1);
     }
 
     #[test]

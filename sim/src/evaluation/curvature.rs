@@ -113,6 +113,8 @@ pub struct CurvatureSummary {
     /// Over completed scans, the share of climb frames with a spinous process where the
     /// counted level was its true level: median, 5th percentile and lowest.
     pub level_agreement: Option<[f64; 3]>,
+    /// The same within one level.
+    pub level_within_one: Option<[f64; 3]>,
     /// Least-squares slope of the true SPA (measuring code) on Cobb, through the origin.
     pub spa_over_cobb_slope: Option<f64>,
     /// The same for the measured SPA.
@@ -135,6 +137,16 @@ pub struct CurvatureSummary {
 fn quantile(sorted: &[f64], p: f64) -> Option<f64> {
     (!sorted.is_empty())
         .then(|| sorted[((p * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1])
+}
+
+/// Median, 5th percentile and lowest of a sample (shares, where low is bad).
+fn low_tail(values: impl Iterator<Item = f64>) -> Option<[f64; 3]> {
+    let mut v: Vec<f64> = values.collect();
+    v.sort_by(f64::total_cmp);
+    quantile(&v, 0.5)
+        .zip(quantile(&v, 0.05))
+        .zip(v.first().copied())
+        .map(|((m, p5), lo)| [m, p5, lo])
 }
 
 fn slope_through_origin(pairs: impl Iterator<Item = (f64, f64)>) -> Option<f64> {
@@ -182,14 +194,8 @@ pub fn summarise(curves: &[CurveRow], patients: &[PatientRow]) -> CurvatureSumma
                 v.last().copied().unwrap_or(0),
             )
         },
-        level_agreement: {
-            let mut v: Vec<f64> = completed.iter().filter_map(|p| p.level_agreement).collect();
-            v.sort_by(f64::total_cmp);
-            quantile(&v, 0.5)
-                .zip(quantile(&v, 0.05))
-                .zip(v.first().copied())
-                .map(|((m, p5), lo)| [m, p5, lo])
-        },
+        level_agreement: low_tail(completed.iter().filter_map(|p| p.level_agreement)),
+        level_within_one: low_tail(completed.iter().filter_map(|p| p.level_within_one)),
         spa_over_cobb_slope: slope_through_origin(
             done.iter()
                 .filter_map(|c| c.spa_truth_deg.map(|s| (c.cobb_deg, s))),
@@ -296,13 +302,16 @@ pub fn markdown(curves: &[CurveRow], s: &CurvatureSummary) -> String {
         "Of the 17 levels above S1, the length prior counted a median of {} and at most {} per scan where no cue (gap, depth drop) came.\n",
         s.levels_by_prior.0, s.levels_by_prior.1
     );
-    if let Some([m, p5, lo]) = s.level_agreement {
+    if let (Some([m, p5, lo]), Some([m1, p51, lo1])) = (s.level_agreement, s.level_within_one) {
         let _ = writeln!(
             md,
-            "Along the climb (not only at the top), the counted level was the true level of the spinous process in the image on a median {:.0} % of such frames per completed scan (5th percentile {:.0} %, lowest {:.0} %): the curve ends named below are as counted, and can be a level or more off where this is low.\n",
+            "Along the climb (not only at the top), the counted level was the true level of the spinous process in the image on a median {:.0} % of such frames per completed scan (5th percentile {:.0} %, lowest {:.0} %), within one level on a median {:.0} % (5th percentile {:.0} %, lowest {:.0} %): the curve ends named below are as counted, and can be a level off where the first figure is low.\n",
             100.0 * m,
             100.0 * p5,
-            100.0 * lo
+            100.0 * lo,
+            100.0 * m1,
+            100.0 * p51,
+            100.0 * lo1
         );
     }
     let _ = writeln!(
@@ -396,6 +405,7 @@ mod tests {
     }
 
     fn patient(name: &str, completed: bool, agreement: Option<f64>) -> PatientRow {
+        let within = agreement.map(|a| (a + 0.1).min(1.0));
         PatientRow {
             name: name.into(),
             severity: crate::cohort::Severity::of_cobb(30.0),
@@ -414,6 +424,7 @@ mod tests {
             levels_by_prior: Some(2),
             top_level_truth: Some(spinetwin_core::anatomy::VertebraLevel::T1),
             level_agreement: agreement,
+            level_within_one: within,
             reached_top: completed,
             sim_time_s: 100.0,
             wall_time_s: 10.0,
@@ -432,7 +443,14 @@ mod tests {
         ];
         let s = summarise(&[], &patients);
         assert_eq!(s.level_agreement, Some([0.6, 0.3, 0.3]));
-        assert!(markdown(&[], &s).contains("on a median 60 % of such frames"));
+        let w = s.level_within_one.expect("within one");
+        assert!(
+            (w[0] - 0.7).abs() < 1e-12 && (w[2] - 0.4).abs() < 1e-12,
+            "{w:?}"
+        );
+        let md = markdown(&[], &s);
+        assert!(md.contains("on a median 60 % of such frames"), "{md}");
+        assert!(md.contains("within one level on a median 70 %"), "{md}");
         assert_eq!(summarise(&[], &[]).level_agreement, None);
     }
 

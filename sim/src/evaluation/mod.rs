@@ -59,6 +59,9 @@ pub struct PatientRow {
     /// counted level was that process's true level.
     #[serde(default)]
     pub level_agreement: Option<f64>,
+    /// The same within one level.
+    #[serde(default)]
+    pub level_within_one: Option<f64>,
     /// The true level at the end is within one level of the scan's top.
     pub reached_top: bool,
     /// Simulated scan time (s).
@@ -115,6 +118,7 @@ impl PatientRow {
             levels_by_prior: rep.levels_counted_by_prior,
             top_level_truth: rep.top_level_truth,
             level_agreement: rep.metrics.level_agreement,
+            level_within_one: rep.metrics.level_within_one,
             reached_top,
             sim_time_s: rep.sim_time_s,
             wall_time_s: rep.wall_time_s,
@@ -148,6 +152,7 @@ impl PatientRow {
             levels_by_prior: None,
             top_level_truth: None,
             level_agreement: None,
+            level_within_one: None,
             reached_top: false,
             sim_time_s: 0.0,
             wall_time_s: 0.0,
