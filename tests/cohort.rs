@@ -72,15 +72,26 @@ fn the_default_settings_hold_on_a_cohort_they_were_not_tuned_on() {
         );
         assert!(r.contact_lost_s == 0.0, "{}: contact lost", r.name);
         // Reached the top by the truth under the probe at the end, not by the climbed
-        // length (whose table also built the spine). The perception's count is printed
-        // above: it falls short (it misses passages where the thoracic processes overlap
-        // without gaps), so it does not finish the scan and is not a pass criterion.
+        // length (whose table also built the spine).
         assert!(
             r.reached_top,
             "{}: ended at {:?}",
             r.name, r.top_level_truth
         );
-        assert!(r.levels_counted.is_some(), "{}: nothing counted", r.name);
+        // The perception's count along the climb, against the true level of the process
+        // in the image (the curve ends are named by it): measured 75-96 % right and at
+        // least 99 % within one level on every scan of this cohort (with the count on the
+        // skin's arc and without region anchors, the validation cohort's median was 47 %
+        // and its lowest 1 %: one level off for most of the climb).
+        let right = r.level_agreement.unwrap();
+        let near = r.level_within_one.unwrap();
+        assert!(
+            right >= 0.6 && near >= 0.95,
+            "{}: counted level right on {:.0} %, within one on {:.0} % of frames",
+            r.name,
+            100.0 * right,
+            100.0 * near
+        );
         let rms = r.force_rms_error_n.unwrap();
         assert!(rms <= 1.5, "{}: force RMS error {rms:.2} N", r.name);
         let bound = match r.severity {
@@ -96,6 +107,15 @@ fn the_default_settings_hold_on_a_cohort_they_were_not_tuned_on() {
             r.name
         );
     }
+    // The count at the top (it does not finish the scan: the length prior does).
+    let top_right = rows
+        .iter()
+        .filter(|r| r.levels_counted.is_some() && r.levels_counted == r.top_level_truth)
+        .count();
+    assert!(
+        top_right >= 8,
+        "counted top = true top on {top_right} of {PATIENTS}"
+    );
     let mut rms: Vec<f64> = rows.iter().filter_map(|r| r.force_rms_error_n).collect();
     rms.sort_by(f64::total_cmp);
     assert!(rms[rms.len() / 2] <= 0.8, "force RMS error median {rms:?}");

@@ -159,8 +159,10 @@ pub struct ScanReport {
     /// The level the scan reached: where the climbed length lies on the typical spine of
     /// the patient's height (the same prior that finishes the scan).
     pub top_level_reached: Option<VertebraLevel>,
-    /// The level the perception counted to (passages of spinous processes and gaps);
-    /// it undercounts where the thoracic processes overlap without gaps.
+    /// The level the perception counted to (passages of spinous processes, depth drops,
+    /// the length prior and region anchors, along the arc of the vertebral bodies; see
+    /// [`crate::tracking::LevelCounter`]); how well it follows the true level along the
+    /// climb is `metrics.level_agreement`.
     pub levels_counted: Option<VertebraLevel>,
     /// Of the counted levels, those the length prior counted where no cue (gap, depth
     /// drop) came for 1.25 typical spacings.
