@@ -88,6 +88,17 @@ fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
                 r.top_level_truth.map_or("-".into(), |l| l.to_string())
             ),
         ),
+        (
+            "counted level along the climb (truth)",
+            match (r.metrics.level_agreement, r.metrics.level_within_one) {
+                (Some(a), Some(b)) => format!(
+                    "right on {:.0} % of frames with a process, within one level on {:.0} %",
+                    100.0 * a,
+                    100.0 * b
+                ),
+                _ => "-".into(),
+            },
+        ),
         ("frames", r.frames.to_string()),
         (
             "deviation from centre (truth)",
