@@ -55,6 +55,8 @@ pub struct CycleRecord {
     pub level: VertebraLevel,
     /// Of the levels counted so far, those the length prior counted without a cue.
     pub levels_by_prior: u32,
+    /// Times a region anchor set the count (see [`LevelCounter`]).
+    pub levels_by_anchor: u32,
     /// Commanded TCP twist (zero when stopping).
     pub command_tcp: Twist,
     /// Which force limit applied.
@@ -370,6 +372,7 @@ impl ScanController {
             region: self.schedule.active(),
             level: self.levels.level(),
             levels_by_prior: self.levels.counted_by_prior(),
+            levels_by_anchor: self.levels.corrected_by_region(),
             command_tcp: twist,
             force_limit,
             estimate_px: self.track.kalman().estimate(),

@@ -379,6 +379,7 @@ mod tests {
             region: crate::anatomy::SpineRegion::Lumbar,
             level: crate::anatomy::VertebraLevel::S1,
             levels_by_prior: 0,
+            levels_by_anchor: 0,
             command_tcp: crate::hal::Twist::zero(),
             force_limit: None,
             estimate_px: 320.0,

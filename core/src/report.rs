@@ -167,6 +167,9 @@ pub struct ScanReport {
     /// Of the counted levels, those the length prior counted where no cue (gap, depth
     /// drop) came for 1.25 typical spacings.
     pub levels_counted_by_prior: Option<u32>,
+    /// Times a region anchor (the first long run of lumbar or thoracic frames) set the
+    /// count to L5 or T12, changing it.
+    pub levels_set_by_anchor: Option<u32>,
     /// The level under the probe at the end, from ground truth.
     pub top_level_truth: Option<VertebraLevel>,
     /// Localization error of the detections against truth (mm), mean over the climb
@@ -212,6 +215,8 @@ pub struct ReportContext {
     pub levels_counted: Option<VertebraLevel>,
     /// Of the counted levels, those the length prior counted without a cue.
     pub levels_counted_by_prior: Option<u32>,
+    /// Times a region anchor changed the count.
+    pub levels_set_by_anchor: Option<u32>,
     /// True level at the end.
     pub top_level_truth: Option<VertebraLevel>,
     /// Ground truth.
@@ -257,6 +262,7 @@ impl ScanReport {
             top_level_reached: ctx.top_level_reached,
             levels_counted: ctx.levels_counted,
             levels_counted_by_prior: ctx.levels_counted_by_prior,
+            levels_set_by_anchor: ctx.levels_set_by_anchor,
             top_level_truth: ctx.top_level_truth,
             localization_error_mean_mm: metrics.localization_error_mm.map(|s| s.mean),
             pck_2mm: metrics.pck_2mm,

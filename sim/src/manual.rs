@@ -358,6 +358,7 @@ impl Pilot for Sonographer {
             region: level.region(),
             level,
             levels_by_prior: 0,
+            levels_by_anchor: 0,
             command_tcp: twist_tcp,
             force_limit: None,
             estimate_px: self.track.kalman().estimate(),

@@ -91,6 +91,7 @@ impl SimScanResult {
 struct Levels {
     counted: Option<VertebraLevel>,
     by_prior: u32,
+    by_anchor: u32,
     truth: Option<VertebraLevel>,
     climbed: f64,
 }
@@ -104,6 +105,7 @@ impl ScanObserver for Levels {
     fn on_cycle(&mut self, r: &CycleRecord) {
         self.counted = Some(r.level);
         self.by_prior = r.levels_by_prior;
+        self.by_anchor = r.levels_by_anchor;
         self.climbed = self.climbed.max(r.scanned_length);
     }
 }
@@ -483,6 +485,7 @@ pub(crate) fn run_on_rig(
         top_level_reached: Some(typical_level_at(levels.climbed, scenario.patient.height_m)),
         levels_counted: levels.counted,
         levels_counted_by_prior: levels.counted.map(|_| levels.by_prior),
+        levels_set_by_anchor: levels.counted.map(|_| levels.by_anchor),
         top_level_truth: levels.truth,
         truth: Some(truth),
         measured: Some(measured),

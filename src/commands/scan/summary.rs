@@ -58,6 +58,22 @@ fn wall_per_frame(r: &ScanReport) -> String {
 }
 
 /// The summary table's rows.
+/// " (2 by the length prior, 1 set by a region anchor)", the parts that are not zero.
+fn count_notes(by_prior: Option<u32>, by_anchor: Option<u32>) -> String {
+    let mut parts = Vec::new();
+    if let Some(n) = by_prior.filter(|n| *n > 0) {
+        parts.push(format!("{n} by the length prior"));
+    }
+    if let Some(n) = by_anchor.filter(|n| *n > 0) {
+        parts.push(format!("{n} set by a region anchor"));
+    }
+    if parts.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", parts.join(", "))
+    }
+}
+
 fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
     vec![
         ("completed", r.completed.to_string()),
@@ -82,9 +98,7 @@ fn summary_rows(r: &ScanReport) -> Vec<(&'static str, String)> {
                 "{} / {}{} / {}",
                 r.top_level_reached.map_or("-".into(), |l| l.to_string()),
                 r.levels_counted.map_or("-".into(), |l| l.to_string()),
-                r.levels_counted_by_prior
-                    .filter(|n| *n > 0)
-                    .map_or(String::new(), |n| format!(" ({n} by the length prior)")),
+                count_notes(r.levels_counted_by_prior, r.levels_set_by_anchor),
                 r.top_level_truth.map_or("-".into(), |l| l.to_string())
             ),
         ),
@@ -213,4 +227,20 @@ pub fn write_report(path: &Path, json: &serde_json::Value) -> Result<()> {
     super::outputs::write_atomic(path, text.as_bytes())?;
     outln!("  report written to {}", path.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::count_notes;
+
+    #[test]
+    fn count_notes_name_only_what_happened() {
+        assert_eq!(count_notes(Some(0), Some(0)), "");
+        assert_eq!(count_notes(None, None), "");
+        assert_eq!(count_notes(Some(2), Some(0)), " (2 by the length prior)");
+        assert_eq!(
+            count_notes(Some(1), Some(1)),
+            " (1 by the length prior, 1 set by a region anchor)"
+        );
+    }
 }
