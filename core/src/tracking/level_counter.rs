@@ -10,7 +10,7 @@ const PRIOR_FACTOR: f64 = 1.25;
 /// (chosen on the training cohort, seed 1601, from 3-25).
 const ANCHOR_FRAMES: u32 = 12;
 
-/// Counts vertebrae as the probe climbs, starting at S1, from three cues:
+/// Counts vertebrae as the probe climbs, starting at S1, from three cues and two anchors:
 ///
 /// - **Passages.** Confident detections (a spinous process in the image) after a gap: a
 ///   passage starts after `frames_in` confident frames in a row and ends after
