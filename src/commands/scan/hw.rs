@@ -50,6 +50,23 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<bool> {
         );
     }
     let mut localizer = localizer_arg::network(args.model.as_deref(), &scenario)?;
+    // The viewer stream, the OpenIGTLink server and the recording open before the rig
+    // connects: once the control program runs, its watchdog stops the arm when commands
+    // pause, and nothing slow may sit between the preflight and the first cycle.
+    let geometry = ProbeGeometry::from(&scenario.probe);
+    let mut outlets = crate::outlets::Outlets::open(args, geometry, None, true)?;
+    let recorder = open_recorder(
+        args,
+        &toml::to_string(&scenario).context("the scenario as TOML")?,
+    )?
+    // A rig that requires its recording stops the scan when the recording fails.
+    .map(|r| {
+        if rig.recording.required {
+            r.required()
+        } else {
+            r
+        }
+    });
     outln!("connecting to rig `{}` ({})", rig.name, rig_path.display());
     let mut hw = HwRig::connect(&rig, WallClock::new())
         .context("connecting to the rig; nothing was moved")?;
@@ -100,20 +117,6 @@ pub fn run(args: &ScanArgs, mut scenario: Scenario) -> Result<bool> {
             );
         }
     }
-    let geometry = ProbeGeometry::from(&scenario.probe);
-    let mut outlets = crate::outlets::Outlets::open(args, geometry, None, true)?;
-    let recorder = open_recorder(
-        args,
-        &toml::to_string(&scenario).context("the scenario as TOML")?,
-    )?
-    // A rig that requires its recording stops the scan when the recording fails.
-    .map(|r| {
-        if rig.recording.required {
-            r.required()
-        } else {
-            r
-        }
-    });
     let mut clock = hw.clock;
     let wall = Instant::now();
     let session = {
