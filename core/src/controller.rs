@@ -304,14 +304,15 @@ impl ScanController {
         let init_from_tcp = self.init_from_tcp(arm);
         let confidence = detection.map_or(0.0, |d| d.confidence);
         let depth = detection.map(|d| self.geometry.tcp_from_image(d.u_px, d.v_px).z);
-        let region = detection
-            .and_then(|d| d.region)
-            .and_then(|p| p.argmax().0.region());
-        self.levels
-            .observe_frame(confidence, depth, region, self.spine_arc.arc());
-        match detection.and_then(|d| d.region) {
-            Some(p) => {
-                let (class, prob) = p.argmax();
+        let region_class = detection.and_then(|d| d.region).map(|p| p.argmax());
+        self.levels.observe_frame(
+            confidence,
+            depth,
+            region_class.and_then(|(class, _)| class.region()),
+            self.spine_arc.arc(),
+        );
+        match region_class {
+            Some((class, prob)) => {
                 self.schedule.observe(class.region(), prob);
             }
             None => {
@@ -372,7 +373,7 @@ impl ScanController {
             region: self.schedule.active(),
             level: self.levels.level(),
             levels_by_prior: self.levels.counted_by_prior(),
-            levels_by_anchor: self.levels.corrected_by_region(),
+            levels_by_anchor: self.levels.set_by_anchor(),
             command_tcp: twist,
             force_limit,
             estimate_px: self.track.kalman().estimate(),

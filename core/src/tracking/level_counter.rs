@@ -112,7 +112,7 @@ impl LevelCounter {
     }
 
     /// Times a region anchor changed the counted level (0, 1 or 2).
-    pub fn corrected_by_region(&self) -> u32 {
+    pub fn set_by_anchor(&self) -> u32 {
         self.by_anchor
     }
 
@@ -390,7 +390,7 @@ mod tests {
         feed(&mut c, &run(40, 0.1, None));
         feed(&mut c, &run(20, 0.9, Some(Lumbar)));
         assert_eq!(c.level(), VertebraLevel::S1.above().unwrap());
-        assert_eq!(c.corrected_by_region(), 0);
+        assert_eq!(c.set_by_anchor(), 0);
         // A gap, then the first thoracic process: its passage counts one level (L4),
         // eleven thoracic frames and one unconfident frame do not anchor...
         feed(&mut c, &run(40, 0.1, None));
@@ -404,13 +404,13 @@ mod tests {
             feed(&mut c, &run(12, 0.9, Some(Thoracic))),
             Some(VertebraLevel::T12)
         );
-        assert_eq!(c.corrected_by_region(), 1);
+        assert_eq!(c.set_by_anchor(), 1);
         // Only the first run anchors: the next passage counts T11 and a long thoracic run
         // after it leaves T11.
         feed(&mut c, &run(40, 0.1, None));
         feed(&mut c, &run(30, 0.9, Some(Thoracic)));
         assert_eq!(c.level(), "T11".parse().unwrap());
-        assert_eq!(c.corrected_by_region(), 1);
+        assert_eq!(c.set_by_anchor(), 1);
     }
 
     #[test]

@@ -39,13 +39,13 @@ impl SpineArc {
     /// since the last one (m; zero outside the climb). The pitch turned counts only
     /// where `climbing`.
     pub fn update(&mut self, base_from_tcp: &UnitQuaternion<f64>, step_m: f64, climbing: bool) {
-        if climbing && let Some(last) = self.last_rotation {
+        if climbing {
             // Rotation about the probe's lateral axis (TCP x): +y toward +z (into the
             // patient) is positive.
-            let pitch = (last.inverse() * base_from_tcp).scaled_axis().x;
+            let pitch = self
+                .last_rotation
+                .map_or(0.0, |last| (last.inverse() * base_from_tcp).scaled_axis().x);
             self.arc += step_m - self.depth_m * pitch;
-        } else if climbing {
-            self.arc += step_m;
         }
         self.last_rotation = Some(*base_from_tcp);
     }
