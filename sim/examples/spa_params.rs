@@ -14,15 +14,18 @@ use spinetwin_sim::scan::{measure_curvature, run_sim_scan};
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     // SPA_DENSE measures on the dense path instead of the tips found on it.
-    // TIPS=median,drop_mm,misread_mm tries another cut of the path into processes.
+    // TIPS=median,drop_mm,misread_mm[,lateral_jump_mm] tries another cut of the path into processes.
     let tip_choice = std::env::var("SPA_DENSE").is_err().then(|| {
         let mut t = spinetwin_core::reconstruction::TipParams::default();
         if let Ok(v) = std::env::var("TIPS") {
             let f: Vec<f64> = v.split(',').filter_map(|x| x.parse().ok()).collect();
-            if let [m, d, mis] = f[..] {
+            if let [m, d, mis, ref jump @ ..] = f[..] {
                 t.depth_median = m as usize;
                 t.depth_drop_m = d * 1e-3;
                 t.misread_m = mis * 1e-3;
+                if let Some(j) = jump.first() {
+                    t.lateral_jump_m = j * 1e-3;
+                }
             }
         }
         t
@@ -110,9 +113,28 @@ fn main() {
                 let (x, y) = plane.project(*b);
                 println!("tip {y:.4} {x:.4}");
             }
-            for (k, p) in path.iter().enumerate().step_by(5) {
+            let detected: Vec<spinetwin_core::reconstruction::Detected> = path
+                .iter()
+                .map(|p| {
+                    let (x, y) = plane.project(p.base);
+                    spinetwin_core::reconstruction::Detected {
+                        x,
+                        y,
+                        depth: p.depth_m,
+                    }
+                })
+                .collect();
+            let tp = tip_choice.unwrap_or_default();
+            for t in spinetwin_core::reconstruction::vertebra_tips(&detected, &tp) {
+                println!("found {:.4} {:.4} {}", t.y, t.x, t.detections);
+            }
+            for (k, p) in path.iter().enumerate() {
                 let (x, y) = plane.project(p.base);
-                println!("pt {k} {y:.4} {x:.4} {:.2}", p.confidence);
+                println!(
+                    "pt {k} {y:.4} {x:.4} {:.2} {:.1}",
+                    p.confidence,
+                    p.depth_m * 1e3
+                );
             }
         }
         return;

@@ -1,8 +1,10 @@
 //! The spinous-process tips on a scanned path: the path is cut where the detected depth
-//! drops at once (the next overlapping process's tip coming into the image) or where no
-//! detection came for a stretch (an intervertebral gap); each piece's tip is at its
-//! shallowest detection's height, placed sideways by a robust line through the piece. The SPA is defined on the tips; measured on them, it
-//! compares with the true tips by the same definition.
+//! drops at once (the next overlapping process's tip coming into the image), where the
+//! detected tip jumps sideways (the next process, rotated beside this one at the same
+//! depth) or where no detection came for a stretch (an intervertebral gap); each piece's
+//! tip is at its shallowest detection's height, placed sideways by a robust line through
+//! the piece. The SPA is defined on the tips; measured on them, it compares with the
+//! true tips by the same definition.
 
 /// The spread of single detections across the path (m): from the differences of
 /// neighbouring detections (half their mean square), which a smooth path hardly moves.
@@ -33,6 +35,12 @@ pub struct TipParams {
     /// A detection deeper or shallower by more than this than both its neighbours, which
     /// agree with each other within it, is a misread and left out (m); 0 keeps all.
     pub misread_m: f64,
+    /// A sideways jump this large of the (median-filtered) lateral position between
+    /// neighbouring detections starts a new process (m): where rotated, tilted processes
+    /// overlap at the same depth, the image's tip moves to the next process without a
+    /// drop in depth, but one process's ridge never moves sideways by millimetres within
+    /// a millimetre of climb. 0 never cuts on it.
+    pub lateral_jump_m: f64,
 }
 
 /// The defaults were chosen on the training cohort (seed 1601, oracle localizer) with
@@ -40,7 +48,10 @@ pub struct TipParams {
 /// other cuts) and `--example spa_gaps -- 1601 12` (the start-gap spread): a running
 /// median of 3 rather than 5 keeps the short ramp between two lumbar processes (a median
 /// of 5 took the drop under 6 mm on some starts and not on others), and leaving out
-/// isolated misreads keeps one accepted outlier from cutting a process in two.
+/// isolated misreads keeps one accepted outlier from cutting a process in two. The
+/// lateral jump (4 mm, from 2-8 mm) took the training cohort's worst SPA error from 4.98
+/// to 1.38 deg (1601-014: three rotated lumbar processes at one depth had given one tip)
+/// and did not widen the start-gap spread.
 impl Default for TipParams {
     fn default() -> Self {
         Self {
@@ -49,6 +60,7 @@ impl Default for TipParams {
             min_points: 3,
             depth_median: 3,
             misread_m: 0.003,
+            lateral_jump_m: 0.004,
         }
     }
 }
@@ -139,21 +151,27 @@ pub fn vertebra_tips(points: &[Detected], p: &TipParams) -> Vec<Tip> {
     }
     // Depth through a running median: a misread of fewer than half its frames is no cut.
     let half = p.depth_median / 2;
-    let depth: Vec<f64> = (0..n)
-        .map(|i| {
-            let lo = i.saturating_sub(half);
-            let hi = (i + half + 1).min(n);
-            let mut w: Vec<f64> = points[lo..hi].iter().map(|q| q.depth).collect();
-            w.sort_by(f64::total_cmp);
-            w[w.len() / 2]
-        })
-        .collect();
+    let running_median = |value: fn(&Detected) -> f64| -> Vec<f64> {
+        (0..n)
+            .map(|i| {
+                let lo = i.saturating_sub(half);
+                let hi = (i + half + 1).min(n);
+                let mut w: Vec<f64> = points[lo..hi].iter().map(value).collect();
+                w.sort_by(f64::total_cmp);
+                w[w.len() / 2]
+            })
+            .collect()
+    };
+    let depth = running_median(|q| q.depth);
+    // The lateral position through the same median: one stray detection is no jump.
+    let lateral = running_median(|q| q.x);
     let mut tips = Vec::new();
     let mut start = 0;
     for i in 1..=n {
         let cut = i == n
             || points[i].y - points[i - 1].y > p.gap_m
-            || depth[i - 1] - depth[i] >= p.depth_drop_m;
+            || depth[i - 1] - depth[i] >= p.depth_drop_m
+            || (p.lateral_jump_m > 0.0 && (lateral[i] - lateral[i - 1]).abs() >= p.lateral_jump_m);
         if !cut {
             continue;
         }
@@ -243,6 +261,46 @@ mod tests {
             ..TipParams::default()
         };
         assert_eq!(vertebra_tips(&pts, &five).len(), 1);
+    }
+
+    /// Three rotated lumbar processes overlapping at one depth, as on a severe curve's
+    /// apex (training patient 1601-014): the image's tip moves 10 and 13 mm sideways to
+    /// the next process within 0.4 mm of climb, while the depth stays within 3 mm.
+    fn three_processes_side_by_side() -> Vec<Detected> {
+        let mut pts = Vec::new();
+        for (k, (x0, depth0)) in [(-0.026, 0.039), (-0.015, 0.037), (0.001, 0.034)]
+            .into_iter()
+            .enumerate()
+        {
+            for j in 0..12 {
+                pts.push(Detected {
+                    x: x0 + 0.0001 * j as f64,
+                    y: -0.158 + 0.005 * k as f64 + 0.0004 * j as f64,
+                    depth: depth0 + 0.0002 * j as f64,
+                });
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn a_sideways_jump_at_one_depth_starts_the_next_process() {
+        let pts = three_processes_side_by_side();
+        let tips = vertebra_tips(&pts, &TipParams::default());
+        assert_eq!(tips.len(), 3, "{tips:?}");
+        for (tip, want) in tips.iter().zip([-0.026, -0.015, 0.001]) {
+            assert!((tip.x - want).abs() < 5e-4, "{tips:?}");
+        }
+        // Without the lateral cut the three are one piece and one tip between them.
+        let depth_only = TipParams {
+            lateral_jump_m: 0.0,
+            ..TipParams::default()
+        };
+        assert_eq!(vertebra_tips(&pts, &depth_only).len(), 1);
+        // One stray detection 8 mm aside is no jump (the running median).
+        let mut stray: Vec<Detected> = pts[..12].to_vec();
+        stray[6].x += 0.008;
+        assert_eq!(vertebra_tips(&stray, &TipParams::default()).len(), 1);
     }
 
     #[test]
