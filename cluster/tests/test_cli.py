@@ -7,6 +7,7 @@ import os
 import socket
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import pytest
@@ -28,17 +29,34 @@ def _cli(args: list[str], binary: Path) -> subprocess.CompletedProcess:
     )
 
 
+#: `ray start` tries before the fixture gives up. Ray's head start can fail on a loaded
+#: 2-core machine for reasons of its own (a GCS start-up timeout, a port one of its many
+#: processes picks colliding with ours); each failure is kept and shown if all tries fail.
+START_TRIES = 3
+
+
 @pytest.fixture
 def head():
     """A one-node Ray cluster started as a lab starts its head node, on loopback."""
     ray = str(Path(sys.executable).with_name("ray"))
-    port = _free_port()
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
-    subprocess.run(
-        [ray, "start", "--head", "--num-cpus", "2", "--node-ip-address", "127.0.0.1",
-         "--port", str(port), "--include-dashboard", "false", "--disable-usage-stats"],
-        check=True, capture_output=True, env=env, timeout=120,
-    )
+    failures = []
+    for _ in range(START_TRIES):
+        port = _free_port()
+        r = subprocess.run(
+            [ray, "start", "--head", "--num-cpus", "2", "--node-ip-address", "127.0.0.1",
+             "--port", str(port), "--include-dashboard", "false", "--disable-usage-stats"],
+            capture_output=True, text=True, env=env, timeout=120,
+        )
+        if r.returncode == 0:
+            if failures:
+                warnings.warn(f"`ray start --head` failed first:\n" + "\n---\n".join(failures))
+            break
+        tail = "\n".join((r.stdout + r.stderr).strip().splitlines()[-15:])
+        failures.append(f"port {port}, exit {r.returncode}:\n{tail}")
+        subprocess.run([ray, "stop", "--force"], capture_output=True, env=env, timeout=120)
+    else:
+        pytest.fail(f"`ray start --head` failed {START_TRIES} times:\n" + "\n---\n".join(failures))
     try:
         yield f"127.0.0.1:{port}"
     finally:
