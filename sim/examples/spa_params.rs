@@ -14,7 +14,8 @@ use spinetwin_sim::scan::{measure_curvature, run_sim_scan};
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     // SPA_DENSE measures on the dense path instead of the tips found on it.
-    // TIPS=median,drop_mm,misread_mm[,lateral_jump_mm] tries another cut of the path into processes.
+    // TIPS=median,drop_mm,misread_mm[,lateral_jump_mm[,min_points]] tries another cut of the
+    // path into processes.
     let tip_choice = std::env::var("SPA_DENSE").is_err().then(|| {
         let mut t = spinetwin_core::reconstruction::TipParams::default();
         if let Ok(v) = std::env::var("TIPS") {
@@ -25,6 +26,9 @@ fn main() {
                 t.misread_m = mis * 1e-3;
                 if let Some(j) = jump.first() {
                     t.lateral_jump_m = j * 1e-3;
+                }
+                if let Some(m) = jump.get(1) {
+                    t.min_points = *m as usize;
                 }
             }
         }

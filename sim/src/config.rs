@@ -141,7 +141,8 @@ impl LatencyConfig {
 
 /// The scanner's imaging settings the renderer takes beside the probe's (`[probe]`
 /// gives the width, depth, image size and frequency): line count, gain, displayed
-/// dynamic range, time-gain compensation and the point-spread function.
+/// dynamic range, time-gain compensation, the point-spread function (axial, lateral and
+/// elevation), tissue structure and reverberation.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ImagingConfig {
@@ -161,6 +162,15 @@ pub struct ImagingConfig {
     /// depth (mm); when not set, derived from the probe's frequency, depth and aperture.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lateral_fwhm_mm: Option<[f64; 2]>,
+    /// Elevation (slice-thickness) profile, pulse-echo full width at half maximum (mm);
+    /// when not set, derived from the probe's frequency. 0 images one plane only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub elevation_fwhm_mm: Option<f64>,
+    /// Tissue structure in the speckle: the thoracolumbar fascia between fat and
+    /// muscle, the muscle's perimysium sheets along its fascicles, the fat's septa.
+    pub tissue_structure: bool,
+    /// Reverberation between the probe face and strong interfaces (bone).
+    pub reverberation: bool,
 }
 
 impl Default for ImagingConfig {
@@ -172,6 +182,9 @@ impl Default for ImagingConfig {
             tgc_db_per_cm_mhz: 1.4,
             axial_fwhm_mm: None,
             lateral_fwhm_mm: None,
+            elevation_fwhm_mm: None,
+            tissue_structure: true,
+            reverberation: true,
         }
     }
 }
@@ -255,6 +268,9 @@ pub(crate) fn validate(s: &SimConfig) -> Check {
     }
     for (k, v) in im.lateral_fwhm_mm.iter().flatten().enumerate() {
         within(&format!("sim.imaging.lateral_fwhm_mm[{k}]"), *v, 0.05, 10.0)?;
+    }
+    if let Some(e) = im.elevation_fwhm_mm {
+        within("sim.imaging.elevation_fwhm_mm", e, 0.0, 10.0)?;
     }
     within("sim.ft.rate_hz", s.ft.rate_hz, 1.0, s.physics_hz)?;
     within("sim.ft.noise_n", s.ft.noise_n, 0.0, 10.0)?;

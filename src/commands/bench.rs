@@ -15,18 +15,20 @@ pub struct BenchArgs {
     /// Number of scans to time.
     #[arg(long, default_value_t = 5)]
     pub runs: usize,
-    /// Time the B-mode renderer instead: frames per second at 640x480, 256 lines.
+    /// Time the B-mode renderer instead: frames per second with the scenario's probe and
+    /// imaging settings (the default: 640x480, 256 lines).
     #[arg(long)]
     pub render: bool,
 }
 
-fn bench_render(scenario: &spinetwin_core::config::Scenario, runs: usize) -> Result<()> {
+fn bench_render(scenario: &spinetwin_sim::scenario::SimScenario, runs: usize) -> Result<()> {
     use spinetwin_sim::anatomy::Anatomy;
     use spinetwin_sim::render::{RenderParams, Renderer, Scene, probe_on_skin};
     let a = Anatomy::generate(&scenario.patient);
     let build = std::time::Instant::now();
     let scene = Scene::new(&a).context("building the tissue meshes")?;
-    let renderer = Renderer::new(scene, RenderParams::default());
+    let params = RenderParams::for_probe(&scenario.probe, &scenario.sim.imaging, 0);
+    let renderer = Renderer::new(scene, params);
     outln!(
         "scene and renderer built in {:.0} ms",
         build.elapsed().as_secs_f64() * 1e3
@@ -59,7 +61,7 @@ fn bench_render(scenario: &spinetwin_core::config::Scenario, runs: usize) -> Res
     fps.sort_by(f64::total_cmp);
     outln!(
         "renderer: 640x480, {} lines: single run {single:.0} frames/s, median of {runs} {:.0} frames/s",
-        RenderParams::default().lines,
+        params.lines,
         fps[fps.len() / 2]
     );
     Ok(())

@@ -28,7 +28,9 @@ pub struct TipParams {
     pub depth_drop_m: f64,
     /// A stretch this long without a detection starts a new process (m).
     pub gap_m: f64,
-    /// Fewest detections a piece needs to give a tip.
+    /// Fewest detections a piece needs to give a tip: a few detections cut off between
+    /// two processes (the tip's image passing sideways from the sacral crest to L5, say)
+    /// are not a process of their own, and a tip there bends the polyline.
     pub min_points: usize,
     /// The depth is read through a running median of this many detections (odd).
     pub depth_median: usize,
@@ -51,13 +53,16 @@ pub struct TipParams {
 /// isolated misreads keeps one accepted outlier from cutting a process in two. The
 /// lateral jump (4 mm, from 2-8 mm) took the training cohort's worst SPA error from 4.98
 /// to 1.38 deg (1601-014: three rotated lumbar processes at one depth had given one tip)
-/// and did not widen the start-gap spread.
+/// and did not widen the start-gap spread. The fewest detections per tip (8, from 3-16 on
+/// the training cohort doubled twice to 240 patients) took its worst error from 5.89 to
+/// 3.06 deg (1601-123: four detections beside the sacral crest gave a false tip 6 mm to
+/// the side of S1's, which steepened the lumbar curve's lower end by 6 deg).
 impl Default for TipParams {
     fn default() -> Self {
         Self {
             depth_drop_m: 0.006,
             gap_m: 0.003,
-            min_points: 3,
+            min_points: 8,
             depth_median: 3,
             misread_m: 0.003,
             lateral_jump_m: 0.004,
@@ -301,6 +306,40 @@ mod tests {
         let mut stray: Vec<Detected> = pts[..12].to_vec();
         stray[6].x += 0.008;
         assert_eq!(vertebra_tips(&stray, &TipParams::default()).len(), 1);
+    }
+
+    #[test]
+    fn a_few_detections_cut_off_between_two_processes_give_no_tip() {
+        // S1's crest (20 detections), then four 6 mm to its side where the image's tip
+        // passes on, then L5 (30 detections) 24 mm across and 30 mm up.
+        let mut pts: Vec<Detected> = (0..20)
+            .map(|k| Detected {
+                x: 0.048,
+                y: -0.245 + 0.0005 * k as f64,
+                depth: 0.040 + 0.0002 * k as f64,
+            })
+            .collect();
+        pts.extend((0..4).map(|k| Detected {
+            x: 0.054,
+            y: -0.234 + 0.0005 * k as f64,
+            depth: 0.044,
+        }));
+        pts.extend((0..30).map(|k| Detected {
+            x: 0.025,
+            y: -0.215 + 0.0005 * k as f64,
+            depth: 0.036 + 0.0003 * k as f64,
+        }));
+        let tips = vertebra_tips(&pts, &TipParams::default());
+        assert_eq!(tips.len(), 2, "{tips:?}");
+        assert!((tips[0].x - 0.048).abs() < 5e-4 && (tips[1].x - 0.025).abs() < 5e-4);
+        // Three detections sufficed before: the four gave a false tip beside S1's.
+        let before = TipParams {
+            min_points: 3,
+            ..TipParams::default()
+        };
+        let tips = vertebra_tips(&pts, &before);
+        assert_eq!(tips.len(), 3, "{tips:?}");
+        assert!((tips[1].x - 0.054).abs() < 5e-4, "{tips:?}");
     }
 
     #[test]

@@ -1,9 +1,12 @@
-//! The B-mode renderer: scan lines cast into the tissue, echoes from interfaces and
-//! world-fixed scatterers in complex baseband, a Gaussian point-spread function,
-//! attenuation, time-gain compensation and log compression.
+//! The B-mode renderer: scan lines cast into the tissue, echoes from interfaces (an
+//! angular law per interface) and world-fixed scatterers (with the soft tissues'
+//! structure) in complex baseband, the slice's thickness as two more planes for bone,
+//! reverberation under bone, a Gaussian point-spread function, attenuation, time-gain
+//! compensation and log compression.
 
 use super::scene::{Hit, Scene, first_hit};
-use super::tissue::{Tissue, reflection};
+use super::structure::{Cursor, Structure};
+use super::tissue::{Tissue, echo_amplitude};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 
@@ -32,6 +35,16 @@ pub struct RenderParams {
     pub lateral_fwhm: (f64, f64),
     /// Time-gain compensation per cm of depth and MHz (dB, round trip).
     pub tgc_db_per_cm_mhz: f64,
+    /// Elevation (slice-thickness) profile, pulse-echo FWHM (m): bone is sought in two
+    /// more planes half of it either side of the image plane, each weighted by the
+    /// profile there (a half), so a process just off the plane echoes, weaker, and an
+    /// edge casts a partial shadow. 0 images the one plane.
+    pub elevation_fwhm: f64,
+    /// Tissue structure in the speckle (see [`super::structure`]) and the fascia layer.
+    pub tissue_structure: bool,
+    /// Amplitude reflection coefficient of the probe face for reverberation between it
+    /// and bone (0: none).
+    pub face_reflection: f64,
     /// Seed of the scatterer field.
     pub seed: u64,
 }
@@ -61,6 +74,9 @@ impl RenderParams {
         let (axial_mm, lateral_mm) = derived_psf_mm(probe);
         let axial_fwhm_mm = imaging.axial_fwhm_mm.unwrap_or(axial_mm);
         let lateral_fwhm_mm = imaging.lateral_fwhm_mm.unwrap_or(lateral_mm);
+        let elevation_fwhm_mm = imaging
+            .elevation_fwhm_mm
+            .unwrap_or_else(|| derived_elevation_mm(probe));
         Self {
             lines: imaging.lines,
             width: probe.width_mm * 1e-3,
@@ -73,6 +89,13 @@ impl RenderParams {
             axial_fwhm: axial_fwhm_mm * 1e-3,
             lateral_fwhm: (lateral_fwhm_mm[0] * 1e-3, lateral_fwhm_mm[1] * 1e-3),
             tgc_db_per_cm_mhz: imaging.tgc_db_per_cm_mhz,
+            elevation_fwhm: elevation_fwhm_mm * 1e-3,
+            tissue_structure: imaging.tissue_structure,
+            face_reflection: if imaging.reverberation {
+                FACE_REFLECTION
+            } else {
+                0.0
+            },
             seed,
         }
     }
@@ -118,6 +141,22 @@ pub fn derived_psf_mm(probe: &spinetwin_core::config::ProbeConfig) -> (f64, [f64
     )
 }
 
+/// The slice thickness of the reference probe (the paper's 7.5 MHz linear probe): a
+/// pulse-echo elevation FWHM of 1.5 mm about its lens focus, typical of such probes.
+const ELEVATION_REFERENCE_MM: f64 = 1.5;
+
+/// A probe's slice thickness (mm): [`ELEVATION_REFERENCE_MM`] scaled with the
+/// wavelength, as the lateral width at the focus is.
+pub fn derived_elevation_mm(probe: &spinetwin_core::config::ProbeConfig) -> f64 {
+    ELEVATION_REFERENCE_MM * PSF_REFERENCE.frequency_mhz / probe.frequency_mhz
+}
+
+/// Amplitude reflection coefficient of the probe face (lens and matching layers) for
+/// the reverberation between it and bone.
+pub const FACE_REFLECTION: f64 = 0.3;
+/// Thickness of the thoracolumbar fascia's posterior layer (m).
+const FASCIA: f64 = 0.0008;
+
 /// Speed of sound used for the carrier phase (m/s).
 const SPEED_OF_SOUND: f64 = 1540.0;
 /// Coherent gain of specular echoes against diffuse scattering.
@@ -145,8 +184,37 @@ struct Span {
     dt_dz: f64,
 }
 
-/// An interface along a line: image depth (m), echo amplitude, undeformed distance (m).
-type Interface = (f64, f64, f64);
+/// An interface along a line: image depth (m), echo amplitude, undeformed distance (m),
+/// the tissue after it.
+type Interface = (f64, f64, f64, Tissue);
+
+/// The image plane and the two planes beside it in elevation, for one line.
+struct Elevation {
+    /// Weight of the image plane's bone echoes and of scattering it alone sees.
+    centre: f64,
+    /// Per side plane: its weight and its first bone (undeformed distance, image depth,
+    /// |cos| of incidence), if any within reach.
+    sides: [(f64, Option<(f64, f64, f64)>); 2],
+}
+
+/// Image depth of undeformed distance `t` along a line: through the span holding it,
+/// and past the first bone (or the last span) at the rate of the soft tissue before it.
+fn depth_of(spans: &[Span], t: f64) -> f64 {
+    let mut soft: Option<&Span> = None;
+    for sp in spans {
+        if sp.tissue == Tissue::Bone {
+            break;
+        }
+        let t1 = sp.t0 + (sp.z1 - sp.z0) * sp.dt_dz;
+        if t <= t1 {
+            return sp.z0 + (t - sp.t0) / sp.dt_dz;
+        }
+        soft = Some(sp);
+    }
+    soft.map_or(t - BACKOFF, |sp| {
+        sp.z1 + (t - (sp.t0 + (sp.z1 - sp.z0) * sp.dt_dz)) / sp.dt_dz
+    })
+}
 
 /// A renderer for one anatomy.
 pub struct Renderer {
@@ -157,12 +225,13 @@ pub struct Renderer {
     lateral: Vec<Vec<f32>>,
     /// Bone a line may cross before nothing under it can show (m): see [`Renderer::new`].
     bone_path_limit: f64,
+    structure: Structure,
 }
 
 /// Margin below the darkest displayed grey that the bone cut-off keeps (dB).
 const BONE_CUTOFF_MARGIN_DB: f64 = 20.0;
 
-fn splitmix(mut z: u64) -> u64 {
+pub(super) fn splitmix(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
@@ -170,7 +239,7 @@ fn splitmix(mut z: u64) -> u64 {
 }
 
 /// `x.floor() as i64` without the library call (the same value for every |x| < 2^63).
-fn floor_i64(x: f64) -> i64 {
+pub(super) fn floor_i64(x: f64) -> i64 {
     let t = x as i64;
     t - i64::from((t as f64) > x)
 }
@@ -252,6 +321,7 @@ impl Renderer {
             axial,
             lateral,
             bone_path_limit: budget_db / bone_db_per_m,
+            structure: Structure::new(),
         }
     }
 
@@ -265,6 +335,7 @@ impl Renderer {
         &self.scene
     }
 
+    #[inline(always)]
     fn scatterer(&self, p: &Point3<f64>) -> (f64, f64) {
         let c = [
             floor_i64(p.x / CELL[0]),
@@ -332,12 +403,26 @@ impl Renderer {
         let mut bounds: Vec<(f64, Tissue, f64)> = vec![(skin.t, Tissue::Skin, skin.cos)];
         let skin_end = skin.t + SKIN;
         bounds.push((skin_end.min(fat), Tissue::Fat, 1.0));
+        // The fascia lies on the muscle, where it ends above the first bone.
+        let fascia_end = if self.params.tissue_structure && fat + FASCIA < bone_t {
+            fat + FASCIA
+        } else {
+            fat
+        };
         if fat.is_finite() && fat > skin_end {
-            bounds.push((fat, Tissue::Muscle, fat_hit.map_or(1.0, |h| h.cos)));
+            let cos = fat_hit.map_or(1.0, |h| h.cos);
+            if fascia_end > fat {
+                bounds.push((fat, Tissue::Fascia, cos));
+                bounds.push((fascia_end, Tissue::Muscle, 1.0));
+            } else {
+                bounds.push((fat, Tissue::Muscle, cos));
+            }
         }
         let soft_after = |t: f64| {
-            if t >= fat {
+            if t >= fascia_end {
                 Tissue::Muscle
+            } else if t >= fat {
+                Tissue::Fascia
             } else {
                 Tissue::Fat
             }
@@ -373,10 +458,10 @@ impl Renderer {
                     t0: t,
                     dt_dz: (t_end - t) / (z1 - z),
                 });
+                // One interface per span, into it (a stretch of no length is no layer).
+                interfaces.push((z, echo_amplitude(prev, tissue, cos), t, tissue));
+                prev = tissue;
             }
-            let r = reflection(prev, tissue);
-            interfaces.push((z, (r.sqrt() * cos * cos), t));
-            prev = tissue;
             z = z1;
         }
         Some((spans, interfaces))
@@ -419,6 +504,47 @@ impl Renderer {
         .map(|h| h.t - BACKOFF)
     }
 
+    /// The two planes beside the image plane in elevation for the line at `x_tcp`, half
+    /// the slice thickness away, with their first bone mapped to image depth through
+    /// this line's spans; `None` when the renderer images one plane.
+    fn elevation(
+        &self,
+        patient_from_tcp: &Isometry3<f64>,
+        x_tcp: f64,
+        dir: [f64; 3],
+        spans: &[Span],
+    ) -> Option<Elevation> {
+        let fwhm = self.params.elevation_fwhm;
+        if fwhm <= 0.0 {
+            return None;
+        }
+        // The pulse-echo profile half its FWHM off the plane is a half, by definition.
+        let side = 0.5;
+        let total = 1.0 + 2.0 * side;
+        let max = BACKOFF + self.params.depth + 0.02;
+        let mut sides = [(side / total, None); 2];
+        for (k, sign) in [-1.0, 1.0].into_iter().enumerate() {
+            let o = patient_from_tcp * Point3::new(x_tcp, sign * fwhm / 2.0, -BACKOFF);
+            sides[k].1 = first_hit(&self.scene.bone, [o.x, o.y, o.z], dir, max)
+                .map(|h| (h.t, depth_of(spans, h.t), h.cos));
+        }
+        Some(Elevation {
+            centre: 1.0 / total,
+            sides,
+        })
+    }
+
+    /// The scattering amplitude factor of the tissue's structure at a point, `cursor`
+    /// remembering the last sheets along the line.
+    #[inline(always)]
+    fn structure_at(&self, tissue: Tissue, point: &Point3<f64>, cursor: &mut Cursor) -> f64 {
+        if self.params.tissue_structure {
+            self.structure.factor_cached(tissue, point, cursor)
+        } else {
+            1.0
+        }
+    }
+
     /// Render one line into complex baseband samples (rows of the image).
     fn line(
         &self,
@@ -439,44 +565,127 @@ impl Renderer {
         let rows = out.len();
         let dz = p.depth / rows as f64;
         let k2 = 4.0 * std::f64::consts::PI * p.frequency_mhz * 1e6 / SPEED_OF_SOUND;
-        raw.clear();
-        raw.resize(rows, (0.0, 0.0));
-        // Diffuse scattering with round-trip attenuation and transmission losses.
-        let mut loss_db = 0.0;
-        let mut transmission = 1.0;
-        let mut s = 0;
-        let mut z_prev: f64 = 0.0;
-        for (r, v) in raw.iter_mut().enumerate() {
-            let z = (r as f64 + 0.5) * dz;
-            while s + 1 < spans.len() && z >= spans[s].z1 {
-                loss_db += 2.0
-                    * spans[s].tissue.attenuation_db_cm_mhz()
-                    * p.frequency_mhz
-                    * (spans[s].z1 - z_prev.max(spans[s].z0))
-                    * 100.0;
-                z_prev = spans[s].z1;
-                s += 1;
-                let rr = interfaces.get(s).map_or(0.0, |i| i.1 * i.1);
-                transmission *= (1.0 - rr).max(0.0);
-            }
-            let Some(span) = spans.get(s).filter(|sp| z >= sp.z0 && z < sp.z1) else {
-                continue;
-            };
-            let here = loss_db
-                + 2.0
-                    * span.tissue.attenuation_db_cm_mhz()
-                    * p.frequency_mhz
-                    * (z - z_prev.max(span.z0))
-                    * 100.0;
-            let t = span.t0 + (z - span.z0) * span.dt_dz;
-            let point = Point3::new(
+        let db_per_m = |t: Tissue| 2.0 * t.attenuation_db_cm_mhz() * p.frequency_mhz * 100.0;
+        let at = |t: f64| {
+            Point3::new(
                 origin[0] + dir[0] * t,
                 origin[1] + dir[1] * t,
                 origin[2] + dir[2] * t,
-            );
-            let (re, im) = self.scatterer(&point);
-            let a = span.tissue.backscatter() * transmission * amplitude_after_db(here);
-            *v = (re * a, im * a);
+            )
+        };
+        // Round-trip loss (dB) at each span's start and the transmission into it.
+        let mut span_loss = Vec::with_capacity(spans.len());
+        let mut span_trans = Vec::with_capacity(spans.len());
+        let (mut loss, mut trans) = (0.0, 1.0);
+        for (i, sp) in spans.iter().enumerate() {
+            if i > 0 {
+                trans *= (1.0 - interfaces[i].1 * interfaces[i].1).max(0.0);
+            }
+            span_loss.push(loss);
+            span_trans.push(trans);
+            loss += db_per_m(sp.tissue) * (sp.z1 - sp.z0);
+        }
+        let first_bone = spans.iter().position(|s| s.tissue == Tissue::Bone);
+        let bone_z = first_bone.map(|i| spans[i].z0);
+        // The soft tissue along the line at image depth z, continued past the image
+        // plane's first bone as the tissue before it: tissue, loss, transmission and
+        // undeformed distance, for what the planes beside it see there.
+        let soft_end = first_bone.unwrap_or(spans.len());
+        let soft_at = |z: f64| {
+            let i = spans[..soft_end]
+                .iter()
+                .position(|sp| z < sp.z1)
+                .or(soft_end.checked_sub(1))?;
+            let sp = &spans[i];
+            let inside = z - sp.z0;
+            Some((
+                sp.tissue,
+                span_loss[i] + db_per_m(sp.tissue) * inside,
+                span_trans[i],
+                sp.t0 + inside * sp.dt_dz,
+            ))
+        };
+        let elevation = self.elevation(patient_from_tcp, x_tcp, dir, &spans);
+        // A side plane whose first bone lies within the axial resolution of the image
+        // plane's sees the same surface: its share joins the image plane's bone echo.
+        let bone_t = first_bone.map(|i| spans[i].t0);
+        let merged = |k: usize| {
+            elevation.as_ref().is_some_and(|e| {
+                matches!((e.sides[k].1, bone_t), (Some((t, _, _)), Some(tb)) if (t - tb).abs() <= p.axial_fwhm)
+            })
+        };
+        let (centre, bone_weight) = match &elevation {
+            None => (1.0, 1.0),
+            Some(e) => (
+                e.centre,
+                e.centre
+                    + (0..2)
+                        .filter(|&k| merged(k))
+                        .map(|k| e.sides[k].0)
+                        .sum::<f64>(),
+            ),
+        };
+        // The share of the side planes not yet blocked by their own bone at depth z.
+        let side_open = |z: f64| {
+            elevation.as_ref().map_or(0.0, |e| {
+                e.sides
+                    .iter()
+                    .filter(|(_, hit)| hit.is_none_or(|(_, zk, _)| z < zk))
+                    .map(|(w, _)| w)
+                    .sum::<f64>()
+            })
+        };
+        raw.clear();
+        raw.resize(rows, (0.0, 0.0));
+        // Diffuse scattering with round-trip attenuation and transmission losses: the
+        // image plane's own, and beyond its first bone what the side planes still see.
+        let mut s = 0;
+        let (mut cursor, mut side_cursor) = (Cursor::default(), Cursor::default());
+        let (mut att_span, mut att, mut att_step) = (None, 1.0, 1.0);
+        for (r, v) in raw.iter_mut().enumerate() {
+            let z = (r as f64 + 0.5) * dz;
+            while s + 1 < spans.len() && z >= spans[s].z1 {
+                s += 1;
+            }
+            let open = side_open(z);
+            let above_bone = bone_z.is_none_or(|zb| z < zb);
+            let mut acc = (0.0, 0.0);
+            if let Some(span) = spans.get(s).filter(|sp| z >= sp.z0 && z < sp.z1) {
+                // The attenuation, from its value at the span's first row by one factor
+                // per row.
+                if att_span != Some(s) {
+                    let here = span_loss[s] + db_per_m(span.tissue) * (z - span.z0);
+                    att = amplitude_after_db(here);
+                    att_step = amplitude_after_db(db_per_m(span.tissue) * dz);
+                    att_span = Some(s);
+                } else {
+                    att *= att_step;
+                }
+                let point = at(span.t0 + (z - span.z0) * span.dt_dz);
+                let (re, im) = self.scatterer(&point);
+                let w = if above_bone { centre + open } else { centre };
+                let a = span.tissue.backscatter()
+                    * self.structure_at(span.tissue, &point, &mut cursor)
+                    * span_trans[s]
+                    * att
+                    * w;
+                acc = (re * a, im * a);
+            }
+            if !above_bone
+                && open > 0.0
+                && let Some((tissue, loss, trans, t)) = soft_at(z)
+            {
+                let point = at(t);
+                let (re, im) = self.scatterer(&point);
+                let a = tissue.backscatter()
+                    * self.structure_at(tissue, &point, &mut side_cursor)
+                    * trans
+                    * amplitude_after_db(loss)
+                    * open;
+                acc.0 += re * a;
+                acc.1 += im * a;
+            }
+            *v = acc;
         }
         // Axial PSF on the diffuse part. Rows whose kernel reaches no scatterer (the
         // shadow under bone) stay zero; inside the image the kernel's taps need no
@@ -511,23 +720,10 @@ impl Renderer {
         }
         // Specular echoes at the interfaces, placed at their exact depth.
         let sigma = p.axial_fwhm / 2.355;
-        let mut loss = 0.0;
-        let mut trans = 1.0;
-        for (i, &(z, amp, t)) in interfaces.iter().enumerate() {
-            if i > 0 {
-                let sp = &spans[(i - 1).min(spans.len().saturating_sub(1))];
-                loss += 2.0
-                    * sp.tissue.attenuation_db_cm_mhz()
-                    * p.frequency_mhz
-                    * (sp.z1 - sp.z0).max(0.0)
-                    * 100.0;
-            }
-            let a = SPECULAR_GAIN * amp * trans * amplitude_after_db(loss);
-            trans *= (1.0 - amp * amp).max(0.0);
+        let place = |out: &mut [(f64, f64)], z: f64, a: f64, phase: f64| {
             if !(0.0..p.depth).contains(&z) || a <= 0.0 {
-                continue;
+                return;
             }
-            let phase = k2 * t;
             let r0 = (z / dz) as i64;
             for r in (r0 - 4)..=(r0 + 4) {
                 if r >= 0 && (r as usize) < rows {
@@ -535,6 +731,46 @@ impl Renderer {
                     let w = a * (-(zr - z).powi(2) / (2.0 * sigma * sigma)).exp();
                     out[r as usize].0 += w * phase.cos();
                     out[r as usize].1 += w * phase.sin();
+                }
+            }
+        };
+        let mut loss = 0.0;
+        let mut trans = 1.0;
+        for (i, &(z, amp, t, tissue)) in interfaces.iter().enumerate() {
+            if i > 0 {
+                let sp = &spans[i - 1];
+                loss += db_per_m(sp.tissue) * (sp.z1 - sp.z0).max(0.0);
+            }
+            let bone = tissue == Tissue::Bone || (i > 0 && spans[i - 1].tissue == Tissue::Bone);
+            let amp = if bone { amp * bone_weight } else { amp };
+            let a = SPECULAR_GAIN * amp * trans * amplitude_after_db(loss);
+            let phase = k2 * t;
+            place(out, z, a, phase);
+            // Reverberation: the first bone's echo bounces off the probe face and back,
+            // once and twice more, at two and three times its depth.
+            if Some(i) == first_bone && p.face_reflection > 0.0 {
+                let bounce = p.face_reflection * amp * trans * amplitude_after_db(loss);
+                let mut aj = a;
+                for j in 2..=3 {
+                    aj *= bounce;
+                    place(out, z * j as f64, aj, phase * j as f64);
+                }
+            }
+            trans *= (1.0 - amp * amp).max(0.0);
+        }
+        // The side planes' own bone, where it is not the image plane's.
+        if let Some(e) = &elevation {
+            for (k, &(w, hit)) in e.sides.iter().enumerate() {
+                if let Some((tk, zk, cos)) = hit
+                    && !merged(k)
+                    && let Some((tissue, loss, trans, _)) = soft_at(zk)
+                {
+                    let a = SPECULAR_GAIN
+                        * echo_amplitude(tissue, Tissue::Bone, cos)
+                        * w
+                        * trans
+                        * amplitude_after_db(loss);
+                    place(out, zk, a, k2 * tk);
                 }
             }
         }

@@ -8,8 +8,9 @@ use rand::{Rng, RngExt};
 /// The ranges each setting is drawn from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ImagingJitter {
-    /// Centre frequency (MHz), uniform; the point-spread function's widths scale as
-    /// `1 / frequency` from the base settings' at their frequency.
+    /// Centre frequency (MHz), uniform; the point-spread function's widths (axial,
+    /// lateral and elevation) scale as `1 / frequency` from the base settings' at their
+    /// frequency.
     pub frequency_mhz: (f64, f64),
     /// Added to the overall gain (dB), uniform.
     pub gain_db: (f64, f64),
@@ -54,6 +55,7 @@ impl ImagingJitter {
                 * rng.random_range(self.tgc_factor.0..=self.tgc_factor.1),
             axial_fwhm: base.axial_fwhm * psf,
             lateral_fwhm: (base.lateral_fwhm.0 * psf, base.lateral_fwhm.1 * psf),
+            elevation_fwhm: base.elevation_fwhm * psf,
             seed,
             ..*base
         }
@@ -81,6 +83,8 @@ mod tests {
             // A higher frequency resolves finer: the PSF shrinks as 1 / f.
             let k_f = p.axial_fwhm * p.frequency_mhz;
             assert!((k_f - base.axial_fwhm * base.frequency_mhz).abs() < 1e-12);
+            let e_f = p.elevation_fwhm * p.frequency_mhz;
+            assert!((e_f - base.elevation_fwhm * base.frequency_mhz).abs() < 1e-12);
             assert_eq!(
                 (p.width, p.depth, p.width_px, p.height_px),
                 (base.width, base.depth, base.width_px, base.height_px)

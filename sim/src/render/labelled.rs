@@ -116,15 +116,21 @@ fn labels(
             out.push(Label { text, px });
         }
     }
-    // The fat/muscle boundary a quarter of the way across.
+    // The thoracolumbar fascia on the muscle (the fat/muscle boundary where the renderer
+    // draws no structure) a quarter of the way across.
     let x = p.width / 4.0;
     let o = patient_from_tcp * Point3::new(x, 0.0, -BACKOFF);
     if let Some(h) = first_hit(&renderer.scene().fat_muscle, [o.x, o.y, o.z], d, max)
         && let Some(px) =
             renderer.image_point(patient_from_tcp, &Point3::new(x, 0.0, h.t - BACKOFF + 1e-4))
     {
+        let text = if renderer.params().tissue_structure {
+            "thoracolumbar fascia"
+        } else {
+            "fat / muscle boundary"
+        };
         out.push(Label {
-            text: "fat / muscle boundary".into(),
+            text: text.into(),
             px,
         });
     }
@@ -187,6 +193,7 @@ mod tests {
                 "{n:?}"
             );
             assert!(n.iter().any(|t| t.ends_with("lamina")), "{n:?}");
+            assert!(n.iter().any(|t| t == "thoracolumbar fascia"), "{n:?}");
             // Each label sits on a bright echo: the mean grey in a 5x5 window around
             // it is above the frame's median.
             let (w, h) = (f.size.0 as usize, f.size.1 as usize);

@@ -6,16 +6,19 @@ mod examples;
 mod jitter;
 mod labelled;
 mod scene;
+pub mod structure;
 mod tissue;
 
 pub use crate::contact::probe_on_skin;
-pub use bmode::{RenderParams, Renderer, derived_psf_mm};
+pub use bmode::{FACE_REFLECTION, RenderParams, Renderer, derived_elevation_mm, derived_psf_mm};
 pub use examples::{Example, examples};
 pub use jitter::ImagingJitter;
 pub use labelled::{Label, LabelledFrame, labelled_frames};
 pub use scene::{Hit, Scene, first_hit, parry_mesh};
-pub use tissue::{Tissue, reflection};
+pub use tissue::{BONE_SPECULAR, Tissue, echo_amplitude, reflection};
 
+#[cfg(test)]
+mod acoustics_tests;
 #[cfg(test)]
 mod psf_tests;
 #[cfg(test)]

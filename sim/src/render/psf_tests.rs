@@ -11,7 +11,7 @@ use parry3d::shape::TriMesh;
 const SKIN_Z: f32 = -0.001;
 
 /// A square plane at height `z` (m), 0.4 m wide.
-fn plane(z: f32) -> TriMesh {
+pub(super) fn plane(z: f32) -> TriMesh {
     let v = vec![
         PVec::new(-0.2, -0.2, z),
         PVec::new(0.2, -0.2, z),
@@ -49,8 +49,12 @@ fn cube(c: [f32; 3], a: f32) -> TriMesh {
 }
 
 /// A phantom of fat under the skin with a bone point target (0.1 mm) at `depth` on
-/// scan line `line`, and its renderer.
+/// scan line `line`, and its renderer. The phantom is homogeneous: no tissue structure.
 fn phantom_renderer(params: RenderParams, target: Option<(usize, f64)>) -> Renderer {
+    let params = RenderParams {
+        tissue_structure: false,
+        ..params
+    };
     let spacing = params.width / params.lines as f64;
     let bone = match target {
         // Line i looks down at x_tcp = width / 2 - (i + 0.5) spacing; the probe's x is
@@ -70,7 +74,7 @@ fn phantom_renderer(params: RenderParams, target: Option<(usize, f64)>) -> Rende
 }
 
 /// The probe on the phantom.
-fn pose() -> Isometry3<f64> {
+pub(super) fn pose() -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::identity(), Default::default())
 }
 

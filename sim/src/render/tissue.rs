@@ -9,6 +9,9 @@ pub enum Tissue {
     Skin,
     /// Subcutaneous fat.
     Fat,
+    /// The thoracolumbar fascia over the paraspinal muscle: dense connective tissue,
+    /// hyperechoic.
+    Fascia,
     /// Muscle.
     Muscle,
     /// Cortical bone.
@@ -22,6 +25,7 @@ impl Tissue {
             Self::Gel => 1.49,
             Self::Skin => 1.99,
             Self::Fat => 1.38,
+            Self::Fascia => 1.80,
             Self::Muscle => 1.70,
             Self::Bone => 7.8,
         }
@@ -33,6 +37,7 @@ impl Tissue {
             Self::Gel => 1480.0,
             Self::Skin => 1730.0,
             Self::Fat => 1450.0,
+            Self::Fascia => 1650.0,
             Self::Muscle => 1580.0,
             Self::Bone => 3500.0,
         }
@@ -44,6 +49,7 @@ impl Tissue {
             Self::Gel => 0.002,
             Self::Skin => 0.6,
             Self::Fat => 0.63,
+            Self::Fascia => 1.5,
             Self::Muscle => 0.9,
             Self::Bone => 10.0,
         }
@@ -55,11 +61,31 @@ impl Tissue {
             Self::Gel => 0.0,
             Self::Skin => 0.55,
             Self::Fat => 0.18,
+            Self::Fascia => 0.5,
             Self::Muscle => 0.32,
             Self::Bone => 0.25,
         }
     }
 }
+
+/// Echo amplitude of an interface met at `cos` (|cos| of the angle between the beam
+/// and the surface normal): the amplitude reflection coefficient `sqrt(R)` times an
+/// angular law. Soft-tissue interfaces are smooth and specular (`cos^2`); a bone
+/// surface, rough at these wavelengths, returns a broad specular lobe (`cos^4`, the whole
+/// echo at half by about 37 degrees) and a
+/// diffuse, Lambertian part (`cos`, a quarter at normal incidence) from its roughness,
+/// so an oblique lamina still echoes, weakly.
+pub fn echo_amplitude(a: Tissue, b: Tissue, cos: f64) -> f64 {
+    let r = reflection(a, b).sqrt();
+    if a == Tissue::Bone || b == Tissue::Bone {
+        r * (BONE_SPECULAR * cos.powi(4) + (1.0 - BONE_SPECULAR) * cos)
+    } else {
+        r * cos * cos
+    }
+}
+
+/// The specular share of a bone surface's echo at normal incidence.
+pub const BONE_SPECULAR: f64 = 0.75;
 
 /// Intensity reflection coefficient at normal incidence, `((Z2 - Z1) / (Z2 + Z1))^2`.
 pub fn reflection(a: Tissue, b: Tissue) -> f64 {
@@ -76,5 +102,30 @@ mod tests {
         assert!((reflection(Tissue::Skin, Tissue::Fat) - 0.033).abs() < 0.002);
         assert!((reflection(Tissue::Fat, Tissue::Muscle) - 0.011).abs() < 0.001);
         assert!((reflection(Tissue::Muscle, Tissue::Bone) - 0.41).abs() < 0.01);
+    }
+
+    #[test]
+    fn bone_echoes_fall_with_incidence_but_keep_a_diffuse_part() {
+        let at = |deg: f64| {
+            echo_amplitude(Tissue::Muscle, Tissue::Bone, deg.to_radians().cos())
+                / echo_amplitude(Tissue::Muscle, Tissue::Bone, 1.0)
+        };
+        // The specular lobe: half the normal echo by about 37 degrees, under the
+        // smooth-surface law cos^2 from there on.
+        assert!((at(37.0) - 0.5).abs() < 0.03, "{}", at(37.0));
+        let cos2 = |deg: f64| deg.to_radians().cos().powi(2);
+        assert!(at(45.0) < cos2(45.0) && at(60.0) < cos2(60.0));
+        // The diffuse part: at 60 degrees still over a seventh, three times the lobe
+        // alone (0.75 cos^4).
+        assert!(
+            at(60.0) > 0.15 && at(60.0) > 3.0 * 0.75 * 0.5f64.powi(4),
+            "{}",
+            at(60.0)
+        );
+        assert!(at(0.0) > at(10.0) && at(10.0) > at(40.0) && at(40.0) > at(80.0));
+        // Soft interfaces stay specular.
+        let soft = echo_amplitude(Tissue::Fat, Tissue::Muscle, 60f64.to_radians().cos())
+            / echo_amplitude(Tissue::Fat, Tissue::Muscle, 1.0);
+        assert!((soft - 0.25).abs() < 1e-9);
     }
 }

@@ -1,0 +1,279 @@
+//! Tissue structure in the speckle: the paraspinal muscle's perimysium, sheets of
+//! connective tissue between its fascicle bundles, and the subcutaneous fat's fibrous
+//! septa. Each is a factor on the tissue's scattering amplitude, fixed in the patient
+//! frame (as the scatterers are), so the structure moves with the patient and not with
+//! the probe.
+//!
+//! The two sides are mirror images in their statistics (not in their instances), and the
+//! sheets come in segments 15 mm long along the spine, each placed on its own. The
+//! muscle's sheets contain the fascicles' direction (along the spine, patient y) and are
+//! tilted 20 degrees from the skin's plane, about 1.8 mm apart, so a transverse image
+//! shows them as bright, oblique, slightly wavy streaks and a longitudinal one as
+//! striations; the fat's septa are sparse (5 mm apart, broken into patches), thinner
+//! and brighter, nearly parallel to the skin (tilted 12 degrees the other way). Each sheet has its own brightness.
+
+use super::bmode::{floor_i64, splitmix};
+use super::tissue::Tissue;
+use nalgebra::Point3;
+
+/// One family of parallel sheets.
+struct Sheets {
+    /// Unit normal of the sheets (patient frame).
+    normal: [f64; 3],
+    /// Amplitude of the sheets' waviness (m).
+    wave: f64,
+    /// Added scattering amplitude at a sheet's centre, for a sheet of mean brightness.
+    gain: f64,
+    /// 1 / the side of the square patches a sheet is broken into, one in three missing
+    /// (1/m); `None`: continuous.
+    patch: Option<f64>,
+    /// Salt of the sheets' hash.
+    salt: u64,
+    /// 1 / spacing (1/m).
+    inv_spacing: f64,
+    /// 1 / the length along the spine of a segment with sheets of its own (1/m).
+    inv_segment: f64,
+    /// 1 / the half-width of a sheet's profile `(1 - x^2)^2` as a fraction of the
+    /// spacing: the profile has the full width at half maximum of a Gaussian of the
+    /// thickness SD.
+    inv_half_width: f64,
+}
+
+impl Sheets {
+    fn new(
+        normal: [f64; 3],
+        spacing: f64,
+        thickness_sd: f64,
+        wave: f64,
+        gain: f64,
+        patch: Option<f64>,
+        segment: f64,
+        salt: u64,
+    ) -> Self {
+        Self {
+            normal,
+            wave,
+            gain,
+            patch: patch.map(|size| 1.0 / size),
+            salt,
+            inv_spacing: 1.0 / spacing,
+            inv_segment: 1.0 / segment,
+            // (1 - x^2)^2 = 1/2 at x = 0.541: FWHM 1.082 half-widths = 2.355 SD.
+            inv_half_width: spacing / (2.355 / 1.082 * thickness_sd),
+        }
+    }
+}
+
+/// The structure of the soft tissues (see the module's documentation).
+pub struct Structure {
+    muscle: Sheets,
+    fat: Sheets,
+}
+
+impl Default for Structure {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Wavelengths of the sheets' waviness along the spine and across it (m).
+const WAVE_Y: f64 = 7e-3;
+const WAVE_X: f64 = 11e-3;
+
+/// A smooth periodic wave of period 1 and amplitude 1 (two parabolic arches, within
+/// 0.06 of the sine), cheap enough for every sample.
+#[inline(always)]
+fn wave(phase: f64) -> f64 {
+    if phase < 0.5 {
+        16.0 * phase * (0.5 - phase)
+    } else {
+        -16.0 * (phase - 0.5) * (1.0 - phase)
+    }
+}
+
+impl Structure {
+    /// The muscle's and the fat's sheets.
+    pub fn new() -> Self {
+        let (s20, c20) = 20f64.to_radians().sin_cos();
+        let (s12, c12) = 12f64.to_radians().sin_cos();
+        Self {
+            muscle: Sheets::new(
+                [s20, 0.0, c20],
+                1.8e-3,
+                0.15e-3,
+                0.4e-3,
+                0.5,
+                None,
+                15e-3,
+                0x6D75,
+            ),
+            fat: Sheets::new(
+                [s12, 0.0, c12],
+                5e-3,
+                0.12e-3,
+                0.5e-3,
+                4.0,
+                Some(6e-3),
+                15e-3,
+                0x6661,
+            ),
+        }
+    }
+
+    /// The factor on the scattering amplitude of `tissue` at `p` (patient frame, m):
+    /// 1 away from every sheet and in tissues without structure.
+    pub fn factor(&self, tissue: Tissue, p: &Point3<f64>) -> f64 {
+        self.factor_cached(tissue, p, &mut Cursor::default())
+    }
+
+    /// [`Structure::factor`], remembering the last sheet of each family met in
+    /// `cursor`: along one scan line the sheet changes every millimetre or so, so most
+    /// samples need no hashing.
+    #[inline]
+    pub fn factor_cached(&self, tissue: Tissue, p: &Point3<f64>, cursor: &mut Cursor) -> f64 {
+        match tissue {
+            Tissue::Muscle => 1.0 + self.sheet(&self.muscle, p, &mut cursor.muscle),
+            Tissue::Fat => 1.0 + self.sheet(&self.fat, p, &mut cursor.fat),
+            _ => 1.0,
+        }
+    }
+
+    #[inline(always)]
+    fn sheet(&self, s: &Sheets, p: &Point3<f64>, last: &mut FamilyCursor) -> f64 {
+        // The two sides are mirror images in their statistics (the tilt turns with the
+        // side), not in their instances: each side and each segment along the spine has
+        // its own sheets, so no texture is symmetric about the patient's midline and no
+        // sheet runs on as a stripe along the whole back.
+        let side = u64::from(p.x < 0.0);
+        let x = p.x.abs();
+        let segment = floor_i64(p.y * s.inv_segment);
+        let cycles = p.y * (1.0 / WAVE_Y) + x * (1.0 / WAVE_X);
+        let w = wave(cycles - floor_i64(cycles) as f64);
+        let offset = match last.offset {
+            Some((seg, sd, off)) if seg == segment && sd == side => off,
+            _ => {
+                let key =
+                    splitmix((segment as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93) ^ side ^ s.salt);
+                let off = (key >> 11) as f64 / (1u64 << 53) as f64;
+                last.offset = Some((segment, side, off));
+                off
+            }
+        };
+        let u = (s.normal[0] * x + s.normal[1] * p.y + s.normal[2] * p.z + s.wave * w)
+            * s.inv_spacing
+            + offset;
+        let k = floor_i64(u);
+        let f = (u - k as f64 - 0.5) * s.inv_half_width;
+        // Without a branch on being inside the profile: about half the samples are, in
+        // no predictable order.
+        let bump = (1.0 - f * f).max(0.0);
+        let cell = s.patch.map_or((segment, side as i64), |inv| {
+            (floor_i64(x * inv) * 2 + side as i64, floor_i64(p.y * inv))
+        });
+        let brightness = match last.sheet {
+            Some(key) if key.k == k && key.cell == cell => key.brightness,
+            _ => {
+                let b = self.brightness(s, k, cell);
+                last.sheet = Some(SheetKey {
+                    k,
+                    cell,
+                    brightness: b,
+                });
+                b
+            }
+        };
+        s.gain * brightness * bump * bump
+    }
+
+    /// Sheet `k`'s brightness in patch `cell` (0 where the patch is missing).
+    fn brightness(&self, s: &Sheets, k: i64, cell: (i64, i64)) -> f64 {
+        let h = splitmix(
+            (k as u64)
+                ^ s.salt.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                ^ (cell.0 as u64).wrapping_mul(0x8CB9_2BA7_2F3D_8DD7)
+                ^ (cell.1 as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93),
+        );
+        if s.patch.is_some() && h % 3 == 0 {
+            return 0.0;
+        }
+        0.5 + (h >> 56) as f64 / 255.0
+    }
+}
+
+/// The last sheet of a family met: its index, patch and brightness.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SheetKey {
+    k: i64,
+    cell: (i64, i64),
+    brightness: f64,
+}
+
+/// What [`Structure::factor_cached`] remembers of one family along one scan line: the
+/// last sheet met and the last segment's offset (segment, side, offset).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FamilyCursor {
+    sheet: Option<SheetKey>,
+    offset: Option<(i64, u64, f64)>,
+}
+
+/// What [`Structure::factor_cached`] remembers along one scan line.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Cursor {
+    muscle: FamilyCursor,
+    fat: FamilyCursor,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sheets_lie_apart_at_their_spacing_and_other_tissues_have_none() {
+        for (phase, sine) in [(0.25, 1.0), (0.75, -1.0), (0.0, 0.0), (0.5, 0.0)] {
+            assert!((wave(phase) - sine).abs() < 1e-12);
+        }
+        for i in 0..100 {
+            let ph = i as f64 / 100.0;
+            assert!((wave(ph) - (std::f64::consts::TAU * ph).sin()).abs() < 0.06);
+        }
+        let s = Structure::new();
+        // Along the muscle sheets' normal the factor peaks once per 1.8 mm.
+        let n = s.muscle.normal;
+        let samples: Vec<f64> = (0..2000)
+            .map(|i| {
+                let d = i as f64 * 0.01e-3;
+                s.factor(Tissue::Muscle, &Point3::new(n[0] * d, 0.0, 0.01 + n[2] * d))
+            })
+            .collect();
+        let peaks = (1..samples.len() - 1)
+            .filter(|&i| {
+                samples[i] > 1.2 && samples[i] >= samples[i - 1] && samples[i] > samples[i + 1]
+            })
+            .count();
+        // 20 mm of path: 11 sheets, give or take the waviness at the ends.
+        assert!((10..=13).contains(&peaks), "{peaks} sheets in 20 mm");
+        assert!(samples.iter().all(|&f| f >= 1.0));
+        assert!(
+            samples.iter().filter(|&&f| f < 1.05).count() > 1000,
+            "mostly between sheets"
+        );
+        for t in [Tissue::Skin, Tissue::Fascia, Tissue::Bone, Tissue::Gel] {
+            assert_eq!(s.factor(t, &Point3::new(0.001, 0.002, 0.003)), 1.0);
+        }
+        // The fat's septa are broken: along a septum, some patches are missing.
+        let along: Vec<f64> = (0..400)
+            .map(|i| {
+                let y = i as f64 * 0.5e-3;
+                let f = s.fat.normal;
+                // Stay on one septum's plane (its waviness aside) by sampling its peak.
+                (0..50)
+                    .map(|j| {
+                        let d = j as f64 * 0.1e-3;
+                        s.factor(Tissue::Fat, &Point3::new(f[0] * d, y, 0.02 + f[2] * d))
+                    })
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        assert!(along.iter().any(|&f| f > 2.0) && along.iter().any(|&f| f < 1.5));
+    }
+}
