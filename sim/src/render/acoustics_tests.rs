@@ -4,37 +4,10 @@
 //! muscle's oriented sheets. Each compares against the same phantom with the effect
 //! switched off, which is what the renderer did before.
 
-use super::psf_tests::{plane, pose};
+use super::psf_tests::{plane, pose, slab};
 use super::*;
 use nalgebra::Point3;
-use parry3d::math::Vector as PVec;
 use parry3d::shape::TriMesh;
-
-/// A closed box between `lo` and `hi` (m).
-fn slab(lo: [f32; 3], hi: [f32; 3]) -> TriMesh {
-    let v: Vec<PVec> = (0..8)
-        .map(|i| {
-            PVec::new(
-                if i & 1 == 0 { lo[0] } else { hi[0] },
-                if i & 2 == 0 { lo[1] } else { hi[1] },
-                if i & 4 == 0 { lo[2] } else { hi[2] },
-            )
-        })
-        .collect();
-    let faces = [
-        [0, 2, 3, 1],
-        [4, 5, 7, 6],
-        [0, 1, 5, 4],
-        [2, 6, 7, 3],
-        [0, 4, 6, 2],
-        [1, 3, 7, 5],
-    ];
-    let t = faces
-        .iter()
-        .flat_map(|f| [[f[0], f[1], f[2]], [f[0], f[2], f[3]]])
-        .collect();
-    TriMesh::new(v, t).unwrap()
-}
 
 /// Fat under the skin (1 mm above the face), muscle from `muscle_z` (m), and `bone`.
 fn renderer(params: RenderParams, muscle_z: f32, bone: TriMesh) -> Renderer {
@@ -53,39 +26,33 @@ fn no_bone() -> TriMesh {
     slab([0.0, 0.0, 0.5], [0.001, 0.001, 0.501])
 }
 
-/// Mean envelope power over the central quarter of the lines (20 mm of the default
-/// 80 mm probe) and the rows of image depths `z0..z1` (m, in the image's own depth).
-fn mean_power(r: &Renderer, z0: f64, z1: f64) -> f64 {
+/// The envelope power over the central quarter of the lines (20 mm of the default 80 mm
+/// probe) and the rows of image depths `z0..z1` (m, in the image's own depth).
+fn window(r: &Renderer, z0: f64, z1: f64) -> Vec<f64> {
     let p = r.params();
     let power = r.envelope_power(&pose());
     let h = p.height_px as usize;
     let row = |z: f64| ((z / p.depth * h as f64) as usize).min(h);
     let lines = p.lines;
     let (c0, c1) = (lines / 2 - lines / 8, lines / 2 + lines / 8);
-    let mut sum = 0.0;
-    let mut n = 0.0;
-    for r in row(z0)..row(z1) {
-        for v in &power[r * lines + c0..r * lines + c1] {
-            sum += f64::from(*v);
-            n += 1.0;
-        }
-    }
-    sum / n
-}
-
-/// The largest envelope power over the central quarter of the lines within `z0..z1` (m).
-fn peak_power(r: &Renderer, z0: f64, z1: f64) -> f64 {
-    let p = r.params();
-    let power = r.envelope_power(&pose());
-    let h = p.height_px as usize;
-    let row = |z: f64| ((z / p.depth * h as f64) as usize).min(h);
-    let lines = p.lines;
     (row(z0)..row(z1))
         .flat_map(|r| {
-            power[r * lines + lines / 2 - lines / 8..r * lines + lines / 2 + lines / 8].to_vec()
+            power[r * lines + c0..r * lines + c1]
+                .iter()
+                .map(|&v| f64::from(v))
         })
-        .fold(0.0f32, f32::max)
-        .into()
+        .collect()
+}
+
+/// The window's mean envelope power.
+fn mean_power(r: &Renderer, z0: f64, z1: f64) -> f64 {
+    let w = window(r, z0, z1);
+    w.iter().sum::<f64>() / w.len() as f64
+}
+
+/// The window's largest envelope power.
+fn peak_power(r: &Renderer, z0: f64, z1: f64) -> f64 {
+    window(r, z0, z1).into_iter().fold(0.0, f64::max)
 }
 
 /// The image depth (m) of a point on the central line at undeformed depth `z` (m).

@@ -24,12 +24,20 @@ pub(super) fn plane(z: f32) -> TriMesh {
 /// A closed cube of side `a` centred at `c` (m).
 fn cube(c: [f32; 3], a: f32) -> TriMesh {
     let h = a / 2.0;
+    slab(
+        [c[0] - h, c[1] - h, c[2] - h],
+        [c[0] + h, c[1] + h, c[2] + h],
+    )
+}
+
+/// A closed box between `lo` and `hi` (m).
+pub(super) fn slab(lo: [f32; 3], hi: [f32; 3]) -> TriMesh {
     let v: Vec<PVec> = (0..8)
         .map(|i| {
             PVec::new(
-                c[0] + if i & 1 == 0 { -h } else { h },
-                c[1] + if i & 2 == 0 { -h } else { h },
-                c[2] + if i & 4 == 0 { -h } else { h },
+                if i & 1 == 0 { lo[0] } else { hi[0] },
+                if i & 2 == 0 { lo[1] } else { hi[1] },
+                if i & 4 == 0 { lo[2] } else { hi[2] },
             )
         })
         .collect();
