@@ -188,13 +188,17 @@ struct Span {
 /// the tissue after it.
 type Interface = (f64, f64, f64, Tissue);
 
+/// A side plane's first bone: undeformed distance (m), image depth (m), |cos| of
+/// incidence.
+type SideBone = (f64, f64, f64);
+
 /// The image plane and the two planes beside it in elevation, for one line.
 struct Elevation {
     /// Weight of the image plane's bone echoes and of scattering it alone sees.
     centre: f64,
     /// Per side plane: its weight and its first bone (undeformed distance, image depth,
     /// |cos| of incidence), if any within reach.
-    sides: [(f64, Option<(f64, f64, f64)>); 2],
+    sides: [(f64, Option<SideBone>); 2],
 }
 
 /// Image depth of undeformed distance `t` along a line: through the span holding it,

@@ -39,27 +39,38 @@ struct Sheets {
     inv_half_width: f64,
 }
 
+/// How a family of sheets is laid out (lengths in m).
+struct Layout {
+    /// Unit normal of the sheets (patient frame, on the side x > 0).
+    normal: [f64; 3],
+    /// Distance between neighbouring sheets.
+    spacing: f64,
+    /// A sheet's thickness, as the SD of a Gaussian of the same FWHM.
+    thickness_sd: f64,
+    /// Amplitude of the sheets' waviness.
+    wave: f64,
+    /// Added scattering amplitude at a sheet's centre, for a sheet of mean brightness.
+    gain: f64,
+    /// Side of the square patches a sheet is broken into (`None`: continuous).
+    patch: Option<f64>,
+    /// Length along the spine of a segment with sheets of its own.
+    segment: f64,
+    /// Salt of the sheets' hash.
+    salt: u64,
+}
+
 impl Sheets {
-    fn new(
-        normal: [f64; 3],
-        spacing: f64,
-        thickness_sd: f64,
-        wave: f64,
-        gain: f64,
-        patch: Option<f64>,
-        segment: f64,
-        salt: u64,
-    ) -> Self {
+    fn new(l: Layout) -> Self {
         Self {
-            normal,
-            wave,
-            gain,
-            patch: patch.map(|size| 1.0 / size),
-            salt,
-            inv_spacing: 1.0 / spacing,
-            inv_segment: 1.0 / segment,
+            normal: l.normal,
+            wave: l.wave,
+            gain: l.gain,
+            patch: l.patch.map(|size| 1.0 / size),
+            salt: l.salt,
+            inv_spacing: 1.0 / l.spacing,
+            inv_segment: 1.0 / l.segment,
             // (1 - x^2)^2 = 1/2 at x = 0.541: FWHM 1.082 half-widths = 2.355 SD.
-            inv_half_width: spacing / (2.355 / 1.082 * thickness_sd),
+            inv_half_width: l.spacing / (2.355 / 1.082 * l.thickness_sd),
         }
     }
 }
@@ -97,26 +108,26 @@ impl Structure {
         let (s20, c20) = 20f64.to_radians().sin_cos();
         let (s12, c12) = 12f64.to_radians().sin_cos();
         Self {
-            muscle: Sheets::new(
-                [s20, 0.0, c20],
-                1.8e-3,
-                0.15e-3,
-                0.4e-3,
-                0.5,
-                None,
-                15e-3,
-                0x6D75,
-            ),
-            fat: Sheets::new(
-                [s12, 0.0, c12],
-                5e-3,
-                0.12e-3,
-                0.5e-3,
-                4.0,
-                Some(6e-3),
-                15e-3,
-                0x6661,
-            ),
+            muscle: Sheets::new(Layout {
+                normal: [s20, 0.0, c20],
+                spacing: 1.8e-3,
+                thickness_sd: 0.15e-3,
+                wave: 0.4e-3,
+                gain: 0.5,
+                patch: None,
+                segment: 15e-3,
+                salt: 0x6D75,
+            }),
+            fat: Sheets::new(Layout {
+                normal: [s12, 0.0, c12],
+                spacing: 5e-3,
+                thickness_sd: 0.12e-3,
+                wave: 0.5e-3,
+                gain: 4.0,
+                patch: Some(6e-3),
+                segment: 15e-3,
+                salt: 0x6661,
+            }),
         }
     }
 
