@@ -613,18 +613,18 @@ impl Renderer {
         // A side plane whose first bone lies within the axial resolution of the image
         // plane's sees the same surface: its share joins the image plane's bone echo.
         let bone_t = first_bone.map(|i| spans[i].t0);
-        let merged = |k: usize| {
+        let merged: [bool; 2] = std::array::from_fn(|k| {
             elevation.as_ref().is_some_and(|e| {
                 matches!((e.sides[k].1, bone_t), (Some((t, _, _)), Some(tb)) if (t - tb).abs() <= p.axial_fwhm)
             })
-        };
+        });
         let (centre, bone_weight) = match &elevation {
             None => (1.0, 1.0),
             Some(e) => (
                 e.centre,
                 e.centre
                     + (0..2)
-                        .filter(|&k| merged(k))
+                        .filter(|&k| merged[k])
                         .map(|k| e.sides[k].0)
                         .sum::<f64>(),
             ),
@@ -738,13 +738,10 @@ impl Renderer {
                 }
             }
         };
-        let mut loss = 0.0;
+        // One interface per span: the loss down to interface i is the span's own.
         let mut trans = 1.0;
         for (i, &(z, amp, t, tissue)) in interfaces.iter().enumerate() {
-            if i > 0 {
-                let sp = &spans[i - 1];
-                loss += db_per_m(sp.tissue) * (sp.z1 - sp.z0).max(0.0);
-            }
+            let loss = span_loss[i];
             let bone = tissue == Tissue::Bone || (i > 0 && spans[i - 1].tissue == Tissue::Bone);
             let amp = if bone { amp * bone_weight } else { amp };
             let a = SPECULAR_GAIN * amp * trans * amplitude_after_db(loss);
@@ -766,7 +763,7 @@ impl Renderer {
         if let Some(e) = &elevation {
             for (k, &(w, hit)) in e.sides.iter().enumerate() {
                 if let Some((tk, zk, cos)) = hit
-                    && !merged(k)
+                    && !merged[k]
                     && let Some((tissue, loss, trans, _)) = soft_at(zk)
                 {
                     let a = SPECULAR_GAIN
