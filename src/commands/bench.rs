@@ -43,10 +43,18 @@ fn bench_render(scenario: &spinetwin_sim::scenario::SimScenario, runs: usize) ->
         .collect();
     let mut img = vec![0u8; 640 * 480];
     let mut fps = Vec::new();
+    // FNV-1a over every frame of a run: two builds that render the same frames print
+    // the same checksum.
+    let mut checksum = 0xcbf2_9ce4_8422_2325u64;
     for i in 0..runs {
         let t = std::time::Instant::now();
         for p in &poses {
             renderer.render(p, &mut img);
+            if i == 0 {
+                checksum = img.iter().fold(checksum, |h, &b| {
+                    (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+                });
+            }
         }
         let f = poses.len() as f64 / t.elapsed().as_secs_f64();
         outln!(
@@ -64,6 +72,7 @@ fn bench_render(scenario: &spinetwin_sim::scenario::SimScenario, runs: usize) ->
         params.lines,
         fps[fps.len() / 2]
     );
+    outln!("frames checksum {checksum:016x}");
     Ok(())
 }
 

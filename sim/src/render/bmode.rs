@@ -538,17 +538,6 @@ impl Renderer {
         })
     }
 
-    /// The scattering amplitude factor of the tissue's structure at a point, `cursor`
-    /// remembering the last sheets along the line.
-    #[inline(always)]
-    fn structure_at(&self, tissue: Tissue, point: &Point3<f64>, cursor: &mut Cursor) -> f64 {
-        if self.params.tissue_structure {
-            self.structure.factor_cached(tissue, point, cursor)
-        } else {
-            1.0
-        }
-    }
-
     /// Render one line into complex baseband samples (rows of the image).
     fn line(
         &self,
@@ -642,54 +631,78 @@ impl Renderer {
         raw.clear();
         raw.resize(rows, (0.0, 0.0));
         // Diffuse scattering with round-trip attenuation and transmission losses: the
-        // image plane's own, and beyond its first bone what the side planes still see.
-        let mut s = 0;
-        let (mut cursor, mut side_cursor) = (Cursor::default(), Cursor::default());
-        let (mut att_span, mut att, mut att_step) = (None, 1.0, 1.0);
-        for (r, v) in raw.iter_mut().enumerate() {
-            let z = (r as f64 + 0.5) * dz;
-            while s + 1 < spans.len() && z >= spans[s].z1 {
-                s += 1;
+        // image plane's own, span by span (the tissue, its attenuation and structure
+        // fixed within a span), and beyond its first bone what the side planes still see.
+        let z_of = |r: usize| (r as f64 + 0.5) * dz;
+        let mut cursor = Cursor::default();
+        let mut r = 0;
+        for (s, span) in spans.iter().enumerate() {
+            while r < rows && z_of(r) < span.z0 {
+                r += 1;
             }
-            let open = side_open(z);
-            let above_bone = bone_z.is_none_or(|zb| z < zb);
-            let mut acc = (0.0, 0.0);
-            if let Some(span) = spans.get(s).filter(|sp| z >= sp.z0 && z < sp.z1) {
-                // The attenuation, from its value at the span's first row by one factor
-                // per row.
-                if att_span != Some(s) {
-                    let here = span_loss[s] + db_per_m(span.tissue) * (z - span.z0);
-                    att = amplitude_after_db(here);
-                    att_step = amplitude_after_db(db_per_m(span.tissue) * dz);
-                    att_span = Some(s);
-                } else {
+            let r0 = r;
+            while r < rows && z_of(r) < span.z1 {
+                r += 1;
+            }
+            if r0 == r {
+                continue;
+            }
+            let tissue = span.tissue;
+            let db = db_per_m(tissue);
+            // The attenuation, from its value at the span's first row by one factor per row.
+            let mut att = amplitude_after_db(span_loss[s] + db * (z_of(r0) - span.z0));
+            let att_step = amplitude_after_db(db * dz);
+            let (backscatter, trans) = (tissue.backscatter(), span_trans[s]);
+            let structured = self.params.tissue_structure;
+            for (k, v) in raw[r0..r].iter_mut().enumerate() {
+                if k > 0 {
                     att *= att_step;
                 }
+                let z = z_of(r0 + k);
                 let point = at(span.t0 + (z - span.z0) * span.dt_dz);
                 let (re, im) = self.scatterer(&point);
-                let w = if above_bone { centre + open } else { centre };
-                let a = span.tissue.backscatter()
-                    * self.structure_at(span.tissue, &point, &mut cursor)
-                    * span_trans[s]
-                    * att
-                    * w;
-                acc = (re * a, im * a);
+                let w = if bone_z.is_none_or(|zb| z < zb) {
+                    centre + side_open(z)
+                } else {
+                    centre
+                };
+                let structure = if structured {
+                    self.structure.factor_cached(tissue, &point, &mut cursor)
+                } else {
+                    1.0
+                };
+                let a = backscatter * structure * trans * att * w;
+                *v = (re * a, im * a);
             }
-            if !above_bone
-                && open > 0.0
-                && let Some((tissue, loss, trans, t)) = soft_at(z)
-            {
+        }
+        // Below the image plane's first bone, the side planes see on through the soft
+        // tissue just above it until their own bone.
+        if let Some(zb) = bone_z
+            && elevation.is_some()
+        {
+            let mut side_cursor = Cursor::default();
+            let r0 = (0..rows).find(|&r| z_of(r) >= zb).unwrap_or(rows);
+            for (k, v) in raw[r0..].iter_mut().enumerate() {
+                let z = z_of(r0 + k);
+                let open = side_open(z);
+                if open <= 0.0 {
+                    continue;
+                }
+                let Some((tissue, loss, trans, t)) = soft_at(z) else {
+                    break;
+                };
                 let point = at(t);
                 let (re, im) = self.scatterer(&point);
-                let a = tissue.backscatter()
-                    * self.structure_at(tissue, &point, &mut side_cursor)
-                    * trans
-                    * amplitude_after_db(loss)
-                    * open;
-                acc.0 += re * a;
-                acc.1 += im * a;
+                let structure = if self.params.tissue_structure {
+                    self.structure
+                        .factor_cached(tissue, &point, &mut side_cursor)
+                } else {
+                    1.0
+                };
+                let a = tissue.backscatter() * structure * trans * amplitude_after_db(loss) * open;
+                v.0 += re * a;
+                v.1 += im * a;
             }
-            *v = acc;
         }
         // Axial PSF on the diffuse part. Rows whose kernel reaches no scatterer (the
         // shadow under bone) stay zero; inside the image the kernel's taps need no
@@ -777,10 +790,10 @@ impl Renderer {
         }
     }
 
-    /// The squared envelope of every scan line after both point-spread functions,
-    /// before time-gain compensation and log compression, relative to the amplitude
-    /// shown at 0 dB: row-major, `height_px` rows of `lines` values.
-    pub fn envelope_power(&self, patient_from_tcp: &Isometry3<f64>) -> Vec<f32> {
+    /// The scan lines' complex samples, rendered in parallel and laid out row-major
+    /// (`height_px` rows of `lines` values), so that the lateral PSF reads neighbouring
+    /// lines from contiguous memory.
+    fn line_rows(&self, patient_from_tcp: &Isometry3<f64>) -> Vec<(f32, f32)> {
         let p = &self.params;
         let h = p.height_px as usize;
         let lines = p.lines;
@@ -793,8 +806,6 @@ impl Renderer {
                 let x_tcp = p.width / 2.0 - (i as f64 + 0.5) * spacing;
                 self.line(patient_from_tcp, x_tcp, col, raw);
             });
-        // Lines to rows (row-major), so that the lateral PSF reads neighbouring lines
-        // from contiguous memory.
         let mut rows = vec![(0.0f32, 0.0f32); lines * h];
         rows.par_chunks_mut(lines).enumerate().for_each(|(r, row)| {
             for (i, v) in row.iter_mut().enumerate() {
@@ -802,51 +813,54 @@ impl Renderer {
                 *v = (re as f32, im as f32);
             }
         });
-        // Lateral PSF and envelope, per row.
+        rows
+    }
+
+    /// Row `r`'s squared envelope after the lateral PSF, relative to the amplitude
+    /// shown at 0 dB, from the row-major samples of [`Renderer::line_rows`].
+    fn row_power(&self, rows: &[(f32, f32)], r: usize, out_row: &mut [f32]) {
+        let lines = self.params.lines;
         let norm = 1.0 / (REFERENCE * REFERENCE);
-        let mut power = vec![0.0f32; lines * h];
+        let row = &rows[r * lines..(r + 1) * lines];
+        let k = &self.lateral[r];
+        let half = k.len() / 2;
+        for (i, pw) in out_row.iter_mut().enumerate() {
+            // Kernel taps that fall on lines of the image.
+            let j0 = half.saturating_sub(i);
+            let j1 = k.len().min(lines + half - i);
+            let (mut re, mut im) = (0.0f32, 0.0f32);
+            for (wk, v) in k[j0..j1].iter().zip(&row[i + j0 - half..]) {
+                re += wk * v.0;
+                im += wk * v.1;
+            }
+            *pw = (f64::from(re * re + im * im) * norm) as f32;
+        }
+    }
+
+    /// The squared envelope of every scan line after both point-spread functions,
+    /// before time-gain compensation and log compression, relative to the amplitude
+    /// shown at 0 dB: row-major, `height_px` rows of `lines` values.
+    pub fn envelope_power(&self, patient_from_tcp: &Isometry3<f64>) -> Vec<f32> {
+        let lines = self.params.lines;
+        let rows = self.line_rows(patient_from_tcp);
+        let mut power = vec![0.0f32; rows.len()];
         power
             .par_chunks_mut(lines)
             .enumerate()
-            .for_each(|(r, out_row)| {
-                let row = &rows[r * lines..(r + 1) * lines];
-                let k = &self.lateral[r];
-                let half = k.len() / 2;
-                for (i, pw) in out_row.iter_mut().enumerate() {
-                    // Kernel taps that fall on lines of the image.
-                    let j0 = half.saturating_sub(i);
-                    let j1 = k.len().min(lines + half - i);
-                    let (mut re, mut im) = (0.0f32, 0.0f32);
-                    for (wk, v) in k[j0..j1].iter().zip(&row[i + j0 - half..]) {
-                        re += wk * v.0;
-                        im += wk * v.1;
-                    }
-                    *pw = (f64::from(re * re + im * im) * norm) as f32;
-                }
-            });
+            .for_each(|(r, out_row)| self.row_power(&rows, r, out_row));
         power
     }
 
     /// Render a frame for the probe at `patient_from_tcp` into `out` (row-major u8,
-    /// `width_px` x `height_px`).
+    /// `width_px` x `height_px`): per row, the lateral PSF and envelope, time-gain
+    /// compensation and log compression, and scan conversion in one pass.
     pub fn render(&self, patient_from_tcp: &Isometry3<f64>, out: &mut [u8]) {
         let p = &self.params;
-        let (w, h) = (p.width_px as usize, p.height_px as usize);
+        let w = p.width_px as usize;
         let lines = p.lines;
-        let mut img = self.envelope_power(patient_from_tcp);
-        // Time-gain compensation and log compression, per row.
-        let dz_cm = p.depth / h as f64 * 100.0;
-        img.par_chunks_mut(lines).enumerate().for_each(|(r, row)| {
-            let tgc = p.tgc_db_per_cm_mhz * p.frequency_mhz * (r as f64 + 0.5) * dz_cm;
-            let offset = (tgc + p.gain_db + p.dynamic_range_db) as f32;
-            let scale = (255.0 / p.dynamic_range_db) as f32;
-            for px in row.iter_mut() {
-                // 10 log10 of the power (within 1e-4 dB: a grey level is 0.24 dB at
-                // 60 dB), then the displayed range to 0..=255.
-                let db = 10.0 * LOG10_2 * fast_log2(*px + 1e-24);
-                *px = (scale * (db + offset)).clamp(0.0, 255.0);
-            }
-        });
+        let rows = self.line_rows(patient_from_tcp);
+        let dz_cm = p.depth / f64::from(p.height_px) * 100.0;
+        let scale = (255.0 / p.dynamic_range_db) as f32;
         // Scan conversion: lines to columns by linear interpolation, the same two lines
         // and weight for a column on every row.
         let columns: Vec<(usize, usize, f32)> = (0..w)
@@ -857,14 +871,25 @@ impl Renderer {
                 (i, (i + 1).min(lines - 1), (f - i as f64) as f32)
             })
             .collect();
-        out.par_chunks_mut(w).enumerate().for_each(|(r, row)| {
-            let src = &img[r * lines..(r + 1) * lines];
-            for (px, &(i, j, t)) in row.iter_mut().zip(&columns) {
-                let v = src[i] * (1.0 - t) + src[j] * t;
-                // v is in 0..=255: rounding half up without the library call.
-                *px = (v + 0.5) as u8;
-            }
-        });
+        out.par_chunks_mut(w).enumerate().for_each_init(
+            || vec![0.0f32; lines],
+            |src, (r, row)| {
+                self.row_power(&rows, r, src);
+                let tgc = p.tgc_db_per_cm_mhz * p.frequency_mhz * (r as f64 + 0.5) * dz_cm;
+                let offset = (tgc + p.gain_db + p.dynamic_range_db) as f32;
+                for px in src.iter_mut() {
+                    // 10 log10 of the power (within 1e-4 dB: a grey level is 0.24 dB
+                    // at 60 dB), then the displayed range to 0..=255.
+                    let db = 10.0 * LOG10_2 * fast_log2(*px + 1e-24);
+                    *px = (scale * (db + offset)).clamp(0.0, 255.0);
+                }
+                for (px, &(i, j, t)) in row.iter_mut().zip(&columns) {
+                    let v = src[i] * (1.0 - t) + src[j] * t;
+                    // v is in 0..=255: rounding half up without the library call.
+                    *px = (v + 0.5) as u8;
+                }
+            },
+        );
     }
 }
 
