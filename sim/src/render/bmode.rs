@@ -791,9 +791,9 @@ impl Renderer {
     }
 
     /// The scan lines' complex samples, rendered in parallel and laid out row-major
-    /// (`height_px` rows of `lines` values), so that the lateral PSF reads neighbouring
-    /// lines from contiguous memory.
-    fn line_rows(&self, patient_from_tcp: &Isometry3<f64>) -> Vec<(f32, f32)> {
+    /// (`height_px` rows of `lines` values, real and imaginary part beside each other),
+    /// so that the lateral PSF reads neighbouring lines from contiguous memory.
+    fn line_rows(&self, patient_from_tcp: &Isometry3<f64>) -> Vec<[f32; 2]> {
         let p = &self.params;
         let h = p.height_px as usize;
         let lines = p.lines;
@@ -806,34 +806,44 @@ impl Renderer {
                 let x_tcp = p.width / 2.0 - (i as f64 + 0.5) * spacing;
                 self.line(patient_from_tcp, x_tcp, col, raw);
             });
-        let mut rows = vec![(0.0f32, 0.0f32); lines * h];
+        let mut rows = vec![[0.0f32; 2]; lines * h];
         rows.par_chunks_mut(lines).enumerate().for_each(|(r, row)| {
             for (i, v) in row.iter_mut().enumerate() {
                 let (re, im) = rf[i * h + r];
-                *v = (re as f32, im as f32);
+                *v = [re as f32, im as f32];
             }
         });
         rows
     }
 
     /// Row `r`'s squared envelope after the lateral PSF, relative to the amplitude
-    /// shown at 0 dB, from the row-major samples of [`Renderer::line_rows`].
-    fn row_power(&self, rows: &[(f32, f32)], r: usize, out_row: &mut [f32]) {
+    /// shown at 0 dB, from the row-major samples of [`Renderer::line_rows`]; `acc` is
+    /// scratch space.
+    fn row_power(&self, rows: &[[f32; 2]], r: usize, acc: &mut Vec<f32>, out_row: &mut [f32]) {
         let lines = self.params.lines;
         let norm = 1.0 / (REFERENCE * REFERENCE);
-        let row = &rows[r * lines..(r + 1) * lines];
+        let row = rows[r * lines..(r + 1) * lines].as_flattened();
         let k = &self.lateral[r];
         let half = k.len() / 2;
-        for (i, pw) in out_row.iter_mut().enumerate() {
-            // Kernel taps that fall on lines of the image.
-            let j0 = half.saturating_sub(i);
-            let j1 = k.len().min(lines + half - i);
-            let (mut re, mut im) = (0.0f32, 0.0f32);
-            for (wk, v) in k[j0..j1].iter().zip(&row[i + j0 - half..]) {
-                re += wk * v.0;
-                im += wk * v.1;
+        acc.clear();
+        acc.resize(2 * lines, 0.0);
+        // Tap by tap over every line it reaches (the kernel is real, so it scales both
+        // parts alike): each output sums its taps in the kernel's order, as a loop over
+        // taps per output would, in loops the compiler turns into vector instructions.
+        for (j, &wk) in k.iter().enumerate() {
+            // Outputs i whose tap j falls on a line: 0 <= i + j - half < lines.
+            let i0 = half.saturating_sub(j);
+            let i1 = lines.min((lines + half).saturating_sub(j));
+            if i0 >= i1 {
+                continue;
             }
-            *pw = (f64::from(re * re + im * im) * norm) as f32;
+            let src = 2 * (i0 + j - half);
+            for (a, v) in acc[2 * i0..2 * i1].iter_mut().zip(&row[src..]) {
+                *a += wk * v;
+            }
+        }
+        for (pw, c) in out_row.iter_mut().zip(acc.chunks_exact(2)) {
+            *pw = (f64::from(c[0] * c[0] + c[1] * c[1]) * norm) as f32;
         }
     }
 
@@ -847,7 +857,9 @@ impl Renderer {
         power
             .par_chunks_mut(lines)
             .enumerate()
-            .for_each(|(r, out_row)| self.row_power(&rows, r, out_row));
+            .for_each_init(Vec::new, |acc, (r, out_row)| {
+                self.row_power(&rows, r, acc, out_row)
+            });
         power
     }
 
@@ -871,10 +883,19 @@ impl Renderer {
                 (i, (i + 1).min(lines - 1), (f - i as f64) as f32)
             })
             .collect();
+        // The columns in runs between the same two lines, and each column's weight.
+        let mut groups: Vec<(usize, usize, usize)> = Vec::new();
+        for &(i, j, _) in &columns {
+            match groups.last_mut() {
+                Some(g) if g.0 == i => g.2 += 1,
+                _ => groups.push((i, j, 1)),
+            }
+        }
+        let weights: Vec<f32> = columns.iter().map(|c| c.2).collect();
         out.par_chunks_mut(w).enumerate().for_each_init(
-            || vec![0.0f32; lines],
-            |src, (r, row)| {
-                self.row_power(&rows, r, src);
+            || (Vec::new(), vec![0.0f32; lines]),
+            |(acc, src), (r, row)| {
+                self.row_power(&rows, r, acc, src);
                 let tgc = p.tgc_db_per_cm_mhz * p.frequency_mhz * (r as f64 + 0.5) * dz_cm;
                 let offset = (tgc + p.gain_db + p.dynamic_range_db) as f32;
                 for px in src.iter_mut() {
@@ -883,10 +904,14 @@ impl Renderer {
                     let db = 10.0 * LOG10_2 * fast_log2(*px + 1e-24);
                     *px = (scale * (db + offset)).clamp(0.0, 255.0);
                 }
-                for (px, &(i, j, t)) in row.iter_mut().zip(&columns) {
-                    let v = src[i] * (1.0 - t) + src[j] * t;
-                    // v is in 0..=255: rounding half up without the library call.
-                    *px = (v + 0.5) as u8;
+                let mut pixels = row.iter_mut().zip(&weights);
+                for &(i, j, n) in &groups {
+                    let (a, b) = (src[i], src[j]);
+                    for (px, &t) in pixels.by_ref().take(n) {
+                        let v = a * (1.0 - t) + b * t;
+                        // v is in 0..=255: rounding half up without the library call.
+                        *px = (v + 0.5) as u8;
+                    }
                 }
             },
         );
