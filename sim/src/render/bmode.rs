@@ -243,9 +243,11 @@ pub(super) fn splitmix(mut z: u64) -> u64 {
 }
 
 /// `x.floor() as i64` without the library call (the same value for every |x| < 2^63).
+#[inline(always)]
 pub(super) fn floor_i64(x: f64) -> i64 {
     let t = x as i64;
-    t - i64::from((t as f64) > x)
+    // No overflow check: `t` saturates at i64::MIN only for x below -2^63.
+    t.wrapping_sub(i64::from((t as f64) > x))
 }
 
 /// `10^(-db / 20)`, an amplitude attenuated by `db` decibels.

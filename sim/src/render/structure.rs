@@ -140,7 +140,7 @@ impl Structure {
     /// [`Structure::factor`], remembering the last sheet of each family met in
     /// `cursor`: along one scan line the sheet changes every millimetre or so, so most
     /// samples need no hashing.
-    #[inline]
+    #[inline(always)]
     pub fn factor_cached(&self, tissue: Tissue, p: &Point3<f64>, cursor: &mut Cursor) -> f64 {
         match tissue {
             Tissue::Muscle => 1.0 + self.sheet(&self.muscle, p, &mut cursor.muscle),
@@ -175,9 +175,12 @@ impl Structure {
             + offset;
         let k = floor_i64(u);
         let f = (u - k as f64 - 0.5) * s.inv_half_width;
-        // Without a branch on being inside the profile: about half the samples are, in
-        // no predictable order.
-        let bump = (1.0 - f * f).max(0.0);
+        let bump = 1.0 - f * f;
+        // Most samples lie between sheets (a line crosses them in runs of a few rows):
+        // there the factor is 1 whatever the sheet's brightness.
+        if bump <= 0.0 {
+            return 0.0;
+        }
         let cell = s.patch.map_or((segment, side as i64), |inv| {
             (floor_i64(x * inv) * 2 + side as i64, floor_i64(p.y * inv))
         });
