@@ -344,9 +344,9 @@ impl Renderer {
     #[inline(always)]
     fn scatterer(&self, p: &Point3<f64>) -> (f64, f64) {
         let c = [
-            floor_i64(p.x / CELL[0]),
-            floor_i64(p.y / CELL[1]),
-            floor_i64(p.z / CELL[2]),
+            floor_i64(p.x * (1.0 / CELL[0])),
+            floor_i64(p.y * (1.0 / CELL[1])),
+            floor_i64(p.z * (1.0 / CELL[2])),
         ];
         let h = splitmix(
             (c[0] as u64).wrapping_mul(0x8CB9_2BA7_2F3D_8DD7)
@@ -545,15 +545,15 @@ impl Renderer {
         &self,
         patient_from_tcp: &Isometry3<f64>,
         x_tcp: f64,
-        out: &mut [(f64, f64)],
-        raw: &mut Vec<(f64, f64)>,
+        out: &mut [[f64; 2]],
+        raw: &mut Vec<[f64; 2]>,
     ) {
         let o = patient_from_tcp * Point3::new(x_tcp, 0.0, -BACKOFF);
         let d: Vector3<f64> = patient_from_tcp.rotation * Vector3::z();
         let (origin, dir) = ([o.x, o.y, o.z], [d.x, d.y, d.z]);
         let mut hits = Vec::new();
         let Some((spans, interfaces)) = self.spans(origin, dir, &mut hits) else {
-            out.iter_mut().for_each(|v| *v = (0.0, 0.0));
+            out.iter_mut().for_each(|v| *v = [0.0; 2]);
             return;
         };
         let p = &self.params;
@@ -631,7 +631,7 @@ impl Renderer {
             })
         };
         raw.clear();
-        raw.resize(rows, (0.0, 0.0));
+        raw.resize(rows, [0.0; 2]);
         // Diffuse scattering with round-trip attenuation and transmission losses: the
         // image plane's own, span by span (the tissue, its attenuation and structure
         // fixed within a span), and beyond its first bone what the side planes still see.
@@ -655,13 +655,14 @@ impl Renderer {
             let mut att = amplitude_after_db(span_loss[s] + db * (z_of(r0) - span.z0));
             let att_step = amplitude_after_db(db * dz);
             let (backscatter, trans) = (tissue.backscatter(), span_trans[s]);
-            let structured = self.params.tissue_structure;
+            let structured = self.params.tissue_structure && tissue.has_structure();
+            let point_at = |k: usize| at(span.t0 + (z_of(r0 + k) - span.z0) * span.dt_dz);
             for (k, v) in raw[r0..r].iter_mut().enumerate() {
                 if k > 0 {
                     att *= att_step;
                 }
                 let z = z_of(r0 + k);
-                let point = at(span.t0 + (z - span.z0) * span.dt_dz);
+                let point = point_at(k);
                 let (re, im) = self.scatterer(&point);
                 let w = if bone_z.is_none_or(|zb| z < zb) {
                     centre + side_open(z)
@@ -674,7 +675,7 @@ impl Renderer {
                     1.0
                 };
                 let a = backscatter * structure * trans * att * w;
-                *v = (re * a, im * a);
+                *v = [re * a, im * a];
             }
         }
         // Below the image plane's first bone, the side planes see on through the soft
@@ -702,44 +703,39 @@ impl Renderer {
                     1.0
                 };
                 let a = tissue.backscatter() * structure * trans * amplitude_after_db(loss) * open;
-                v.0 += re * a;
-                v.1 += im * a;
+                v[0] += re * a;
+                v[1] += im * a;
             }
         }
-        // Axial PSF on the diffuse part. Rows whose kernel reaches no scatterer (the
-        // shadow under bone) stay zero; inside the image the kernel's taps need no
-        // bounds test. The taps are summed in the same order either way.
+        // Axial PSF on the diffuse part, tap by tap over every row it reaches (the
+        // kernel is real, so it scales both parts alike): each output sums its taps in
+        // the kernel's order, in loops the compiler turns into vector instructions. Rows
+        // whose kernel reaches no scatterer (the shadow under bone) stay zero.
         let n = self.axial.len();
         let half = n / 2;
         let last = raw
             .iter()
-            .rposition(|v| v.0 != 0.0 || v.1 != 0.0)
+            .rposition(|v| v[0] != 0.0 || v[1] != 0.0)
             .map_or(0, |l| (l + half + 1).min(rows));
-        for (r, o) in out.iter_mut().enumerate() {
-            let (mut re, mut im) = (0.0, 0.0);
-            if r >= last {
-                *o = (0.0, 0.0);
-                continue;
-            }
-            if r >= half && r + n - half <= rows {
-                for (w, v) in self.axial.iter().zip(&raw[r - half..r - half + n]) {
-                    re += w * v.0;
-                    im += w * v.1;
+        out.iter_mut().for_each(|v| *v = [0.0; 2]);
+        {
+            let (acc, src) = (out[..last].as_flattened_mut(), raw.as_flattened());
+            for (k, &w) in self.axial.iter().enumerate() {
+                // Outputs r whose tap k falls on a row: 0 <= r + k - half < rows.
+                let r0 = half.saturating_sub(k);
+                let r1 = last.min((rows + half).saturating_sub(k));
+                if r0 >= r1 {
+                    continue;
                 }
-            } else {
-                for (k, w) in self.axial.iter().enumerate() {
-                    let j = r as i64 + k as i64 - half as i64;
-                    if j >= 0 && (j as usize) < rows {
-                        re += w * raw[j as usize].0;
-                        im += w * raw[j as usize].1;
-                    }
+                let from = 2 * (r0 + k - half);
+                for (a, v) in acc[2 * r0..2 * r1].iter_mut().zip(&src[from..]) {
+                    *a += w * v;
                 }
             }
-            *o = (re, im);
         }
         // Specular echoes at the interfaces, placed at their exact depth.
         let sigma = p.axial_fwhm / 2.355;
-        let place = |out: &mut [(f64, f64)], z: f64, a: f64, phase: f64| {
+        let place = |out: &mut [[f64; 2]], z: f64, a: f64, phase: f64| {
             if !(0.0..p.depth).contains(&z) || a <= 0.0 {
                 return;
             }
@@ -748,8 +744,8 @@ impl Renderer {
                 if r >= 0 && (r as usize) < rows {
                     let zr = (r as f64 + 0.5) * dz;
                     let w = a * (-(zr - z).powi(2) / (2.0 * sigma * sigma)).exp();
-                    out[r as usize].0 += w * phase.cos();
-                    out[r as usize].1 += w * phase.sin();
+                    out[r as usize][0] += w * phase.cos();
+                    out[r as usize][1] += w * phase.sin();
                 }
             }
         };
@@ -801,7 +797,7 @@ impl Renderer {
         let lines = p.lines;
         let spacing = p.width / lines as f64;
         // Line i sits under image column (i + 0.5) * w / lines; image +u is TCP -x.
-        let mut rf = vec![(0.0f64, 0.0f64); lines * h];
+        let mut rf = vec![[0.0f64; 2]; lines * h];
         rf.par_chunks_mut(h)
             .enumerate()
             .for_each_init(Vec::new, |raw, (i, col)| {
@@ -811,7 +807,7 @@ impl Renderer {
         let mut rows = vec![[0.0f32; 2]; lines * h];
         rows.par_chunks_mut(lines).enumerate().for_each(|(r, row)| {
             for (i, v) in row.iter_mut().enumerate() {
-                let (re, im) = rf[i * h + r];
+                let [re, im] = rf[i * h + r];
                 *v = [re as f32, im as f32];
             }
         });

@@ -66,6 +66,12 @@ impl Tissue {
             Self::Bone => 0.25,
         }
     }
+
+    /// Whether the tissue has structure in its speckle (see `structure`): the
+    /// muscle's perimysium and the fat's septa.
+    pub fn has_structure(self) -> bool {
+        matches!(self, Self::Muscle | Self::Fat)
+    }
 }
 
 /// Echo amplitude of an interface met at `cos` (|cos| of the angle between the beam
