@@ -685,15 +685,26 @@ impl Renderer {
         {
             let mut side_cursor = Cursor::default();
             let r0 = (0..rows).find(|&r| z_of(r) >= zb).unwrap_or(rows);
-            for (k, v) in raw[r0..].iter_mut().enumerate() {
+            // Past the image plane's first bone the soft tissue is the span before it,
+            // continued: its attenuation from the first row on by one factor per row.
+            let soft = r0 < rows && soft_at(z_of(r0)).is_some();
+            let (mut att, mut att_step) = (1.0, 1.0);
+            for (k, v) in raw[r0..].iter_mut().enumerate().take_while(|_| soft) {
                 let z = z_of(r0 + k);
+                // The side planes close one after the other, for good.
                 let open = side_open(z);
                 if open <= 0.0 {
-                    continue;
+                    break;
                 }
                 let Some((tissue, loss, trans, t)) = soft_at(z) else {
                     break;
                 };
+                if k == 0 {
+                    att = amplitude_after_db(loss);
+                    att_step = amplitude_after_db(db_per_m(tissue) * dz);
+                } else {
+                    att *= att_step;
+                }
                 let point = at(t);
                 let (re, im) = self.scatterer(&point);
                 let structure = if self.params.tissue_structure {
@@ -702,7 +713,7 @@ impl Renderer {
                 } else {
                     1.0
                 };
-                let a = tissue.backscatter() * structure * trans * amplitude_after_db(loss) * open;
+                let a = tissue.backscatter() * structure * trans * att * open;
                 v[0] += re * a;
                 v[1] += im * a;
             }
