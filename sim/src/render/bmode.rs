@@ -220,6 +220,31 @@ fn depth_of(spans: &[Span], t: f64) -> f64 {
     })
 }
 
+/// Adds a real kernel's taps, centred, over complex samples stored as interleaved
+/// (re, im) pairs: output pair `i` of `acc` gains `kernel[j] * src pair (i + j - half)`
+/// for every such pair among the `n_src` of `src`. Tap by tap over contiguous pairs (the
+/// compiler turns the inner loop into vector instructions), each output summing its
+/// taps in the kernel's order, as a loop over taps per output would.
+fn accumulate_taps<T>(kernel: &[T], src: &[T], acc: &mut [T], n_src: usize)
+where
+    T: Copy + std::ops::Mul<Output = T> + std::ops::AddAssign,
+{
+    let half = kernel.len() / 2;
+    let n_out = acc.len() / 2;
+    for (j, &w) in kernel.iter().enumerate() {
+        // Outputs i whose tap j falls on a sample: 0 <= i + j - half < n_src.
+        let i0 = half.saturating_sub(j);
+        let i1 = n_out.min((n_src + half).saturating_sub(j));
+        if i0 >= i1 {
+            continue;
+        }
+        let from = 2 * (i0 + j - half);
+        for (a, &v) in acc[2 * i0..2 * i1].iter_mut().zip(&src[from..]) {
+            *a += w * v;
+        }
+    }
+}
+
 /// A renderer for one anatomy.
 pub struct Renderer {
     params: RenderParams,
@@ -718,32 +743,20 @@ impl Renderer {
                 v[1] += im * a;
             }
         }
-        // Axial PSF on the diffuse part, tap by tap over every row it reaches (the
-        // kernel is real, so it scales both parts alike): each output sums its taps in
-        // the kernel's order, in loops the compiler turns into vector instructions. Rows
-        // whose kernel reaches no scatterer (the shadow under bone) stay zero.
-        let n = self.axial.len();
-        let half = n / 2;
+        // Axial PSF on the diffuse part. Rows whose kernel reaches no scatterer (the
+        // shadow under bone) stay zero.
+        let half = self.axial.len() / 2;
         let last = raw
             .iter()
             .rposition(|v| v[0] != 0.0 || v[1] != 0.0)
             .map_or(0, |l| (l + half + 1).min(rows));
         out.iter_mut().for_each(|v| *v = [0.0; 2]);
-        {
-            let (acc, src) = (out[..last].as_flattened_mut(), raw.as_flattened());
-            for (k, &w) in self.axial.iter().enumerate() {
-                // Outputs r whose tap k falls on a row: 0 <= r + k - half < rows.
-                let r0 = half.saturating_sub(k);
-                let r1 = last.min((rows + half).saturating_sub(k));
-                if r0 >= r1 {
-                    continue;
-                }
-                let from = 2 * (r0 + k - half);
-                for (a, v) in acc[2 * r0..2 * r1].iter_mut().zip(&src[from..]) {
-                    *a += w * v;
-                }
-            }
-        }
+        accumulate_taps(
+            &self.axial,
+            raw.as_flattened(),
+            out[..last].as_flattened_mut(),
+            rows,
+        );
         // Specular echoes at the interfaces, placed at their exact depth.
         let sigma = p.axial_fwhm / 2.355;
         let place = |out: &mut [[f64; 2]], z: f64, a: f64, phase: f64| {
@@ -832,25 +845,9 @@ impl Renderer {
         let lines = self.params.lines;
         let norm = 1.0 / (REFERENCE * REFERENCE);
         let row = rows[r * lines..(r + 1) * lines].as_flattened();
-        let k = &self.lateral[r];
-        let half = k.len() / 2;
         acc.clear();
         acc.resize(2 * lines, 0.0);
-        // Tap by tap over every line it reaches (the kernel is real, so it scales both
-        // parts alike): each output sums its taps in the kernel's order, as a loop over
-        // taps per output would, in loops the compiler turns into vector instructions.
-        for (j, &wk) in k.iter().enumerate() {
-            // Outputs i whose tap j falls on a line: 0 <= i + j - half < lines.
-            let i0 = half.saturating_sub(j);
-            let i1 = lines.min((lines + half).saturating_sub(j));
-            if i0 >= i1 {
-                continue;
-            }
-            let src = 2 * (i0 + j - half);
-            for (a, v) in acc[2 * i0..2 * i1].iter_mut().zip(&row[src..]) {
-                *a += wk * v;
-            }
-        }
+        accumulate_taps(&self.lateral[r], row, acc, lines);
         for (pw, c) in out_row.iter_mut().zip(acc.chunks_exact(2)) {
             *pw = (f64::from(c[0] * c[0] + c[1] * c[1]) * norm) as f32;
         }
