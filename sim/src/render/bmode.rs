@@ -712,9 +712,8 @@ impl Renderer {
             let r0 = (0..rows).find(|&r| z_of(r) >= zb).unwrap_or(rows);
             // Past the image plane's first bone the soft tissue is the span before it,
             // continued: its attenuation from the first row on by one factor per row.
-            let soft = r0 < rows && soft_at(z_of(r0)).is_some();
             let (mut att, mut att_step) = (1.0, 1.0);
-            for (k, v) in raw[r0..].iter_mut().enumerate().take_while(|_| soft) {
+            for (k, v) in raw[r0..].iter_mut().enumerate() {
                 let z = z_of(r0 + k);
                 // The side planes close one after the other, for good.
                 let open = side_open(z);
