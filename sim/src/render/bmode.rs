@@ -4,12 +4,15 @@
 //! reverberation under bone, a Gaussian point-spread function, attenuation, time-gain
 //! compensation and log compression.
 
+use super::cull::FrameBox;
 use super::path::{LinePath, refract};
 use super::scene::{Hit, Scene, first_hit, first_hit_normal};
 use super::structure::{Cursor, Structure};
 use super::tissue::{Tissue, echo_amplitude, transmission};
 use nalgebra::{Isometry3, Point3, Vector3};
+use parry3d::shape::TriMesh;
 use rayon::prelude::*;
+use std::borrow::Cow;
 
 /// Rendering settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -283,6 +286,35 @@ where
     }
 }
 
+/// The meshes a frame's lines are cast into past the fat/muscle boundary: the scene's,
+/// or the part of each one frame's lines can meet (see [`super::cull`]); `None`: no
+/// such surface within reach.
+struct Meshes<'a> {
+    bone: Option<Cow<'a, TriMesh>>,
+    supraspinous: Option<Cow<'a, TriMesh>>,
+    interspinous: Option<Cow<'a, TriMesh>>,
+}
+
+impl<'a> Meshes<'a> {
+    /// The scene's meshes, whole.
+    fn whole(scene: &'a Scene) -> Self {
+        Self {
+            bone: Some(Cow::Borrowed(&scene.bone)),
+            supraspinous: scene.supraspinous.as_ref().map(Cow::Borrowed),
+            interspinous: scene.interspinous.as_ref().map(Cow::Borrowed),
+        }
+    }
+
+    /// The parts of the scene's meshes within `frame`.
+    fn within(scene: &'a Scene, frame: &FrameBox) -> Self {
+        Self {
+            bone: frame.cull(&scene.bone),
+            supraspinous: scene.supraspinous.as_ref().and_then(|m| frame.cull(m)),
+            interspinous: scene.interspinous.as_ref().and_then(|m| frame.cull(m)),
+        }
+    }
+}
+
 /// A renderer for one anatomy.
 pub struct Renderer {
     params: RenderParams,
@@ -293,6 +325,9 @@ pub struct Renderer {
     /// Bone a line may cross before nothing under it can show (m): see [`Renderer::new`].
     bone_path_limit: f64,
     structure: Structure,
+    /// Cast each frame's lines into the part of the meshes the frame can meet (see
+    /// [`super::cull`]); off only to test that the frames are the same.
+    cull: bool,
 }
 
 /// Margin below the darkest displayed grey that the bone cut-off keeps (dB).
@@ -391,7 +426,54 @@ impl Renderer {
             lateral,
             bone_path_limit: budget_db / bone_db_per_m,
             structure: Structure::new(),
+            cull: true,
         }
+    }
+
+    /// The same renderer casting every line into the whole meshes.
+    #[cfg(test)]
+    pub(super) fn without_culling(mut self) -> Self {
+        self.cull = false;
+        self
+    }
+
+    /// The part of the bone mesh the frame at `patient_from_tcp` can meet: its number
+    /// of triangles (all of them when the frame keeps the whole mesh), if any.
+    #[cfg(test)]
+    pub(super) fn culled_bone_triangles(&self, patient_from_tcp: &Isometry3<f64>) -> usize {
+        let frame = self.frame_box(patient_from_tcp, &self.frame_paths(patient_from_tcp).1);
+        Meshes::within(&self.scene, &frame)
+            .bone
+            .map_or(0, |m| m.indices().len())
+    }
+
+    /// Each line's skin hit and coupling, and its path with its fat/muscle hit.
+    #[allow(clippy::type_complexity)]
+    fn frame_paths(
+        &self,
+        patient_from_tcp: &Isometry3<f64>,
+    ) -> (Vec<(Option<Hit>, Coupling)>, Vec<(LinePath, Option<Hit>)>) {
+        let skin = self.skin_and_coupling(patient_from_tcp);
+        let paths = (0..self.params.lines)
+            .into_par_iter()
+            .map(|i| self.line_path(patient_from_tcp, self.line_x(i), skin[i].0))
+            .collect();
+        (skin, paths)
+    }
+
+    /// The box in the probe's frame that holds every path of a frame and the planes
+    /// beside them (see [`super::cull`]).
+    fn frame_box(
+        &self,
+        patient_from_tcp: &Isometry3<f64>,
+        paths: &[(LinePath, Option<Hit>)],
+    ) -> FrameBox {
+        FrameBox::around(
+            patient_from_tcp,
+            paths.iter().map(|(path, _)| path),
+            self.beam_range(),
+            self.params.elevation_fwhm / 2.0,
+        )
     }
 
     /// The settings.
@@ -422,11 +504,14 @@ impl Renderer {
 
     /// The bone surfaces a line crosses, nearest first, alternately into and out of bone,
     /// until the bone crossed exceeds `bone_path_limit`: the line then stays in bone.
-    fn bone_hits(&self, line: &LinePath, max: f64, out: &mut Vec<Hit>) {
+    fn bone_hits(&self, meshes: &Meshes, line: &LinePath, max: f64, out: &mut Vec<Hit>) {
         out.clear();
+        let Some(bone) = meshes.bone.as_deref() else {
+            return;
+        };
         let (mut t0, mut entry, mut path) = (0.0, 0.0, 0.0);
         while out.len() < 64 {
-            let Some(h) = line.first_hit(&self.scene.bone, t0, max) else {
+            let Some(h) = line.first_hit(bone, t0, max) else {
                 break;
             };
             let t = h.t;
@@ -447,11 +532,17 @@ impl Renderer {
     /// within `max`: the supraspinous cord's stretches first, then the interspinous
     /// sheet's. Each mesh is closed and the line starts outside it, so its surfaces
     /// alternate entry and exit; an exit beyond `max` closes the stretch there.
-    fn ligament_spans(&self, line: &LinePath, max: f64, from: f64) -> Vec<LigamentSpan> {
+    fn ligament_spans(
+        &self,
+        meshes: &Meshes,
+        line: &LinePath,
+        max: f64,
+        from: f64,
+    ) -> Vec<LigamentSpan> {
         let mut spans = Vec::new();
         let meshes = [
-            (&self.scene.supraspinous, Tissue::Ligament),
-            (&self.scene.interspinous, Tissue::InterspinousLigament),
+            (meshes.supraspinous.as_deref(), Tissue::Ligament),
+            (meshes.interspinous.as_deref(), Tissue::InterspinousLigament),
         ];
         for (mesh, tissue) in meshes {
             let Some(mesh) = mesh else { continue };
@@ -482,6 +573,7 @@ impl Renderer {
     /// skin there.
     fn spans(
         &self,
+        meshes: &Meshes,
         line: &LinePath,
         fat_hit: Option<Hit>,
         (skin, coupling): (Option<Hit>, Coupling),
@@ -498,7 +590,7 @@ impl Renderer {
             _ => false,
         };
         let fat = fat_hit.map_or(f64::INFINITY, |h| h.t);
-        self.bone_hits(line, max, bone_hits);
+        self.bone_hits(meshes, line, max, bone_hits);
         // Soft tissue from the skin to the first bone is compressed into face..bone.
         let bone_t = bone_hits.first().map_or(skin.t + depth + 0.02, |h| h.t);
         let scale = ((bone_t - face) / (bone_t - skin.t)).clamp(0.05, 1.0);
@@ -513,7 +605,7 @@ impl Renderer {
         // The ligaments (with the tissue structure): where the line runs inside each,
         // below the skin; the supraspinous cord before an interspinous sheet it meets.
         let ligaments = if self.params.tissue_structure {
-            self.ligament_spans(line, max, skin_end)
+            self.ligament_spans(meshes, line, max, skin_end)
         } else {
             Vec::new()
         };
@@ -764,7 +856,8 @@ impl Renderer {
         let skin = self.skin_hit(patient_from_tcp, x_tcp);
         let coupling = self.coupling_at(patient_from_tcp, x_tcp, skin);
         let (path, fat) = self.line_path(patient_from_tcp, x_tcp, skin);
-        let (spans, _) = self.spans(&path, fat, (skin, coupling), &mut hits)?;
+        let meshes = Meshes::whole(&self.scene);
+        let (spans, _) = self.spans(&meshes, &path, fat, (skin, coupling), &mut hits)?;
         let t = BACKOFF + t_face;
         let span = spans
             .iter()
@@ -822,6 +915,7 @@ impl Renderer {
     /// this line's spans; `None` when the renderer images one plane.
     fn elevation(
         &self,
+        meshes: &Meshes,
         patient_from_tcp: &Isometry3<f64>,
         line: &LinePath,
         spans: &[Span],
@@ -835,11 +929,17 @@ impl Renderer {
         let total = 1.0 + 2.0 * side;
         let max = self.beam_range();
         let mut sides = [(side / total, None); 2];
+        let Some(bone) = meshes.bone.as_deref() else {
+            return Some(Elevation {
+                centre: 1.0 / total,
+                sides,
+            });
+        };
         for (k, sign) in [-1.0, 1.0].into_iter().enumerate() {
             let offset = patient_from_tcp.rotation * Vector3::new(0.0, sign * fwhm / 2.0, 0.0);
             sides[k].1 = line
                 .shifted(offset)
-                .first_hit(&self.scene.bone, 0.0, max)
+                .first_hit(bone, 0.0, max)
                 .map(|h| (h.t, depth_of(spans, h.t), h.cos));
         }
         Some(Elevation {
@@ -848,18 +948,19 @@ impl Renderer {
         })
     }
 
-    /// Render one line into complex baseband samples (rows of the image).
+    /// Render one line, along `path` with its fat/muscle hit `fat` (see
+    /// [`Renderer::line_path`]), into complex baseband samples (rows of the image).
     fn line(
         &self,
+        meshes: &Meshes,
         patient_from_tcp: &Isometry3<f64>,
-        x_tcp: f64,
+        (path, fat): (LinePath, Option<Hit>),
         skin: (Option<Hit>, Coupling),
         out: &mut [[f64; 2]],
         raw: &mut Vec<[f64; 2]>,
     ) {
-        let (path, fat) = self.line_path(patient_from_tcp, x_tcp, skin.0);
         let mut hits = Vec::new();
-        let Some((spans, interfaces)) = self.spans(&path, fat, skin, &mut hits) else {
+        let Some((spans, interfaces)) = self.spans(meshes, &path, fat, skin, &mut hits) else {
             out.iter_mut().for_each(|v| *v = [0.0; 2]);
             return;
         };
@@ -902,7 +1003,7 @@ impl Renderer {
                 sp.t0 + inside * sp.dt_dz,
             ))
         };
-        let elevation = self.elevation(patient_from_tcp, &path, &spans);
+        let elevation = self.elevation(meshes, patient_from_tcp, &path, &spans);
         // A side plane whose first bone lies within the axial resolution of the image
         // plane's sees the same surface: its share joins the image plane's bone echo.
         let bone_t = first_bone.map(|i| spans[i].t0);
@@ -1108,12 +1209,19 @@ impl Renderer {
         let p = &self.params;
         let h = p.height_px as usize;
         let lines = p.lines;
-        let skin = self.skin_and_coupling(patient_from_tcp);
+        let (skin, paths) = self.frame_paths(patient_from_tcp);
+        // Past the fat/muscle boundary every line and the planes beside it are cast into
+        // the part of each mesh this frame's paths can meet.
+        let meshes = if self.cull {
+            Meshes::within(&self.scene, &self.frame_box(patient_from_tcp, &paths))
+        } else {
+            Meshes::whole(&self.scene)
+        };
         let mut rf = vec![[0.0f64; 2]; lines * h];
         rf.par_chunks_mut(h)
             .enumerate()
             .for_each_init(Vec::new, |raw, (i, col)| {
-                self.line(patient_from_tcp, self.line_x(i), skin[i], col, raw);
+                self.line(&meshes, patient_from_tcp, paths[i], skin[i], col, raw);
             });
         let mut rows = vec![[0.0f32; 2]; lines * h];
         rows.par_chunks_mut(lines).enumerate().for_each(|(r, row)| {

@@ -2,6 +2,7 @@
 //! The images are synthetic: a physics-flavoured model, not measured data.
 
 mod bmode;
+mod cull;
 mod examples;
 mod jitter;
 mod labelled;
