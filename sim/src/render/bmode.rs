@@ -315,6 +315,31 @@ impl<'a> Meshes<'a> {
     }
 }
 
+/// The surfaces a frame's lines are cast into before they bend: the skin and the
+/// fat/muscle boundary, whole or the part the frame's straight lines can meet.
+struct Surfaces<'a> {
+    skin: Option<Cow<'a, TriMesh>>,
+    fat_muscle: Option<Cow<'a, TriMesh>>,
+}
+
+impl<'a> Surfaces<'a> {
+    /// The scene's surfaces, whole.
+    fn whole(scene: &'a Scene) -> Self {
+        Self {
+            skin: Some(Cow::Borrowed(&scene.skin)),
+            fat_muscle: Some(Cow::Borrowed(&scene.fat_muscle)),
+        }
+    }
+
+    /// The parts of the scene's surfaces within `frame`.
+    fn within(scene: &'a Scene, frame: &FrameBox) -> Self {
+        Self {
+            skin: frame.cull(&scene.skin),
+            fat_muscle: frame.cull(&scene.fat_muscle),
+        }
+    }
+}
+
 /// A renderer for one anatomy.
 pub struct Renderer {
     params: RenderParams,
@@ -453,10 +478,29 @@ impl Renderer {
         &self,
         patient_from_tcp: &Isometry3<f64>,
     ) -> (Vec<(Option<Hit>, Coupling)>, Vec<(LinePath, Option<Hit>)>) {
-        let skin = self.skin_and_coupling(patient_from_tcp);
-        let paths = (0..self.params.lines)
+        let p = &self.params;
+        let surfaces = if self.cull {
+            // The lines before they bend: straight along the probe's axis, between the
+            // first and the last.
+            let straight = |i: usize| {
+                let o = patient_from_tcp * Point3::new(self.line_x(i), 0.0, -BACKOFF);
+                let d = patient_from_tcp.rotation * Vector3::z();
+                LinePath {
+                    origin: [o.x, o.y, o.z],
+                    dir: [d.x, d.y, d.z],
+                    bend: None,
+                }
+            };
+            let edges = [straight(0), straight(p.lines - 1)];
+            let frame = FrameBox::around(patient_from_tcp, &edges, self.beam_range(), 0.0);
+            Surfaces::within(&self.scene, &frame)
+        } else {
+            Surfaces::whole(&self.scene)
+        };
+        let skin = self.skin_and_coupling(&surfaces, patient_from_tcp);
+        let paths = (0..p.lines)
             .into_par_iter()
-            .map(|i| self.line_path(patient_from_tcp, self.line_x(i), skin[i].0))
+            .map(|i| self.line_path(&surfaces, patient_from_tcp, self.line_x(i), skin[i].0))
             .collect();
         (skin, paths)
     }
@@ -718,11 +762,16 @@ impl Renderer {
     }
 
     /// The first skin hit of the line at `x_tcp`.
-    fn skin_hit(&self, patient_from_tcp: &Isometry3<f64>, x_tcp: f64) -> Option<Hit> {
+    fn skin_hit(
+        &self,
+        surfaces: &Surfaces,
+        patient_from_tcp: &Isometry3<f64>,
+        x_tcp: f64,
+    ) -> Option<Hit> {
         let o = patient_from_tcp * Point3::new(x_tcp, 0.0, -BACKOFF);
         let d: Vector3<f64> = patient_from_tcp.rotation * Vector3::z();
         first_hit(
-            &self.scene.skin,
+            surfaces.skin.as_deref()?,
             [o.x, o.y, o.z],
             [d.x, d.y, d.z],
             self.beam_range(),
@@ -734,11 +783,15 @@ impl Renderer {
     /// [`Coupling::Gel`] where the face bridges a hollow (touching the skin on both sides
     /// of the line, the skin at most [`RenderParams::gel_furrow`] below it),
     /// [`Coupling::Air`] elsewhere.
-    fn skin_and_coupling(&self, patient_from_tcp: &Isometry3<f64>) -> Vec<(Option<Hit>, Coupling)> {
+    fn skin_and_coupling(
+        &self,
+        surfaces: &Surfaces,
+        patient_from_tcp: &Isometry3<f64>,
+    ) -> Vec<(Option<Hit>, Coupling)> {
         let p = &self.params;
         let hits: Vec<Option<Hit>> = (0..p.lines)
             .into_par_iter()
-            .map(|i| self.skin_hit(patient_from_tcp, self.line_x(i)))
+            .map(|i| self.skin_hit(surfaces, patient_from_tcp, self.line_x(i)))
             .collect();
         let gap = |h: &Option<Hit>| h.map(|h| h.t - BACKOFF);
         let touches = |h: &Option<Hit>| gap(h).is_some_and(|g| g <= COUPLING);
@@ -774,7 +827,7 @@ impl Renderer {
         let spacing = p.width / p.lines as f64;
         let i = ((p.width / 2.0 - x_tcp) / spacing - 0.5).round();
         let i = i.clamp(0.0, (p.lines - 1) as f64) as usize;
-        self.skin_and_coupling(patient_from_tcp)
+        self.skin_and_coupling(&Surfaces::whole(&self.scene), patient_from_tcp)
             .get(i)
             .map_or(Coupling::Air, |c| c.1)
     }
@@ -785,6 +838,7 @@ impl Renderer {
     /// the fat/muscle boundary's hit on the straight part.
     fn line_path(
         &self,
+        surfaces: &Surfaces,
         patient_from_tcp: &Isometry3<f64>,
         x_tcp: f64,
         skin: Option<Hit>,
@@ -792,7 +846,10 @@ impl Renderer {
         let o = patient_from_tcp * Point3::new(x_tcp, 0.0, -BACKOFF);
         let d: Vector3<f64> = patient_from_tcp.rotation * Vector3::z();
         let (origin, dir) = ([o.x, o.y, o.z], [d.x, d.y, d.z]);
-        let fat = first_hit_normal(&self.scene.fat_muscle, origin, dir, self.beam_range());
+        let fat = surfaces
+            .fat_muscle
+            .as_deref()
+            .and_then(|m| first_hit_normal(m, origin, dir, self.beam_range()));
         let below_skin = |h: &Hit| skin.is_some_and(|s| h.t > s.t + SKIN);
         let bend = fat
             .filter(|(h, _)| self.params.refraction && below_skin(h))
@@ -820,8 +877,9 @@ impl Renderer {
         let mut x = p_tcp.x;
         let mut t = BACKOFF + p_tcp.z;
         for _ in 0..4 {
-            let skin = self.skin_hit(patient_from_tcp, x);
-            let (path, _) = self.line_path(patient_from_tcp, x, skin);
+            let surfaces = Surfaces::whole(&self.scene);
+            let skin = self.skin_hit(&surfaces, patient_from_tcp, x);
+            let (path, _) = self.line_path(&surfaces, patient_from_tcp, x, skin);
             let Some((tb, d2)) = path.bend.filter(|(tb, _)| *tb < BACKOFF + p_tcp.z) else {
                 return (x, p_tcp.z);
             };
@@ -853,9 +911,10 @@ impl Renderer {
     ) -> Option<(f64, f64)> {
         let p = &self.params;
         let mut hits = Vec::new();
-        let skin = self.skin_hit(patient_from_tcp, x_tcp);
+        let surfaces = Surfaces::whole(&self.scene);
+        let skin = self.skin_hit(&surfaces, patient_from_tcp, x_tcp);
         let coupling = self.coupling_at(patient_from_tcp, x_tcp, skin);
-        let (path, fat) = self.line_path(patient_from_tcp, x_tcp, skin);
+        let (path, fat) = self.line_path(&surfaces, patient_from_tcp, x_tcp, skin);
         let meshes = Meshes::whole(&self.scene);
         let (spans, _) = self.spans(&meshes, &path, fat, (skin, coupling), &mut hits)?;
         let t = BACKOFF + t_face;
@@ -883,8 +942,9 @@ impl Renderer {
     /// Distance along the path of the line at `x_tcp` from the probe face to the first
     /// bone surface it meets in the undeformed anatomy (m), if any within the image depth.
     pub fn first_bone(&self, patient_from_tcp: &Isometry3<f64>, x_tcp: f64) -> Option<f64> {
-        let skin = self.skin_hit(patient_from_tcp, x_tcp);
-        let (path, _) = self.line_path(patient_from_tcp, x_tcp, skin);
+        let surfaces = Surfaces::whole(&self.scene);
+        let skin = self.skin_hit(&surfaces, patient_from_tcp, x_tcp);
+        let (path, _) = self.line_path(&surfaces, patient_from_tcp, x_tcp, skin);
         path.first_hit(&self.scene.bone, 0.0, self.beam_range())
             .map(|h| h.t - BACKOFF)
     }
@@ -899,8 +959,9 @@ impl Renderer {
         mesh: &parry3d::shape::TriMesh,
         limit: usize,
     ) -> Vec<Hit> {
-        let skin = self.skin_hit(patient_from_tcp, x_tcp);
-        let (path, _) = self.line_path(patient_from_tcp, x_tcp, skin);
+        let surfaces = Surfaces::whole(&self.scene);
+        let skin = self.skin_hit(&surfaces, patient_from_tcp, x_tcp);
+        let (path, _) = self.line_path(&surfaces, patient_from_tcp, x_tcp, skin);
         path.hits_along(mesh, self.beam_range(), limit)
             .into_iter()
             .map(|h| Hit {
