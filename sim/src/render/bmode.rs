@@ -340,6 +340,24 @@ impl<'a> Surfaces<'a> {
     }
 }
 
+/// Scan conversion of one row: pixel `u` is `v = a[u] (1 - t[u]) + b[u] t[u]` rounded
+/// half up, `(v + 0.5) as u8`, for grey levels `v` in 0..=255. The float-to-integer
+/// conversion of the language saturates, which the compiler does one value at a time;
+/// here the rounding is done by adding 2^23 (which rounds to the nearest integer, ties
+/// to even, and leaves it in the low bits) and stepping down where that went up, so the
+/// whole loop runs on vector instructions with the same result.
+fn interpolate_row(row: &mut [u8], a: &[f32], b: &[f32], t: &[f32]) {
+    const TWO_23: f32 = 8_388_608.0;
+    let n = row.len();
+    let (a, b, t) = (&a[..n], &b[..n], &t[..n]);
+    for u in 0..n {
+        let y = a[u] * (1.0 - t[u]) + b[u] * t[u] + 0.5;
+        let big = y + TWO_23;
+        let nearest = big - TWO_23;
+        row[u] = ((big.to_bits() & 0xff) as u8).wrapping_sub(u8::from(nearest > y));
+    }
+}
+
 /// A renderer for one anatomy.
 pub struct Renderer {
     params: RenderParams,
@@ -1345,18 +1363,18 @@ impl Renderer {
                 (i, (i + 1).min(lines - 1), (f - i as f64) as f32)
             })
             .collect();
-        // The columns in runs between the same two lines, and each column's weight.
-        let mut groups: Vec<(usize, usize, usize)> = Vec::new();
-        for &(i, j, _) in &columns {
-            match groups.last_mut() {
-                Some(g) if g.0 == i => g.2 += 1,
-                _ => groups.push((i, j, 1)),
-            }
-        }
+        // Each column's two lines and weight, as three arrays: per row the two lines'
+        // values are gathered first, then the columns interpolated in one loop the
+        // compiler turns into vector instructions.
+        let lower: Vec<usize> = columns.iter().map(|c| c.0).collect();
+        let upper: Vec<usize> = columns.iter().map(|c| c.1).collect();
         let weights: Vec<f32> = columns.iter().map(|c| c.2).collect();
         out.par_chunks_mut(w).enumerate().for_each_init(
-            || (Vec::new(), vec![0.0f32; lines]),
-            |(acc, src), (r, row)| {
+            || {
+                let (acc, src) = (Vec::new(), vec![0.0f32; lines]);
+                (acc, src, vec![0.0f32; w], vec![0.0f32; w])
+            },
+            |(acc, src, a, b), (r, row)| {
                 self.row_power(&rows, r, acc, src);
                 let tgc = p.tgc_db_per_cm_mhz * p.frequency_mhz * (r as f64 + 0.5) * dz_cm;
                 let offset = (tgc + p.gain_db + p.dynamic_range_db) as f32;
@@ -1366,15 +1384,12 @@ impl Renderer {
                     let db = 10.0 * LOG10_2 * fast_log2(*px + 1e-24);
                     *px = (scale * (db + offset)).clamp(0.0, 255.0);
                 }
-                let mut pixels = row.iter_mut().zip(&weights);
-                for &(i, j, n) in &groups {
-                    let (a, b) = (src[i], src[j]);
-                    for (px, &t) in pixels.by_ref().take(n) {
-                        let v = a * (1.0 - t) + b * t;
-                        // v is in 0..=255: rounding half up without the library call.
-                        *px = (v + 0.5) as u8;
-                    }
+                for ((a, b), (&i, &j)) in
+                    a.iter_mut().zip(b.iter_mut()).zip(lower.iter().zip(&upper))
+                {
+                    (*a, *b) = (src[i], src[j]);
                 }
+                interpolate_row(row, a, b, &weights);
             },
         );
     }
@@ -1383,6 +1398,22 @@ impl Renderer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn scan_conversion_rounds_as_the_language_does() {
+        // Grey levels on a fine grid (ties at .5 included) and pseudo-random ones.
+        let mut a: Vec<f32> = (0..=2550 * 4).map(|i| i as f32 / 40.0).collect();
+        a.extend((0..20_000u64).map(|i| (splitmix(i) >> 40) as f32 / (1u64 << 24) as f32 * 255.0));
+        a.extend([0.0, 0.5, 1.5, 2.5, 127.5, 254.5, 254.99998, 255.0]);
+        let b: Vec<f32> = a.iter().rev().copied().collect();
+        let t: Vec<f32> = (0..a.len()).map(|i| (i % 5) as f32 / 5.0).collect();
+        let mut row = vec![0u8; a.len()];
+        interpolate_row(&mut row, &a, &b, &t);
+        for u in 0..a.len() {
+            let v = a[u] * (1.0 - t[u]) + b[u] * t[u];
+            assert_eq!(row[u], (v + 0.5) as u8, "{v}");
+        }
+    }
 
     #[test]
     fn the_fast_helpers_agree_with_the_library() {
