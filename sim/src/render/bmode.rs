@@ -383,12 +383,21 @@ pub(super) fn splitmix(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// `x.floor() as i64` without the library call (the same value for every |x| < 2^63).
+/// 1.5 x 2^52: `x + ROUNDER` is the nearest integer to `x` (ties to even) plus
+/// `ROUNDER`, exactly, for |x| < 2^51, where the sum's spacing is 1.
+const ROUNDER: f64 = 6_755_399_441_055_744.0;
+
+/// `x.floor() as i64` without the library call or a conversion instruction, for
+/// |x| < 2^51 (every coordinate the renderer floors is within a few thousand): the
+/// nearest integer from the rounding of `x + ROUNDER` (its bits, less those of
+/// `ROUNDER`), one less where that is above `x`. The language's float-to-integer cast
+/// saturates, which costs a few compares and moves a call here.
 #[inline(always)]
 pub(super) fn floor_i64(x: f64) -> i64 {
-    let t = x as i64;
-    // No overflow check: `t` saturates at i64::MIN only for x below -2^63.
-    t.wrapping_sub(i64::from((t as f64) > x))
+    let big = x + ROUNDER;
+    let nearest = big - ROUNDER;
+    let n = (big.to_bits() as i64).wrapping_sub(ROUNDER.to_bits() as i64);
+    n.wrapping_sub(i64::from(nearest > x))
 }
 
 /// `10^(-db / 20)`, an amplitude attenuated by `db` decibels.
@@ -1117,7 +1126,9 @@ impl Renderer {
         // Diffuse scattering with round-trip attenuation and transmission losses: the
         // image plane's own, span by span (the tissue, its attenuation and structure
         // fixed within a span), and beyond its first bone what the side planes still see.
-        let z_of = |r: usize| (r as f64 + 0.5) * dz;
+        // Rows are fewer than 2^32 (the image's height is a u32), and a u32 converts to
+        // f64 in one instruction where a usize takes several: the same value.
+        let z_of = |r: usize| (f64::from(r as u32) + 0.5) * dz;
         let mut cursor = Cursor::default();
         let mut r = 0;
         for (s, span) in spans.iter().enumerate() {
@@ -1424,8 +1435,41 @@ mod tests {
             x *= 1.37;
         }
         for v in [
-            -2.5, -2.0, -1e-9, -0.0, 0.0, 1e-9, 0.999_999, 1.0, 3.7, -1e12, 1e12,
+            -2.5,
+            -2.0,
+            -1.5,
+            -0.5,
+            -1e-9,
+            -0.0,
+            0.0,
+            1e-9,
+            0.5,
+            1.5,
+            2.5,
+            0.999_999,
+            1.0,
+            3.7,
+            -1e12,
+            1e12,
+            2251799813685247.5,
+            -2251799813685247.5,
+            -2251799813685248.0,
         ] {
+            assert_eq!(floor_i64(v), v.floor() as i64, "floor({v})");
+        }
+        // Values next to integers and halves, and pseudo-random coordinates of the
+        // renderer's range (cells of 0.2 mm over a metre) and beyond.
+        for i in -3000i64..3000 {
+            for v in [i as f64, i as f64 + 0.5] {
+                for w in [v, v.next_up(), v.next_down()] {
+                    assert_eq!(floor_i64(w), w.floor() as i64, "floor({w})");
+                }
+            }
+        }
+        for i in 0..200_000u64 {
+            let h = splitmix(i);
+            let scale = [1.0, 5e3, 1e9, 1e15][(h % 4) as usize];
+            let v = ((h >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * scale;
             assert_eq!(floor_i64(v), v.floor() as i64, "floor({v})");
         }
         for db in [0.0, 0.3, 6.0, 47.5, 120.0] {
