@@ -305,12 +305,22 @@ impl<'a> Meshes<'a> {
         }
     }
 
-    /// The parts of the scene's meshes within `frame`.
+    /// The parts of the scene's meshes within `frame`, the bone beside the ligaments on
+    /// the two cores.
     fn within(scene: &'a Scene, frame: &FrameBox) -> Self {
+        let (bone, (supraspinous, interspinous)) = rayon::join(
+            || frame.cull(&scene.bone),
+            || {
+                (
+                    scene.supraspinous.as_ref().and_then(|m| frame.cull(m)),
+                    scene.interspinous.as_ref().and_then(|m| frame.cull(m)),
+                )
+            },
+        );
         Self {
-            bone: frame.cull(&scene.bone),
-            supraspinous: scene.supraspinous.as_ref().and_then(|m| frame.cull(m)),
-            interspinous: scene.interspinous.as_ref().and_then(|m| frame.cull(m)),
+            bone,
+            supraspinous,
+            interspinous,
         }
     }
 }
@@ -333,10 +343,9 @@ impl<'a> Surfaces<'a> {
 
     /// The parts of the scene's surfaces within `frame`.
     fn within(scene: &'a Scene, frame: &FrameBox) -> Self {
-        Self {
-            skin: frame.cull(&scene.skin),
-            fat_muscle: frame.cull(&scene.fat_muscle),
-        }
+        let (skin, fat_muscle) =
+            rayon::join(|| frame.cull(&scene.skin), || frame.cull(&scene.fat_muscle));
+        Self { skin, fat_muscle }
     }
 }
 
@@ -1244,12 +1253,13 @@ impl Renderer {
                 return;
             }
             let r0 = (z / dz) as i64;
+            let (sin, cos) = phase.sin_cos();
             for r in (r0 - 4)..=(r0 + 4) {
                 if r >= 0 && (r as usize) < rows {
                     let zr = (r as f64 + 0.5) * dz;
                     let w = a * (-(zr - z).powi(2) / (2.0 * sigma * sigma)).exp();
-                    out[r as usize][0] += w * phase.cos();
-                    out[r as usize][1] += w * phase.sin();
+                    out[r as usize][0] += w * cos;
+                    out[r as usize][1] += w * sin;
                 }
             }
         };
