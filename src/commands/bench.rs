@@ -41,7 +41,7 @@ fn bench_render(scenario: &spinetwin_sim::scenario::SimScenario, runs: usize) ->
             probe_on_skin(&a, a.back.midline(y).x, y, 0.003, 0.0)
         })
         .collect();
-    let mut img = vec![0u8; 640 * 480];
+    let mut img = vec![0u8; params.width_px as usize * params.height_px as usize];
     let mut fps = Vec::new();
     // FNV-1a over every frame of a run: two builds that render the same frames print
     // the same checksum.
@@ -68,7 +68,9 @@ fn bench_render(scenario: &spinetwin_sim::scenario::SimScenario, runs: usize) ->
     let single = fps[0];
     fps.sort_by(f64::total_cmp);
     outln!(
-        "renderer: 640x480, {} lines: single run {single:.0} frames/s, median of {runs} {:.0} frames/s",
+        "renderer: {}x{}, {} lines: single run {single:.0} frames/s, median of {runs} {:.0} frames/s",
+        params.width_px,
+        params.height_px,
         params.lines,
         fps[fps.len() / 2]
     );

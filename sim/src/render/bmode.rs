@@ -1390,29 +1390,34 @@ impl Renderer {
         let lower: Vec<usize> = columns.iter().map(|c| c.0).collect();
         let upper: Vec<usize> = columns.iter().map(|c| c.1).collect();
         let weights: Vec<f32> = columns.iter().map(|c| c.2).collect();
-        out.par_chunks_mut(w).enumerate().for_each_init(
-            || {
-                let (acc, src) = (Vec::new(), vec![0.0f32; lines]);
-                (acc, src, vec![0.0f32; w], vec![0.0f32; w])
-            },
-            |(acc, src, a, b), (r, row)| {
-                self.row_power(&rows, r, acc, src);
-                let tgc = p.tgc_db_per_cm_mhz * p.frequency_mhz * (r as f64 + 0.5) * dz_cm;
-                let offset = (tgc + p.gain_db + p.dynamic_range_db) as f32;
-                for px in src.iter_mut() {
-                    // 10 log10 of the power (within 1e-4 dB: a grey level is 0.24 dB
-                    // at 60 dB), then the displayed range to 0..=255.
-                    let db = 10.0 * LOG10_2 * fast_log2(*px + 1e-24);
-                    *px = (scale * (db + offset)).clamp(0.0, 255.0);
-                }
-                for ((a, b), (&i, &j)) in
-                    a.iter_mut().zip(b.iter_mut()).zip(lower.iter().zip(&upper))
-                {
-                    (*a, *b) = (src[i], src[j]);
-                }
-                interpolate_row(row, a, b, &weights);
-            },
-        );
+        // A buffer of more rows than the image renders the image's rows; of fewer, those.
+        let height = p.height_px as usize;
+        out.par_chunks_mut(w)
+            .take(height)
+            .enumerate()
+            .for_each_init(
+                || {
+                    let (acc, src) = (Vec::new(), vec![0.0f32; lines]);
+                    (acc, src, vec![0.0f32; w], vec![0.0f32; w])
+                },
+                |(acc, src, a, b), (r, row)| {
+                    self.row_power(&rows, r, acc, src);
+                    let tgc = p.tgc_db_per_cm_mhz * p.frequency_mhz * (r as f64 + 0.5) * dz_cm;
+                    let offset = (tgc + p.gain_db + p.dynamic_range_db) as f32;
+                    for px in src.iter_mut() {
+                        // 10 log10 of the power (within 1e-4 dB: a grey level is 0.24 dB
+                        // at 60 dB), then the displayed range to 0..=255.
+                        let db = 10.0 * LOG10_2 * fast_log2(*px + 1e-24);
+                        *px = (scale * (db + offset)).clamp(0.0, 255.0);
+                    }
+                    for ((a, b), (&i, &j)) in
+                        a.iter_mut().zip(b.iter_mut()).zip(lower.iter().zip(&upper))
+                    {
+                        (*a, *b) = (src[i], src[j]);
+                    }
+                    interpolate_row(row, a, b, &weights);
+                },
+            );
     }
 }
 

@@ -403,3 +403,34 @@ fn a_furrow_the_face_bridges_is_imaged_through_gel() {
         );
     }
 }
+
+#[test]
+fn a_buffer_longer_than_the_image_gets_the_image_in_its_first_rows() {
+    // `spinetwin bench --render` once passed a 640x480 buffer whatever the probe, and a
+    // smaller image's renderer indexed rows it does not have.
+    let f = fixture();
+    let tip = f.anatomy.vertebrae[4].sp_tip;
+    let pose = probe(
+        &f.anatomy,
+        f.anatomy.back.midline(tip.y).x,
+        tip.y,
+        0.004,
+        0.0,
+    );
+    let small = Renderer::new(
+        Scene::new(&f.anatomy).unwrap(),
+        RenderParams {
+            width_px: 320,
+            height_px: 200,
+            seed: 5,
+            ..RenderParams::default()
+        },
+    );
+    let mut exact = vec![0u8; 320 * 200];
+    small.render(&pose, &mut exact);
+    let mut long = vec![7u8; 640 * 480];
+    small.render(&pose, &mut long);
+    assert_eq!(&long[..exact.len()], &exact[..]);
+    assert!(long[exact.len()..].iter().all(|&v| v == 7));
+    assert!(exact.iter().any(|&v| v > 0));
+}
