@@ -263,19 +263,62 @@ fn depth_of(spans: &[Span], t: f64) -> f64 {
 
 /// Adds a real kernel's taps, centred, over complex samples stored as interleaved
 /// (re, im) pairs: output pair `i` of `acc` gains `kernel[j] * src pair (i + j - half)`
-/// for every such pair among the `n_src` of `src`. Tap by tap over contiguous pairs (the
-/// compiler turns the inner loop into vector instructions), each output summing its
-/// taps in the kernel's order, as a loop over taps per output would.
+/// for every such pair among the `n_src` of `src`, each output summing its taps in the
+/// kernel's order onto its value in `acc`. Outputs whose taps all fall on samples go in
+/// blocks of [`TAP_BLOCK`], the block held in registers while the taps run over it; the
+/// others tap by tap over contiguous pairs. Both orders add the same products in the
+/// same order per output, so the sums are the same to the bit.
 fn accumulate_taps<T>(kernel: &[T], src: &[T], acc: &mut [T], n_src: usize)
 where
     T: Copy + std::ops::Mul<Output = T> + std::ops::AddAssign,
 {
     let half = kernel.len() / 2;
     let n_out = acc.len() / 2;
+    // Output i has every tap on a sample when half <= i <= n_src - len + half.
+    let first = half.min(n_out);
+    let end = (n_src + half + 1)
+        .saturating_sub(kernel.len())
+        .min(n_out)
+        .max(first);
+    let blocks = (end - first) / TAP_BLOCK;
+    let blocked_end = first + blocks * TAP_BLOCK;
+    accumulate_taps_over(kernel, src, acc, n_src, 0..first);
+    for b in 0..blocks {
+        let i = first + b * TAP_BLOCK;
+        let out = &mut acc[2 * i..2 * (i + TAP_BLOCK)];
+        let mut block = [out[0]; 2 * TAP_BLOCK];
+        block.copy_from_slice(out);
+        for (j, &w) in kernel.iter().enumerate() {
+            let from = 2 * (i + j - half);
+            let taps = &src[from..from + 2 * TAP_BLOCK];
+            for (a, &v) in block.iter_mut().zip(taps) {
+                *a += w * v;
+            }
+        }
+        out.copy_from_slice(&block);
+    }
+    accumulate_taps_over(kernel, src, acc, n_src, blocked_end..n_out);
+}
+
+/// Complex outputs per block of [`accumulate_taps`].
+const TAP_BLOCK: usize = 8;
+
+/// [`accumulate_taps`] for the outputs in `outputs` only, tap by tap over contiguous
+/// pairs (the compiler turns the inner loop into vector instructions).
+fn accumulate_taps_over<T>(
+    kernel: &[T],
+    src: &[T],
+    acc: &mut [T],
+    n_src: usize,
+    outputs: std::ops::Range<usize>,
+) where
+    T: Copy + std::ops::Mul<Output = T> + std::ops::AddAssign,
+{
+    let half = kernel.len() / 2;
     for (j, &w) in kernel.iter().enumerate() {
         // Outputs i whose tap j falls on a sample: 0 <= i + j - half < n_src.
-        let i0 = half.saturating_sub(j);
-        let i1 = n_out.min((n_src + half).saturating_sub(j));
+        let i0 = half.saturating_sub(j).max(outputs.start);
+        let i1 = outputs.end.min((n_src + half).saturating_sub(j));
         if i0 >= i1 {
             continue;
         }
@@ -1424,6 +1467,43 @@ impl Renderer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn blocked_taps_sum_as_a_loop_over_taps_per_output() {
+        let value = |i: u64| (splitmix(i) >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+        for (len, n_src, n_out) in [
+            (1, 40, 40),
+            (9, 480, 480),
+            (9, 5, 5),
+            (13, 20, 20),
+            (17, 256, 256),
+            (19, 100, 60),
+            (9, 30, 70),
+            (21, 8, 8),
+        ] {
+            let kernel: Vec<f64> = (0..len as u64).map(|j| value(j + 1000)).collect();
+            let src: Vec<f64> = (0..2 * n_src as u64).map(value).collect();
+            let start: Vec<f64> = (0..2 * n_out as u64).map(|i| value(i + 7777)).collect();
+            let mut acc = start.clone();
+            accumulate_taps(&kernel, &src, &mut acc, n_src);
+            let half = len / 2;
+            for i in 0..n_out {
+                for c in 0..2 {
+                    let mut want = start[2 * i + c];
+                    for (j, &w) in kernel.iter().enumerate() {
+                        if let Some(k) = (i + j).checked_sub(half).filter(|&k| k < n_src) {
+                            want += w * src[2 * k + c];
+                        }
+                    }
+                    assert_eq!(
+                        acc[2 * i + c].to_bits(),
+                        want.to_bits(),
+                        "{len} {n_src} {i}"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn scan_conversion_rounds_as_the_language_does() {
