@@ -1164,14 +1164,18 @@ impl Renderer {
             ),
         };
         // The share of the side planes not yet blocked by their own bone at depth z.
+        // Each side plane's weight and the depth where its own bone closes it (none:
+        // never; one plane: both closed from the start), summed without branches.
+        let closing: [(f64, f64); 2] =
+            elevation
+                .as_ref()
+                .map_or([(0.0, f64::NEG_INFINITY); 2], |e| {
+                    e.sides
+                        .map(|(w, hit)| (w, hit.map_or(f64::INFINITY, |(_, zk, _)| zk)))
+                });
         let side_open = |z: f64| {
-            elevation.as_ref().map_or(0.0, |e| {
-                e.sides
-                    .iter()
-                    .filter(|(_, hit)| hit.is_none_or(|(_, zk, _)| z < zk))
-                    .map(|(w, _)| w)
-                    .sum::<f64>()
-            })
+            let [(w0, z0), (w1, z1)] = closing;
+            (if z < z0 { w0 } else { 0.0 }) + (if z < z1 { w1 } else { 0.0 })
         };
         raw.clear();
         raw.resize(rows, [0.0; 2]);
