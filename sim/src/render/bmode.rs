@@ -1173,10 +1173,15 @@ impl Renderer {
                     e.sides
                         .map(|(w, hit)| (w, hit.map_or(f64::INFINITY, |(_, zk, _)| zk)))
                 });
-        let side_open = |z: f64| {
+        let open_of = |closing: [(f64, f64); 2], z: f64| {
             let [(w0, z0), (w1, z1)] = closing;
             (if z < z0 { w0 } else { 0.0 }) + (if z < z1 { w1 } else { 0.0 })
         };
+        let side_open = |z: f64| open_of(closing, z);
+        // The same above the image plane's first bone and nothing below it, where its
+        // own samples carry the image plane's weight alone.
+        let zb = bone_z.unwrap_or(f64::INFINITY);
+        let above_bone = closing.map(|(w, zc)| (w, zc.min(zb)));
         raw.clear();
         raw.resize(rows, [0.0; 2]);
         // Diffuse scattering with round-trip attenuation and transmission losses: the
@@ -1226,11 +1231,7 @@ impl Renderer {
                 let z = z_of(r0 + k);
                 let point = point_at(k);
                 let (re, im) = self.scatterer(&point);
-                let w = if bone_z.is_none_or(|zb| z < zb) {
-                    centre + side_open(z)
-                } else {
-                    centre
-                };
+                let w = centre + open_of(above_bone, z);
                 let structure = if structured {
                     self.structure.factor_cached(tissue, &point, &mut cursor)
                 } else {
