@@ -329,9 +329,17 @@ fn accumulate_taps_over<T>(
     }
 }
 
+/// The part of `mesh` a frame's lines can meet (see [`super::cull`]), or all of it
+/// without a frame; `None`: nothing of it within reach.
+fn part_of<'a>(mesh: &'a TriMesh, frame: Option<&FrameBox>) -> Option<Cow<'a, TriMesh>> {
+    match frame {
+        Some(frame) => frame.cull(mesh),
+        None => Some(Cow::Borrowed(mesh)),
+    }
+}
+
 /// The meshes a frame's lines are cast into past the fat/muscle boundary: the scene's,
-/// or the part of each one frame's lines can meet (see [`super::cull`]); `None`: no
-/// such surface within reach.
+/// whole or the part each frame's lines can meet; `None`: no such surface within reach.
 struct Meshes<'a> {
     bone: Option<Cow<'a, TriMesh>>,
     supraspinous: Option<Cow<'a, TriMesh>>,
@@ -341,24 +349,16 @@ struct Meshes<'a> {
 impl<'a> Meshes<'a> {
     /// The scene's meshes, whole.
     fn whole(scene: &'a Scene) -> Self {
-        Self {
-            bone: Some(Cow::Borrowed(&scene.bone)),
-            supraspinous: scene.supraspinous.as_ref().map(Cow::Borrowed),
-            interspinous: scene.interspinous.as_ref().map(Cow::Borrowed),
-        }
+        Self::within(scene, None)
     }
 
-    /// The parts of the scene's meshes within `frame`, the bone beside the ligaments on
-    /// the two cores.
-    fn within(scene: &'a Scene, frame: &FrameBox) -> Self {
+    /// The parts of the scene's meshes within `frame` (all of them without one), the
+    /// bone beside the ligaments on the two cores.
+    fn within(scene: &'a Scene, frame: Option<&FrameBox>) -> Self {
+        let ligament = |m: &'a Option<TriMesh>| m.as_ref().and_then(|m| part_of(m, frame));
         let (bone, (supraspinous, interspinous)) = rayon::join(
-            || frame.cull(&scene.bone),
-            || {
-                (
-                    scene.supraspinous.as_ref().and_then(|m| frame.cull(m)),
-                    scene.interspinous.as_ref().and_then(|m| frame.cull(m)),
-                )
-            },
+            || part_of(&scene.bone, frame),
+            || (ligament(&scene.supraspinous), ligament(&scene.interspinous)),
         );
         Self {
             bone,
@@ -378,16 +378,15 @@ struct Surfaces<'a> {
 impl<'a> Surfaces<'a> {
     /// The scene's surfaces, whole.
     fn whole(scene: &'a Scene) -> Self {
-        Self {
-            skin: Some(Cow::Borrowed(&scene.skin)),
-            fat_muscle: Some(Cow::Borrowed(&scene.fat_muscle)),
-        }
+        Self::within(scene, None)
     }
 
-    /// The parts of the scene's surfaces within `frame`.
-    fn within(scene: &'a Scene, frame: &FrameBox) -> Self {
-        let (skin, fat_muscle) =
-            rayon::join(|| frame.cull(&scene.skin), || frame.cull(&scene.fat_muscle));
+    /// The parts of the scene's surfaces within `frame` (all of them without one).
+    fn within(scene: &'a Scene, frame: Option<&FrameBox>) -> Self {
+        let (skin, fat_muscle) = rayon::join(
+            || part_of(&scene.skin, frame),
+            || part_of(&scene.fat_muscle, frame),
+        );
         Self { skin, fat_muscle }
     }
 }
@@ -546,7 +545,7 @@ impl Renderer {
     #[cfg(test)]
     pub(super) fn culled_bone_triangles(&self, patient_from_tcp: &Isometry3<f64>) -> usize {
         let frame = self.frame_box(patient_from_tcp, &self.frame_paths(patient_from_tcp).1);
-        Meshes::within(&self.scene, &frame)
+        Meshes::within(&self.scene, Some(&frame))
             .bone
             .map_or(0, |m| m.indices().len())
     }
@@ -558,24 +557,16 @@ impl Renderer {
         patient_from_tcp: &Isometry3<f64>,
     ) -> (Vec<(Option<Hit>, Coupling)>, Vec<(LinePath, Option<Hit>)>) {
         let p = &self.params;
-        let surfaces = if self.cull {
-            // The lines before they bend: straight along the probe's axis, between the
-            // first and the last.
-            let straight = |i: usize| {
-                let o = patient_from_tcp * Point3::new(self.line_x(i), 0.0, -BACKOFF);
-                let d = patient_from_tcp.rotation * Vector3::z();
-                LinePath {
-                    origin: [o.x, o.y, o.z],
-                    dir: [d.x, d.y, d.z],
-                    bend: None,
-                }
-            };
-            let edges = [straight(0), straight(p.lines - 1)];
-            let frame = FrameBox::around(patient_from_tcp, &edges, self.beam_range(), 0.0);
-            Surfaces::within(&self.scene, &frame)
-        } else {
-            Surfaces::whole(&self.scene)
-        };
+        // The lines before they bend run straight along the probe's axis, between the
+        // first and the last.
+        let frame = self.cull.then(|| {
+            let edges = [
+                self.straight_line(patient_from_tcp, self.line_x(0)),
+                self.straight_line(patient_from_tcp, self.line_x(p.lines - 1)),
+            ];
+            FrameBox::around(patient_from_tcp, &edges, self.beam_range(), 0.0)
+        });
+        let surfaces = Surfaces::within(&self.scene, frame.as_ref());
         let skin = self.skin_and_coupling(&surfaces, patient_from_tcp);
         let paths = (0..p.lines)
             .into_par_iter()
@@ -840,6 +831,17 @@ impl Renderer {
         p.width / 2.0 - (i as f64 + 0.5) * (p.width / p.lines as f64)
     }
 
+    /// The line at `x_tcp` before it bends: from behind the face along the probe's axis.
+    fn straight_line(&self, patient_from_tcp: &Isometry3<f64>, x_tcp: f64) -> LinePath {
+        let o = patient_from_tcp * Point3::new(x_tcp, 0.0, -BACKOFF);
+        let d: Vector3<f64> = patient_from_tcp.rotation * Vector3::z();
+        LinePath {
+            origin: [o.x, o.y, o.z],
+            dir: [d.x, d.y, d.z],
+            bend: None,
+        }
+    }
+
     /// The first skin hit of the line at `x_tcp`.
     fn skin_hit(
         &self,
@@ -847,12 +849,11 @@ impl Renderer {
         patient_from_tcp: &Isometry3<f64>,
         x_tcp: f64,
     ) -> Option<Hit> {
-        let o = patient_from_tcp * Point3::new(x_tcp, 0.0, -BACKOFF);
-        let d: Vector3<f64> = patient_from_tcp.rotation * Vector3::z();
+        let line = self.straight_line(patient_from_tcp, x_tcp);
         first_hit(
             surfaces.skin.as_deref()?,
-            [o.x, o.y, o.z],
-            [d.x, d.y, d.z],
+            line.origin,
+            line.dir,
             self.beam_range(),
         )
     }
@@ -922,9 +923,7 @@ impl Renderer {
         x_tcp: f64,
         skin: Option<Hit>,
     ) -> (LinePath, Option<Hit>) {
-        let o = patient_from_tcp * Point3::new(x_tcp, 0.0, -BACKOFF);
-        let d: Vector3<f64> = patient_from_tcp.rotation * Vector3::z();
-        let (origin, dir) = ([o.x, o.y, o.z], [d.x, d.y, d.z]);
+        let LinePath { origin, dir, .. } = self.straight_line(patient_from_tcp, x_tcp);
         let fat = surfaces
             .fat_muscle
             .as_deref()
@@ -1360,11 +1359,8 @@ impl Renderer {
         let (skin, paths) = self.frame_paths(patient_from_tcp);
         // Past the fat/muscle boundary every line and the planes beside it are cast into
         // the part of each mesh this frame's paths can meet.
-        let meshes = if self.cull {
-            Meshes::within(&self.scene, &self.frame_box(patient_from_tcp, &paths))
-        } else {
-            Meshes::whole(&self.scene)
-        };
+        let frame = self.cull.then(|| self.frame_box(patient_from_tcp, &paths));
+        let meshes = Meshes::within(&self.scene, frame.as_ref());
         let mut rf = vec![[0.0f64; 2]; lines * h];
         rf.par_chunks_mut(h)
             .enumerate()
